@@ -451,16 +451,20 @@ def motor_to_joint(motor_angle, robot: RobotConfig | None = None) -> np.ndarray:
 def section_cable_lengths(theta_odd: float, theta_even: float,
                           robot: RobotConfig | None = None) -> tuple[float, float, float, float]:
     """The four cable lengths (m) of one section, in floats: the unbatched twin of
-    :func:`cable_lengths` for per-step use."""
+    :func:`cable_lengths` for per-step use, in closed form. With holes ``a = (-h/2, y, z)``
+    and ``b = (h/2, y, z)`` (y, z = +-r) and ``Q = section_rotation``,
+    ``L^2 = |Q b - a|^2 = 2 (h^2/4 + r^2) - 2 a.Q b``, which is
+
+        L_0,2^2 = h^2/2 + 2 r^2 + (h^2/2) c1 c2 -+ h r s1 (1 + c2) - 2 r^2 c1,
+        L_1,3^2 = h^2/2 + 2 r^2 + (h^2/2) c1 c2 -+ h r s2 (1 + c1) - 2 r^2 c2
+
+    (c_i, s_i the cosine and sine of theta_odd, theta_even); for one rotation alone the
+    in-plane pair is Eq. 2-4."""
     robot = _robot(robot)
-    h2, r = robot.disc_spacing / 2, robot.cable_radius
+    h, r = robot.disc_spacing, robot.cable_radius
     c1, s1, c2, s2 = (math.cos(theta_odd), math.sin(theta_odd), math.cos(theta_even),
                       math.sin(theta_even))
-    q = ((c1 * c2, -s1, -c1 * s2), (s1 * c2, c1, -s1 * s2), (s2, 0.0, c2))
-    out = []
-    for cy, cz in ((r, 0.0), (0.0, r), (-r, 0.0), (0.0, -r)):
-        bx = q[0][0] * h2 + q[0][1] * cy + q[0][2] * cz
-        by = q[1][0] * h2 + q[1][1] * cy + q[1][2] * cz
-        bz = q[2][0] * h2 + q[2][1] * cy + q[2][2] * cz
-        out.append(math.sqrt((bx + h2) ** 2 + (by - cy) ** 2 + (bz - cz) ** 2))
-    return tuple(out)
+    base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
+    u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
+    b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
+    return (math.sqrt(b1 - u1), math.sqrt(b2 - u2), math.sqrt(b1 + u1), math.sqrt(b2 + u2))

@@ -138,6 +138,7 @@ class Path:
         self._t_of_s = CubicHermiteSpline(s, t, 1.0 / speed)
         self._s_of_t = CubicHermiteSpline(t, s, speed)
         self._tree: cKDTree | None = None
+        self._cubic: list | None = None
 
     def _breakpoints(self) -> np.ndarray:
         """Parameter values that must be grid vertices (corners); none for smooth curves."""
@@ -254,11 +255,17 @@ class Path:
     def closest_near(self, point, arc_hint: float, *, window: float = 0.02) -> tuple[float, float]:
         """Distance from one point to the path and the arc of its foot, searching the arcs
         within ``window`` (m) of ``arc_hint`` first: the cheap call for a point that moves
-        a little between calls (an env's tip). The nearest dense vertex in the window and
-        the projection onto its two segments start Gauss-Newton steps on the curve, until
-        a step moves the foot by less than max(1e-10 m, 1e-5 distance) (the distance is
-        then exact to about 1e-10 of itself); a nearest vertex on the window's edge (not
-        the path's end) falls back to :meth:`closest`.
+        a little between calls (an env's tip), the scalar twin of :meth:`closest`.
+
+        The nearest dense vertex in the window (or, when it lies on the window's edge and
+        that edge is not the path's end, the nearest vertex of the whole path, from the
+        KD-tree) and the projection onto its two polyline segments start Newton steps on
+        the cubic Hermite interpolant of the dense table (vertices and one-sided dP/dt),
+        until a step moves the foot by less than 0.1 um (the foot is then within about
+        1e-13 m, Newton converging quadratically). The interpolant departs from the
+        curve by about ds^4 |d4P/ds4| / 384 (1e-14 m on the spiral at ds = 0.25 mm; exact
+        for polylines, whose corners are vertices), so the distance agrees with
+        :meth:`closest` to about 1e-12 m.
 
         Args:
             point: ``(3,)`` m. arc_hint: m. window: m, > 0.
@@ -266,54 +273,93 @@ class Path:
         Returns:
             ``(distance, arc)``, m.
         """
-        p = np.asarray(point, dtype=np.float64)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
+        try:
+            px, py, pz = (float(c) for c in point)
+        except (TypeError, ValueError):
+            raise ValueError(f"point must be a finite (3,) array, got {point!r}") from None
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
             raise ValueError(f"point must be a finite (3,) array, got {point!r}")
         arcs = self._slist
-        lo = max(bisect.bisect_left(arcs, arc_hint - window) - 1, 0)
-        hi = min(bisect.bisect_right(arcs, arc_hint + window) + 1, len(arcs))
-        if hi - lo < 2:
-            d, a = self.closest(p)
-            return float(d), float(a)
-        seg = self._v[lo:hi] - p
-        i = lo + int(np.argmin(np.einsum("ij,ij->i", seg, seg)))
-        if (i == lo and lo > 0) or (i == hi - 1 and hi < len(arcs)):
-            d, a = self.closest(p)
-            return float(d), float(a)
-        # Project onto the two polyline segments at vertex i (closed form, in floats), then
-        # refine on the curve with Gauss-Newton steps t -= (P - p).P' / |P'|^2 until a step
-        # moves the foot by less than 1e-10 m.
         n_v = len(arcs)
-        px, py, pz = p.tolist()
-        vl, tl = self._vlist, self._tlist
-        best_d, t = math.inf, tl[i]
-        for j in (i - 1, i):
-            if j < 0 or j + 1 >= n_v:
+        lo = max(bisect.bisect_left(arcs, arc_hint - window) - 1, 0)
+        hi = min(bisect.bisect_right(arcs, arc_hint + window) + 1, n_v)
+        i = -1
+        if hi - lo >= 2:
+            seg = self._v[lo:hi] - np.array((px, py, pz))
+            i = lo + int(np.argmin(np.einsum("ij,ij->i", seg, seg)))
+            if (i == lo and lo > 0) or (i == hi - 1 and hi < n_v):
+                i = -1
+        if i < 0:
+            if self._tree is None:
+                self._tree = cKDTree(self._v)
+            i = int(self._tree.query((px, py, pz))[1])
+        return self._refine_foot(i, px, py, pz)
+
+    def _hermite(self) -> list:
+        """Per dense segment j, the cubic ``P(u) = c0 + c1 u + c2 u^2 + c3 u^3`` (u in
+        [0, 1]) of the Hermite interpolant of its end vertices and one-sided dP/dt, as
+        lists of 12 floats ``c0, c1, c2, c3`` (built on first use)."""
+        if self._cubic is None:
+            t, v = self._t, self._v
+            dt = np.diff(t)
+            eps = 1e-7 * dt  # one-sided: a corner (a breakpoint vertex) has two tangents
+            d0 = self._deriv(t[:-1] + eps) * dt[:, None]
+            d1 = self._deriv(t[1:] - eps) * dt[:, None]
+            p0, p1 = v[:-1], v[1:]
+            c2 = 3.0 * (p1 - p0) - 2.0 * d0 - d1
+            c3 = 2.0 * (p0 - p1) + d0 + d1
+            self._cubic = np.concatenate([p0, d0, c2, c3], axis=1).tolist()
+        return self._cubic
+
+    def _refine_foot(self, i: int, px: float, py: float, pz: float) -> tuple[float, float]:
+        """Foot of ``p`` near dense vertex ``i``: chord projection onto the segments either
+        side, then Newton on the Hermite cubic, crossing into a neighbouring segment where
+        the foot moves there. Returns ``(distance, arc)``."""
+        vl = self._vlist
+        n_seg = len(vl) - 1
+        best, j, u = math.inf, 0, 0.0
+        for jj in (i - 1, i):
+            if jj < 0 or jj >= n_seg:
                 continue
-            (ax, ay, az), (bx, by, bz) = vl[j], vl[j + 1]
+            (ax, ay, az), (bx, by, bz) = vl[jj], vl[jj + 1]
             ex, ey, ez = bx - ax, by - ay, bz - az
-            u = ((px - ax) * ex + (py - ay) * ey + (pz - az) * ez) / (ex * ex + ey * ey + ez * ez)
-            u = min(max(u, 0.0), 1.0)
-            dq = (ax + u * ex - px) ** 2 + (ay + u * ey - py) ** 2 + (az + u * ez - pz) ** 2
-            if dq < best_d:
-                best_d, t = dq, tl[j] + u * (tl[j + 1] - tl[j])
-        t_lo, t_hi = tl[max(i - 1, 0)], tl[min(i + 1, n_v - 1)]
-        dist = math.sqrt(best_d)
-        for _ in range(6):
-            tt = np.array([t])
-            rx, ry, rz = (self._eval(tt)[0] - p).tolist()
-            dx, dy, dz = self._deriv(tt)[0].tolist()
-            dist = math.sqrt(rx * rx + ry * ry + rz * rz)
-            dd = dx * dx + dy * dy + dz * dz
-            step = (rx * dx + ry * dy + rz * dz) / dd
-            # the distance is second order in the foot's error: a step below 1e-5 of it
-            # changes the distance by less than 1e-10 of itself
-            if abs(step) * math.sqrt(dd) <= max(1e-10, 1e-5 * dist):
+            uu = ((px - ax) * ex + (py - ay) * ey + (pz - az) * ez) / (ex * ex + ey * ey + ez * ez)
+            uu = min(max(uu, 0.0), 1.0)
+            dq = (ax + uu * ex - px) ** 2 + (ay + uu * ey - py) ** 2 + (az + uu * ez - pz) ** 2
+            if dq < best:
+                best, j, u = dq, jj, uu
+        cubic = self._hermite()
+        for _ in range(16):
+            c = cubic[j]
+            rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+            ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+            rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+            dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
+            dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
+            dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
+            g = rx * dx + ry * dy + rz * dz
+            speed2 = dx * dx + dy * dy + dz * dz
+            hess = (speed2 + rx * (2.0 * c[6] + 6.0 * u * c[9])
+                    + ry * (2.0 * c[7] + 6.0 * u * c[10]) + rz * (2.0 * c[8] + 6.0 * u * c[11]))
+            u_new = u - (g / hess if hess > 0.0 else g / speed2)  # Gauss-Newton if not convex
+            if u_new < 0.0 and j > 0 and g > 0.0:
+                j, u_new = j - 1, 1.0
+            elif u_new > 1.0 and j < n_seg - 1 and g < 0.0:
+                j, u_new = j + 1, 0.0
+            else:
+                u_new = min(max(u_new, 0.0), 1.0)
+            moved = abs(u_new - u) * math.sqrt(speed2)
+            u = u_new
+            # Newton converges quadratically: after a move of 1e-7 m the foot is within
+            # about kappa * 1e-14 m (the distance, second order in it, far closer)
+            if moved <= 1e-7:
                 break
-            t = min(max(t - step, t_lo), t_hi)
-        k = min(max(bisect.bisect_left(tl, t), 1), n_v - 1)
-        arc = arcs[k - 1] + (t - tl[k - 1]) / (tl[k] - tl[k - 1]) * (arcs[k] - arcs[k - 1])
-        return dist, arc
+        c = cubic[j]
+        rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+        ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+        rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+        arcs = self._slist
+        return math.sqrt(rx * rx + ry * ry + rz * rz), arcs[j] + u * (arcs[j + 1] - arcs[j])
 
     def distance(self, points) -> np.ndarray:
         """Exact distance (m) from ``(..., 3)`` points to the continuous path -> ``(...)``."""

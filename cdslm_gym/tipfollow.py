@@ -739,10 +739,30 @@ class FeedRecord:
     def replay(self, feed: float) -> np.ndarray:
         """All 2n joint angles at ``feed``: section k from the record at ``feed - (n-k) L``.
         ``(2n,)`` rad."""
+        return np.array(self.replay_list(feed))
+
+    def replay_list(self, feed: float) -> list[float]:
+        """:meth:`replay` as a list of 2n floats (what :meth:`at` gives for each section,
+        in one pass: the per-step call of the envs)."""
         n, L = self.robot.n_sections, self.robot.link_length
-        out = np.empty(2 * n)
+        feeds, angles = self._feeds, self._angles
+        m = len(feeds)
+        out: list[float] = []
         for k in range(n):
-            out[2 * k:2 * k + 2] = self.at(feed - (n - 1 - k) * L)
+            f = feed - (n - 1 - k) * L
+            if f <= 0.0:
+                out += (0.0, 0.0)
+                continue
+            j = bisect.bisect_left(feeds, f)
+            if j >= m:
+                out += angles[-1]
+            elif j == 0:
+                out += angles[0]
+            else:
+                f0 = feeds[j - 1]
+                w = (f - f0) / (feeds[j] - f0)
+                (a0, a1), (b0, b1) = angles[j - 1], angles[j]
+                out += (a0 + w * (b0 - a0), a1 + w * (b1 - a1))
         return out
 
 

@@ -105,6 +105,46 @@ def test_reward_is_the_sum_of_its_terms_and_obs_in_space(backend):
         assert np.ptp(seen[:, s[name]], axis=0).max() > 0, name
 
 
+@pytest.mark.parametrize("drive", ["pair", "ideal"])
+def test_observation_slices_against_independent_computations(drive):
+    """Kinematic backend: each vector slice is its world quantity rotated into the tip frame
+    (lookahead from ``path.point_at``, the foot from the batched exact ``path.closest``, the
+    reference tip from ``follow_path``), and the cable slack is rest minus hole-to-hole
+    length (``kinematics.cable_lengths``) of the drive that holds the commanded angles."""
+    from cdslm_gym.kinematics import cable_lengths
+
+    env = make(backend="kinematic", drive=drive).unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(4)
+    s = env.observation_structure
+    h = env.robot.disc_spacing
+    ref = follow_path(env.path, env.robot, step=0.006, n_steps=40).key_points
+    for k in range(40):
+        obs, *_ = env.step(np.array([1.0, *rng.uniform(-0.4, 0.4, 2)]))
+        rot = env.data.xmat[env._tip_body].reshape(3, 3)
+        tip = env.metrics.key_points[-1]
+        d, foot_arc = env.path.closest(tip)
+        assert env.metrics.tip_error == pytest.approx(float(d), abs=1e-12)
+        arcs = np.minimum(foot_arc + env.lookahead_spacing * np.arange(1, 6), env.path.length)
+        look = (env.path.point_at(arcs) - tip) @ rot
+        np.testing.assert_allclose(obs[s["lookahead"]], look.ravel(), atol=2e-6)
+        np.testing.assert_allclose(obs[s["tip_error"]],
+                                   rot.T @ (env.path.point_at(foot_arc) - tip), atol=2e-6)
+        np.testing.assert_allclose(obs[s["reference_tip"]], rot.T @ (ref[k + 1, -1] - tip),
+                                   atol=2e-6)
+        t1, t2 = env._q[-2:]
+        lengths = cable_lengths(env._q, env.robot)[-1]
+        if drive == "ideal":
+            slack = np.zeros(4)
+        else:  # universal chain: the pulling cable of each pair exactly as long as its path
+            d1 = np.sign(t1) * (h - (lengths[0] if t1 >= 0 else lengths[2]))
+            d2 = np.sign(t2) * (h - (lengths[1] if t2 >= 0 else lengths[3]))
+            slack = np.maximum(np.array([h - d1, h - d2, h + d1, h + d2]) - lengths, 0.0)
+        np.testing.assert_allclose(obs[s["cable_slack"]], slack, atol=1e-9)
+    if drive == "pair":  # the released cables do go slack: the check is not vacuous
+        assert obs[s["cable_slack"]].max() > 1e-4
+
+
 def test_follow_the_leader_for_any_terminal_commands():
     """With the feed at full step (25 steps per section), K_j now is where K_(j+1) was 25
     steps ago, whatever the agent did with the terminal section."""

@@ -152,6 +152,16 @@ def test_cable_lengths_from_dh_frames():
             assert np.linalg.norm(b - a) == pytest.approx(got[k, c], abs=1e-12)
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-LIM, LIM), st.floats(-LIM, LIM))
+def test_section_cable_lengths_closed_form_equals_hole_to_hole(t1, t2):
+    """The closed form L^2 = 2 (h^2/4 + r^2) - 2 a.Q b against the hole positions."""
+    th = np.zeros(14)
+    th[4:6] = t1, t2
+    np.testing.assert_allclose(K.section_cable_lengths(t1, t2, R), K.cable_lengths(th, R)[2],
+                               rtol=0, atol=1e-14)
+
+
 @pytest.mark.parametrize("call", [
     lambda: K.key_points(np.zeros(13), R),
     lambda: K.key_points(np.full(14, np.nan), R),

@@ -72,6 +72,49 @@ def test_distance_of_a_point_offset_along_the_normal_plane(s, d, phi):
         assert arc == pytest.approx(s, abs=1e-9)
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.02, SPIRAL.length - 0.02), st.floats(0.0, 0.02), st.floats(0, 2 * math.pi),
+       st.floats(-0.01, 0.01))
+def test_closest_near_is_the_normal_plane_offset_too(s, d, phi, hint_error):
+    """The scalar search (Hermite refinement from a hint up to 1 cm off) finds the same
+    distance as the exact construction, to 1e-12 m."""
+    tan = SPIRAL.tangent_at(s)
+    a = np.cross(tan, [0.3, 0.5, 0.81])
+    a /= np.linalg.norm(a)
+    b = np.cross(tan, a)
+    p = SPIRAL.point_at(s) + d * (math.cos(phi) * a + math.sin(phi) * b)
+    dist, arc = SPIRAL.closest_near(p, s + hint_error)
+    assert dist == pytest.approx(d, abs=1e-12)
+    if d < 0.005:
+        assert arc == pytest.approx(s, abs=1e-7)
+
+
+@pytest.mark.parametrize("path", [
+    SplinePath([[0, 0, 0], [0.1, 0.05, 0], [0.2, -0.05, 0.05], [0.35, 0.0, 0.1]]),
+    PolylinePath([[0, 0, 0], [0.3, 0, 0], [0.3, 0.3, 0], [0.4, 0.3, 0.2]]),
+    helix_path(), SPIRAL.shifted([0.01, 0.0, 0.0])], ids=lambda p: p.name)
+def test_closest_near_agrees_with_closest(path):
+    """Points about 3 mm off the path (far closer than any other branch): the windowed
+    scalar search equals the batched exact one, from a hint and from a hint far off (the
+    KD-tree fallback)."""
+    rng = np.random.default_rng(3)
+    s = rng.uniform(0.0, path.length, 200)
+    pts = path.point_at(s) + rng.normal(scale=0.003, size=(200, 3))
+    ref_d, ref_a = path.closest(pts)
+    near = np.array([path.closest_near(p, h) for p, h in zip(pts, s, strict=True)])
+    # a hint 0.1 m of arc away: the window's nearest vertex is on its edge (no smooth path
+    # here turns back within 0.1 m; the polyline's corner does), so the search falls back
+    # to the KD-tree
+    far_hint = np.where(s + 0.1 < path.length, s + 0.1, s - 0.1)
+    far = np.array([path.closest_near(p, h, window=0.01)
+                    for p, h in zip(pts, far_hint, strict=True)])
+    for got in (near,) if isinstance(path, PolylinePath) else (near, far):
+        np.testing.assert_allclose(got[:, 0], ref_d, atol=1e-12)
+        np.testing.assert_allclose(got[:, 1], ref_a, atol=1e-7)
+    with pytest.raises(ValueError, match="point"):
+        path.closest_near([0.0, np.nan, 0.0], 0.0)
+
+
 def test_distance_at_the_ends_and_corners():
     assert SPIRAL.distance([-0.1, 0.0, 0.0]) == pytest.approx(0.1, abs=1e-14)
     pl = PolylinePath([[0, 0, 0], [0.3, 0, 0], [0.3, 0.3, 0]])

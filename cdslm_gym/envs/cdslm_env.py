@@ -268,6 +268,11 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._cab_a, self._cab_b, self._cab_c = cable_coefficients(self.robot)
         self._viewer = None
         self._state_ready = False
+        # per-step buffers: path-point arcs ahead of the foot (then the foot itself) and the
+        # points to rotate into the tip frame (those, then the reference tip)
+        self._arc_offsets = np.append(self.lookahead_spacing * np.arange(1, self.n_lookahead + 1),
+                                      0.0)
+        self._rel_buf = np.empty((self.n_lookahead + 2, 3))
 
     # ------------------------------------------------------------------ world
     def _make_world(self, rng: np.random.Generator):
@@ -326,8 +331,8 @@ class CDSLMEnv(gym.Env, EzPickle):
             raise ValueError(f"path must start at the entry port (the origin), got start "
                              f"{path.start.tolist()} m; use path.shifted(-path.start)")
         self.path, self.scene = path, scene
-        self._path_columns = (path.vertex_arcs, [np.ascontiguousarray(path.vertices[:, c])
-                                                 for c in range(3)])
+        s, v = path.vertex_arcs, path.vertices
+        self._path_table = (s, v, np.diff(v, axis=0), 1.0 / np.diff(s))
         key = (id(path), max_feed)
         ref = self._ref_cache.get(key)
         if ref is None:
@@ -338,10 +343,14 @@ class CDSLMEnv(gym.Env, EzPickle):
             ref.tip_errors = path.distance(ref.key_points[:, -1])
             self._ref_cache = {key: ref}  # keep one: random paths would pile up
         self.reference = ref
+        self._ref_kp = ref.key_points
+        self._ref_dkp = np.diff(ref.key_points, axis=0)
+        self._ref_tip_errors = ref.tip_errors.tolist()
         self.max_feed = ref.max_feed
         self.record.reset()
         self._feed = 0.0
         self._q = np.zeros(self.robot.n_joints)
+        self._q_list = self._q.tolist()
         self._qdot = np.zeros(self.robot.n_joints)
         self._foot_arc = 0.0
         self._diverged = False
@@ -349,6 +358,12 @@ class CDSLMEnv(gym.Env, EzPickle):
         sim.reset(0.0, self._q)
         self._has_obstacles = bool(scene is not None and scene.obstacles)
         self._tip_body = sim.model.body(f"link_{self.robot.n_sections}").id
+        ix = sim.index
+        self._key_sites, self._joint_dof = ix.key_sites, ix.joint_dof
+        self._feed_qpos = int(ix.feed_qpos)
+        jq = np.asarray(ix.joint_qpos)
+        contiguous = bool(np.all(np.diff(jq) == 1))
+        self._joint_qpos = slice(int(jq[0]), int(jq[-1]) + 1) if contiguous else jq
         if self.backend == "mujoco":
             self.control_period = sim.control_period
         self._metrics = self._measure()
@@ -388,55 +403,65 @@ class CDSLMEnv(gym.Env, EzPickle):
     def step(self, action):
         if not self._state_ready:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
-        clipped = int(np.count_nonzero(np.abs(a) > 1.0))
-        a = np.clip(a, -1.0, 1.0)
-        # feed
-        df = a[0] * self.feed_step if self.allow_retraction else 0.5 * (a[0] + 1.0) * \
-            self.feed_step
+        vals = self._action_values(action)
+        clipped = 0
+        for i, x in enumerate(vals):
+            if x > 1.0 or x < -1.0:
+                vals[i] = 1.0 if x > 1.0 else -1.0
+                clipped += 1
+        df = vals[0] * self.feed_step if self.allow_retraction else \
+            0.5 * (vals[0] + 1.0) * self.feed_step
         feed = min(max(self._feed + df, 0.0), self.max_feed)
-        lim = self.robot.joint_limit
+        lim, mjs = self.robot.joint_limit, self.max_joint_step
+        limit_hits = 0
         if self.action_mode == "terminal":
-            term = self._q[-2:] + a[1:] * self.max_joint_step
-            limit_hits = int(np.count_nonzero(np.abs(term) > lim))
-            term = np.clip(term, -lim, lim)
+            term = []
+            for prev, x in zip(self._q_list[-2:], vals[1:], strict=True):
+                t = prev + x * mjs
+                if t > lim or t < -lim:
+                    t = lim if t > lim else -lim
+                    limit_hits += 1
+                term.append(t)
             self.record.write(feed, term)
-            q = self.record.replay(feed)
+            q = self.record.replay_list(feed)
         else:
-            q = self._q + a[1:] * self.max_joint_step
-            limit_hits = int(np.count_nonzero(np.abs(q) > lim))
-            q = np.clip(q, -lim, lim)
-        q = np.where(np.repeat(self._behind_guide(feed), 2), 0.0, q)
+            q = []
+            for prev, x in zip(self._q_list, vals[1:], strict=True):
+                t = prev + x * mjs
+                if t > lim or t < -lim:
+                    t = lim if t > lim else -lim
+                    limit_hits += 1
+                q.append(t)
+        n_in_guide = self._sections_in_guide(feed)
+        if n_in_guide:
+            q[:2 * n_in_guide] = [0.0] * (2 * n_in_guide)
         prev_arc = self._metrics.foot_arc
         q_prev = self._q
+        q_arr = np.array(q)
         diverged = False
         if self.backend == "mujoco":
             from cdslm_gym.sim import SimulationDiverged
 
             sim = self.sim
-            sim.set_joint_targets(q, feed)
+            sim.command_checked(q_arr, feed)
             try:
                 sim.step()
             except SimulationDiverged:
                 if not self.terminate_on_divergence:
                     raise
                 diverged = True
-            self._feed = feed
-            self._q = q
-            self._qdot = sim.joint_velocities()
+            self._qdot = sim.data.qvel[self._joint_dof]
         else:
-            self._feed, self._q = feed, q
-            self._qdot = (q - q_prev) / self.control_period
+            self._qdot = (q_arr - q_prev) * (1.0 / self.control_period)
+        self._feed, self._q, self._q_list = feed, q_arr, q
+        if self.backend == "kinematic":
             self._set_qpos()
         self._diverged = diverged
         m = self._metrics = self._measure()
-        terms = self._rewards(m, prev_arc, a, limit_hits)
-        reward = float(sum(terms.values()))
-        at_end = bool(self._feed >= self.max_feed - 1e-12)
+        terms = self._rewards(m, prev_arc, vals, limit_hits)
+        reward = terms["reward_tip"] + terms["reward_body"] + terms["reward_progress"] + \
+            terms["reward_collision"] + terms["reward_limit"] + terms["reward_ctrl"]
+        at_end = feed >= self.max_feed - 1e-12
         success = bool(at_end and not m.collision and m.tip_error <= self.success_tolerance)
         terminated = bool(at_end or diverged or (m.collision and self.terminate_on_collision))
         obs = self._observation(m)
@@ -447,12 +472,36 @@ class CDSLMEnv(gym.Env, EzPickle):
         return obs, reward, terminated, False, info
 
     # ------------------------------------------------------------------ internals
-    def _behind_guide(self, feed: float) -> np.ndarray:
-        """``(n,)`` bool: sections whose joint centre is behind the last key point that may
-        bend (K_k at x <= -L lies in the guide tube)."""
+    def _action_values(self, action) -> list[float]:
+        """The action as a list of floats, after checking its shape and finiteness."""
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"action must be an array of shape {self.action_space.shape}, "
+                             f"got {action!r}") from None
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        vals = a.tolist()
+        if not all(map(math.isfinite, vals)):
+            raise ValueError(f"action must be finite, got {vals}")
+        return vals
+
+    def _sections_in_guide(self, feed: float) -> int:
+        """How many sections (the first ones) have their joint centre behind the last key
+        point that may bend (K_k at x <= -L lies in the guide tube): K_k's x is
+        ``feed - (n - k + 1) L``."""
         r = self.robot
-        x_k = feed - r.total_length + r.link_length * np.arange(r.n_sections)
-        return x_k <= -r.link_length + 1e-12
+        n, L = r.n_sections, r.link_length
+        # section k (0-based) is in the guide iff feed - (n - 1 - k) L <= 1e-12
+        count = 0
+        while count < n and feed - (n - 1 - count) * L <= 1e-12:
+            count += 1
+        return count
+
+    def _behind_guide(self, feed: float) -> np.ndarray:
+        """``(n,)`` bool: sections whose joint centre is in the guide tube
+        (:meth:`_sections_in_guide`)."""
+        return np.arange(self.robot.n_sections) < self._sections_in_guide(feed)
 
     def _set_qpos(self):
         """Kinematic backend: the commanded configuration is the configuration. MuJoCo's
@@ -462,58 +511,75 @@ class CDSLMEnv(gym.Env, EzPickle):
 
         sim = self.sim
         d = sim.data
-        d.qpos[sim.index.feed_qpos] = self._feed
-        d.qpos[sim.index.joint_qpos] = self._q
+        d.qpos[self._feed_qpos] = self._feed
+        d.qpos[self._joint_qpos] = self._q_list
         if self._has_obstacles:
             mujoco.mj_fwdPosition(sim.model, d)
         else:
             mujoco.mj_kinematics(sim.model, d)
 
     def _measure(self) -> StepMetrics:
-        path = self.path
         sim = self.sim
-        kp = sim.key_points()
-        rot = sim.data.xmat[self._tip_body].reshape(3, 3).copy()
-        if self.backend == "mujoco":
-            slack = np.asarray(sim.cables().slack)
-        else:
-            slack = self._geometric_slack(self._q[-2:])
-        tip_err, arc = path.closest_near(kp[-1], self._foot_arc)
+        d = sim.data
+        kp = d.site_xpos[self._key_sites]
+        rot = d.xmat[self._tip_body].reshape(3, 3)
+        tip_err, arc = self.path.closest_near(kp[-1], self._foot_arc)
         self._foot_arc = arc
-        ref_kp, _ = self.reference.at(self._feed)
-        k, w = self.reference._locate(self._feed)
-        te = self.reference.tip_errors
-        ref_err = float(te[k] + w * (te[k + 1] - te[k]))
-        dev = np.linalg.norm(kp[1:] - ref_kp[1:], axis=1)
+        ref = self.reference
+        k, w = ref._locate(self._feed)
+        ref_kp = self._ref_kp[k] + w * self._ref_dkp[k]
+        te = self._ref_tip_errors
+        ref_err = te[k] + w * (te[k + 1] - te[k])
+        diff = kp[1:] - ref_kp[1:]
+        dev = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         clear_tip = clear_body = self.clearance_radius
         collision = False
-        if self.scene is not None and self.scene.obstacles:
+        if self._has_obstacles:
             clear_tip, clear_body, collision = self._clearance()
-        # Pulling-cable slack beyond what the geometry of the commanded configuration leaves
-        # (the decoupled drive cannot take all of it up, kinematics.pair_slack): zero in the
-        # kinematic backend by definition; in the physics, lost tension.
-        pulling = 0.0
+        q1, q2 = self._q_list[-2], self._q_list[-1]
+        geo = self._geometric_slack(q1, q2)
         if self.backend == "mujoco":
-            geo = self._geometric_slack(self._q[-2:])[0]
-            pull = [0 if self._q[-2] >= 0.0 else 2, 1 if self._q[-1] >= 0.0 else 3]
-            pulling = float(sum(max(slack[-1, c] - geo[c], 0.0) for c in pull))
-        return StepMetrics(kp, rot, float(tip_err), float(arc), ref_kp, ref_err,
-                           float(dev.max()), float(dev.mean()), float(clear_tip),
-                           float(clear_body), bool(collision), slack, pulling)
+            ix = sim.index
+            last = ix.cable_actuators[-1]
+            slack = np.maximum(d.ctrl[last] - d.ten_length[ix.cable_tendons[-1]], 0.0).tolist()
+            # Pulling-cable slack beyond what the geometry of the commanded configuration
+            # leaves (the decoupled drive cannot take all of it up, kinematics.pair_slack):
+            # in the physics, lost tension; zero in the kinematic backend by definition.
+            c1, c2 = (0 if q1 >= 0.0 else 2), (1 if q2 >= 0.0 else 3)
+            pulling = max(slack[c1] - geo[c1], 0.0) + max(slack[c2] - geo[c2], 0.0)
+        else:
+            slack, pulling = geo, 0.0
+        return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, float(dev.max()),
+                           float(dev.sum()) / dev.size, clear_tip, clear_body, collision,
+                           slack, pulling)
 
-    def _geometric_slack(self, q: np.ndarray) -> np.ndarray:
-        """Slack (m) of the terminal section's cables (angles ``q`` (2,)) when the motors set
-        the pulling cables exactly (kinematics.pair_drive): rest length minus hole-to-hole
-        length, >= 0. ``(1, 4)``."""
+    def _geometric_slack(self, t1: float, t2: float) -> list[float]:
+        """Slack (m) of the terminal section's four cables (angles ``t1``, ``t2`` rad) as
+        this env's drive and command chain leave it: rest length minus hole-to-hole length
+        (:func:`kinematics.section_cable_lengths`), >= 0. The ideal drive sets every cable
+        exactly (no slack); the pair drive shortens the pulling cable of each pair by
+        ``d`` and lets the other out by as much, ``d`` exact for the pulling cable of the
+        universal joint (``command_chain="universal"``) or Eq. 2-4 for each angle alone
+        (``"paper"``)."""
+        if self.drive == "ideal":
+            return [0.0, 0.0, 0.0, 0.0]
         h = self.robot.disc_spacing
-        t1, t2 = float(q[0]), float(q[1])
-        d1 = math.copysign(h - math.sqrt(self._cab_a + self._cab_b * math.cos(abs(t1))
-                                         - self._cab_c * math.sin(abs(t1))), t1)
-        d2 = math.copysign(h - math.sqrt(self._cab_a + self._cab_b * math.cos(abs(t2))
-                                         - self._cab_c * math.sin(abs(t2))), t2)
         lengths = section_cable_lengths(t1, t2, self.robot)
+        if self.command_chain == "universal":
+            d1 = math.copysign(h - (lengths[0] if t1 >= 0.0 else lengths[2]), t1)
+            d2 = math.copysign(h - (lengths[1] if t2 >= 0.0 else lengths[3]), t2)
+        else:
+            a, b, c = self._cab_a, self._cab_b, self._cab_c
+            d1 = math.copysign(h - math.sqrt(a + b * math.cos(abs(t1)) - c * math.sin(abs(t1))),
+                               t1)
+            d2 = math.copysign(h - math.sqrt(a + b * math.cos(abs(t2)) - c * math.sin(abs(t2))),
+                               t2)
+        if t1 == 0.0:
+            d1 = 0.0
+        if t2 == 0.0:
+            d2 = 0.0
         rest = (h - d1, h - d2, h + d1, h + d2)
-        return np.array([[max(rl - ln, 0.0) for rl, ln in zip(rest, lengths, strict=True)]])
+        return [max(rl - ln, 0.0) for rl, ln in zip(rest, lengths, strict=True)]
 
     def _clearance(self):
         """Tip and body clearance (m, capped at clearance_radius) and collision, from MuJoCo's
@@ -533,7 +599,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         body = min(tip, rest)
         return min(tip, self.clearance_radius), min(body, self.clearance_radius), body < 0.0
 
-    def _rewards(self, m: StepMetrics, prev_arc: float, a: np.ndarray, limit_hits: int):
+    def _rewards(self, m: StepMetrics, prev_arc: float, a: list[float], limit_hits: int):
         w = self.weights
         return {
             "reward_tip": -w["tip"] * m.tip_error / self.tip_scale,
@@ -542,41 +608,40 @@ class CDSLMEnv(gym.Env, EzPickle):
             * math.exp(-0.5 * (m.tip_error / self.progress_tolerance) ** 2),
             "reward_collision": -w["collision"] * float(m.collision),
             "reward_limit": -w["limit"] * (limit_hits + m.pulling_slack / 1e-3),
-            "reward_ctrl": -w["ctrl"] * float(a @ a),
+            "reward_ctrl": -w["ctrl"] * sum(x * x for x in a),
         }
 
     def _observation(self, m: StepMetrics) -> np.ndarray:
-        rt = m.tip_rotation.T  # world -> tip frame
+        """The observation of ``m``, in the order of ``observation_structure``: the path
+        points (lookahead, then the foot point) and the reference tip, less the tip, are
+        rotated into the tip frame in one product."""
         tip = m.key_points[-1]
-        s = self.observation_structure
-        obs = np.zeros(self.observation_space.shape, dtype=np.float64)
-        obs[s["terminal_angles"]] = self._q[-2:]
-        obs[s["terminal_velocities"]] = self._qdot[-2:]
-        obs[s["feed"]] = self._feed
-        obs[s["progress"]] = self._progress(m)
-        if self.n_lookahead:
-            arcs = np.minimum(m.foot_arc + self.lookahead_spacing *
-                              np.arange(1, self.n_lookahead + 1), self.path.length)
-            pts = self._path_points(arcs)
-            obs[s["lookahead"]] = ((pts - tip) @ rt.T).ravel()
-        foot = self._path_points(np.array([m.foot_arc]))[0]
-        obs[s["tip_error"]] = rt @ (foot - tip)
-        obs[s["reference_tip"]] = rt @ (m.reference_key_points[-1] - tip)
-        obs[s["clearance"]] = (m.clearance_tip, m.clearance_body)
-        obs[s["cable_slack"]] = m.cable_slack[-1]
-        return obs.astype(np.float32)
+        pts = self._rel_buf
+        nl = self.n_lookahead
+        pts[:nl + 1] = self._path_points(m.foot_arc + self._arc_offsets)
+        pts[nl + 1] = m.reference_key_points[-1]
+        local = (pts - tip) @ m.tip_rotation  # rows: R^T (p - tip), world -> tip frame
+        obs = np.empty(self.observation_space.shape, dtype=np.float32)
+        q, qd = self._q_list, self._qdot
+        obs[:6] = (q[-2], q[-1], qd[-2], qd[-1], self._feed, self._progress(m))
+        obs[6:-6] = local.ravel()
+        obs[-6:-4] = (m.clearance_tip, m.clearance_body)
+        obs[-4:] = m.cable_slack
+        return obs
 
     def _path_points(self, arcs: np.ndarray) -> np.ndarray:
-        """Points on the path's dense polyline at arc lengths (for observations only)."""
-        s, cols = self._path_columns
-        out = np.empty((arcs.size, 3))
-        for c in range(3):
-            out[:, c] = np.interp(arcs, s, cols[c])
-        return out
+        """Points on the path's dense polyline at arc lengths ``arcs`` (clamped to the
+        path), for observations: ``(m,)`` -> ``(m, 3)`` m."""
+        s, v, dv, inv_ds = self._path_table
+        j = np.searchsorted(s, arcs, side="right") - 1  # >= 0: arcs >= 0 = s[0]
+        np.minimum(j, s.size - 2, out=j)
+        w = (arcs - s[j]) * inv_ds[j]
+        np.minimum(w, 1.0, out=w)  # arcs beyond the end: the end
+        return v[j] + w[:, None] * dv[j]
 
     def _progress(self, m: StepMetrics) -> float:
         goal = self.reference.goal_arc
-        return float(min(max(m.foot_arc / goal, 0.0), 1.0)) if goal > 0 else 0.0
+        return min(max(m.foot_arc / goal, 0.0), 1.0) if goal > 0 else 0.0
 
     def _info(self, m: StepMetrics, terms: dict, clipped: int, limit_hits: int) -> dict:
         info = {

@@ -159,6 +159,20 @@ def ctrl_from_checked_joints(model: mujoco.MjModel, idx: ModelIndex, robot: Robo
     return _write(model, idx, _pair_rest(idx, motors), feed, out)
 
 
+def write_checked_joints(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray, feed: float,
+                         chain: str, ctrl: np.ndarray) -> None:
+    """Write the controls for checked joint angles ``theta`` (2n,) rad and feed (m) into
+    ``ctrl`` without the range guard of :func:`ctrl_from_checked_joints` (which cannot fire
+    for checked input): the per-step path of the environments."""
+    if idx.drive == "ideal":
+        rest = _exact_rest(idx, robot, theta)
+    else:
+        rest = _pair_rest(idx, kinematics.joint_to_motor(theta, robot) if chain == "paper"
+                          else _universal_motor(theta, robot))
+    ctrl[idx.feed_actuator] = feed
+    ctrl[idx.cable_actuators] = rest
+
+
 def universal_joint_to_motor(joint_angles, robot: RobotConfig | None = None) -> np.ndarray:
     """Motor angles (rad) for the pair drive that make each pair's pulling cable exactly as
     long as the universal joint needs: :func:`kinematics.joint_to_motor` generalised from
@@ -181,14 +195,23 @@ def universal_joint_to_motor(joint_angles, robot: RobotConfig | None = None) -> 
     robot = _robot(robot)
     th = as_float_array("joint_angles", joint_angles, last_dim=robot.n_joints, min_ndim=1)
     _check_joint_range(th, robot)
-    lengths = kinematics.cable_lengths(th, robot)  # (..., n, 4)
-    t_odd, t_even = th[..., 0::2], th[..., 1::2]
-    h = robot.disc_spacing
+    return _universal_motor(th, robot)
+
+
+def _universal_motor(th: np.ndarray, robot: RobotConfig) -> np.ndarray:
+    """:func:`universal_joint_to_motor` for checked ``(..., 2n)`` angles: the inner cable's
+    length in the closed form of :func:`kinematics.section_cable_lengths` (with |sin|, the
+    inner cable of either sign), batched."""
+    h, r = robot.disc_spacing, robot.cable_radius
+    t1, t2 = th[..., 0::2], th[..., 1::2]
+    c1, c2 = np.cos(t1), np.cos(t2)
+    base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
     delta = np.empty_like(th)
-    delta[..., 0::2] = np.where(t_odd >= 0, h - lengths[..., 0], lengths[..., 2] - h)
-    delta[..., 1::2] = np.where(t_even >= 0, h - lengths[..., 1], lengths[..., 3] - h)
-    delta = np.where(th == 0.0, 0.0, delta)
-    return kinematics.cable_to_motor(delta, robot)
+    hr, r2 = h * r, 2.0 * r * r
+    delta[..., 0::2] = h - np.sqrt(base - r2 * c1 - hr * np.abs(np.sin(t1)) * (1.0 + c2))
+    delta[..., 1::2] = h - np.sqrt(base - r2 * c2 - hr * np.abs(np.sin(t2)) * (1.0 + c1))
+    delta *= np.sign(th)  # zero for a straight joint; negative angles pull cables 2, 3
+    return delta * (2.0 * robot.reduction / robot.gear_diameter)  # Eq. 1 inverted
 
 
 #: Inverse chains joint -> motor of the pair drive.

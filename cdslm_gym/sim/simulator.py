@@ -23,6 +23,7 @@ from cdslm_gym.sim.drive import (
     check_joint_angles,
     ctrl_from_checked_joints,
     motors_to_ctrl,
+    write_checked_joints,
 )
 from cdslm_gym.sim.model import ModelIndex, build_model, guide_exit, motor_limit
 from cdslm_gym.sim.options import DEFAULT_WATER, RobotPhysics, SolverOptions, WaterOptions
@@ -264,6 +265,14 @@ class CDSLMSim:
         ctrl_from_checked_joints(self.model, self.index, r, th, f, self.chain, self.data.ctrl)
         return inside
 
+    def command_checked(self, joint_angles: np.ndarray, feed: float) -> None:
+        """:meth:`set_joint_targets` without its checks, for a caller that guarantees them:
+        ``joint_angles`` a float ``(2n,)`` array within +-joint_limit and zero for the
+        sections in the guide tube, ``feed`` within [0, n L] (the environments' per-step
+        path, whose actions are checked and clamped before this)."""
+        write_checked_joints(self.index, self.robot, joint_angles, feed, self.chain,
+                             self.data.ctrl)
+
     # ------------------------------------------------------------------ stepping
     def _warning_counts(self) -> tuple[int, ...]:
         w = self.data.warning
@@ -277,7 +286,8 @@ class CDSLMSim:
                 BADQACC/BADQPOS/BADQVEL/BADCTRL warning; also on every call after that
                 until :meth:`reset`.
         """
-        n_periods = check_int("n_periods", n_periods, low=1)
+        if n_periods != 1:
+            n_periods = check_int("n_periods", n_periods, low=1)
         if self._diverged:
             raise SimulationDiverged("an earlier step diverged", time=self.time)
         m, d = self.model, self.data
