@@ -139,6 +139,8 @@ class Path:
         self._s_of_t = CubicHermiteSpline(t, s, speed)
         self._tree: cKDTree | None = None
         self._cubic: list | None = None
+        self._mean_ds = self.length / (len(s) - 1)
+        self._smooth = self._breakpoints().size == 0
 
     def _breakpoints(self) -> np.ndarray:
         """Parameter values that must be grid vertices (corners); none for smooth curves."""
@@ -257,15 +259,17 @@ class Path:
         within ``window`` (m) of ``arc_hint`` first: the cheap call for a point that moves
         a little between calls (an env's tip), the scalar twin of :meth:`closest`.
 
-        The nearest dense vertex in the window (or, when it lies on the window's edge and
-        that edge is not the path's end, the nearest vertex of the whole path, from the
-        KD-tree) and the projection onto its two polyline segments start Newton steps on
-        the cubic Hermite interpolant of the dense table (vertices and one-sided dP/dt),
-        until a step moves the foot by less than 0.1 um (the foot is then within about
-        1e-13 m, Newton converging quadratically). The interpolant departs from the
-        curve by about ds^4 |d4P/ds4| / 384 (1e-14 m on the spiral at ds = 0.25 mm; exact
-        for polylines, whose corners are vertices), so the distance agrees with
-        :meth:`closest` to about 1e-12 m.
+        The foot comes from Newton's method on the cubic Hermite interpolant of the dense
+        table (vertices and one-sided dP/dt), started at ``arc_hint`` where that is safe (a
+        smooth path, the point not near a centre of curvature); otherwise from the nearest
+        dense vertex in the window (or, when that lies on the window's edge and the edge is
+        not the path's end, the nearest vertex of the whole path) and the projection onto
+        its two polyline segments, refined by the same Newton steps. Newton stops once a
+        step moves the foot by less than 0.1 um (the foot is then within about 1e-13 m, as
+        Newton converges quadratically). The interpolant departs from the curve by about
+        ds^4 |d4P/ds4| / 384 (1e-14 m on the spiral at ds = 0.25 mm; exact for polylines,
+        whose corners are vertices), so the distance agrees with :meth:`closest` to about
+        1e-12 m.
 
         Args:
             point: ``(3,)`` m. arc_hint: m. window: m, > 0.
@@ -274,11 +278,14 @@ class Path:
             ``(distance, arc)``, m.
         """
         try:
-            px, py, pz = (float(c) for c in point)
+            px, py, pz = point.tolist() if type(point) is np.ndarray else map(float, point)
         except (TypeError, ValueError):
             raise ValueError(f"point must be a finite (3,) array, got {point!r}") from None
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
             raise ValueError(f"point must be a finite (3,) array, got {point!r}")
+        found = self._newton_from(arc_hint, px, py, pz, window)
+        if found is not None:
+            return found
         arcs = self._slist
         n_v = len(arcs)
         lo = max(bisect.bisect_left(arcs, arc_hint - window) - 1, 0)
@@ -294,6 +301,67 @@ class Path:
                 self._tree = cKDTree(self._v)
             i = int(self._tree.query((px, py, pz))[1])
         return self._refine_foot(i, px, py, pz)
+
+    def _newton_from(self, arc: float, px: float, py: float, pz: float,
+                     reach: float) -> tuple[float, float] | None:
+        """Newton's method on the Hermite cubics for the foot of ``p``, started at the foot
+        arc ``arc`` of an earlier call and moving across segments freely (the dense
+        vertices are nearly equally spaced, so a step in one segment's u is a step in the
+        next one's). Returns ``(distance, arc)``, or None where Newton is not safe: the
+        point lies on the concave side of an iterate beyond half its radius of curvature
+        (towards the centre of curvature, where the foot becomes ambiguous), the foot
+        moves more than ``reach`` (m), or the path has corners (a point near a corner has
+        a foot on either side)."""
+        if not self._smooth:
+            return None
+        arcs = self._slist
+        n_seg = len(arcs) - 1
+        j = min(max(bisect.bisect_right(arcs, arc) - 1, 0), n_seg - 1)
+        u = min(max((arc - arcs[j]) / (arcs[j + 1] - arcs[j]), 0.0), 1.0)
+        x0 = j + u
+        limit = reach / self._mean_ds
+        cubic = self._hermite()
+        for _ in range(12):
+            c = cubic[j]
+            rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+            ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+            rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+            dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
+            dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
+            dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
+            ddx = 2.0 * c[6] + 6.0 * u * c[9]
+            ddy = 2.0 * c[7] + 6.0 * u * c[10]
+            ddz = 2.0 * c[8] + 6.0 * u * c[11]
+            g = rx * dx + ry * dy + rz * dz
+            speed2 = dx * dx + dy * dy + dz * dz
+            # half the second derivative of the squared distance, |P'|^2 (1 - d kappa cos):
+            # always above |P'|^2 on the convex side; on the concave side it vanishes at
+            # the centre of curvature, where the foot is ambiguous: keep off that half
+            hess = speed2 + rx * ddx + ry * ddy + rz * ddz
+            if hess < 0.5 * speed2:
+                return None
+            step = g / hess
+            x = j + u - step
+            if abs(x - x0) > limit:
+                return None
+            if x <= 0.0:  # the path's start: the foot if the distance rises from there
+                j, u = 0, 0.0
+            elif x >= n_seg:
+                j, u = n_seg - 1, 1.0
+            else:
+                j = min(int(x), n_seg - 1)
+                u = x - j
+            # quadratic convergence: after a move below 0.1 um the foot is within ~1e-13 m
+            if abs(step) * math.sqrt(speed2) <= 1e-7 or (u == 0.0 and j == 0 and g > 0.0) or \
+                    (u == 1.0 and j == n_seg - 1 and g < 0.0):
+                break
+        else:
+            return None
+        c = cubic[j]
+        rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+        ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+        rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+        return math.sqrt(rx * rx + ry * ry + rz * rz), arcs[j] + u * (arcs[j + 1] - arcs[j])
 
     def _hermite(self) -> list:
         """Per dense segment j, the cubic ``P(u) = c0 + c1 u + c2 u^2 + c3 u^3`` (u in

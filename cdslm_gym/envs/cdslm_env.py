@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
@@ -36,6 +37,15 @@ def _robot_from(robot) -> RobotConfig:
         return RobotConfig(**robot)
     raise TypeError(f"robot must be a RobotConfig, a dict of its fields or None, "
                     f"got {type(robot).__name__}")
+
+
+def _as_slice(index) -> slice | np.ndarray:
+    """An index array as the equivalent slice where its entries are consecutive (a view,
+    cheaper than fancy indexing), else the array."""
+    idx = np.asarray(index).ravel()
+    if idx.size and np.all(np.diff(idx) == 1):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
 
 
 @dataclass(frozen=True)
@@ -218,6 +228,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             raise ValueError(f"command_chain must be 'paper' or 'universal', got "
                              f"{command_chain!r}")
         self.drive, self.command_chain = drive, command_chain
+        self._universal = command_chain == "universal"
         self.success_tolerance = check_real("success_tolerance", success_tolerance, low=0.0,
                                             high=10.0, low_open=True)
         self.current = tuple(float(check_real(f"current[{i}]", c, low=-10, high=10))
@@ -268,10 +279,10 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._cab_a, self._cab_b, self._cab_c = cable_coefficients(self.robot)
         self._viewer = None
         self._state_ready = False
-        # per-step buffers: path-point arcs ahead of the foot (then the foot itself) and the
-        # points to rotate into the tip frame (those, then the reference tip)
-        self._arc_offsets = np.append(self.lookahead_spacing * np.arange(1, self.n_lookahead + 1),
-                                      0.0)
+        # per-step: arcs of the foot point and the lookahead points from the foot, and the
+        # buffer of points to rotate into the tip frame (those, then the reference tip)
+        self._arc_offsets = self.lookahead_spacing * np.arange(self.n_lookahead + 1)
+        self._look_stride = max(1, round(self.lookahead_spacing / 2.5e-4))
         self._rel_buf = np.empty((self.n_lookahead + 2, 3))
 
     # ------------------------------------------------------------------ world
@@ -331,8 +342,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             raise ValueError(f"path must start at the entry port (the origin), got start "
                              f"{path.start.tolist()} m; use path.shifted(-path.start)")
         self.path, self.scene = path, scene
-        s, v = path.vertex_arcs, path.vertices
-        self._path_table = (s, v, np.diff(v, axis=0), 1.0 / np.diff(s))
+        self._look_table = self._lookahead_table(path)
         key = (id(path), max_feed)
         ref = self._ref_cache.get(key)
         if ref is None:
@@ -351,7 +361,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._feed = 0.0
         self._q = np.zeros(self.robot.n_joints)
         self._q_list = self._q.tolist()
-        self._qdot = np.zeros(self.robot.n_joints)
+        self._qdot = [0.0, 0.0]  # the terminal section's joint velocities, rad/s
         self._foot_arc = 0.0
         self._diverged = False
         sim = self._sim_for(scene)
@@ -359,11 +369,16 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._has_obstacles = bool(scene is not None and scene.obstacles)
         self._tip_body = sim.model.body(f"link_{self.robot.n_sections}").id
         ix = sim.index
-        self._key_sites, self._joint_dof = ix.key_sites, ix.joint_dof
+        self._key_sites = ix.key_sites
+        self._terminal_dof = _as_slice(ix.joint_dof[-2:])
+        # the terminal section's cable actuators and tendons (slack = rest - length)
+        self._terminal_cables = (_as_slice(ix.cable_actuators[-1]),
+                                 _as_slice(ix.cable_tendons[-1]))
+        self._tip_xmat = sim.data.xmat[self._tip_body].reshape(3, 3)  # a view
+        self._kinematics = mujoco.mj_fwdPosition if self._has_obstacles else \
+            mujoco.mj_kinematics
         self._feed_qpos = int(ix.feed_qpos)
-        jq = np.asarray(ix.joint_qpos)
-        contiguous = bool(np.all(np.diff(jq) == 1))
-        self._joint_qpos = slice(int(jq[0]), int(jq[-1]) + 1) if contiguous else jq
+        self._joint_qpos = _as_slice(ix.joint_qpos)
         if self.backend == "mujoco":
             self.control_period = sim.control_period
         self._metrics = self._measure()
@@ -373,6 +388,21 @@ class CDSLMEnv(gym.Env, EzPickle):
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _lookahead_table(self, path: Path):
+        """The path at equal arc spacing ``ds = lookahead_spacing / stride`` (about
+        0.25 mm), so that the foot and lookahead points are rows ``i, i + stride, ..`` of one
+        table, linearly interpolated: ``(table (M, 3), 1 / ds, stride, last index below the
+        path's end)``. Cached for the last path."""
+        cached = getattr(self, "_look_cache", None)
+        if cached is not None and cached[0] is path:
+            return cached[1]
+        stride = self._look_stride
+        ds = self.lookahead_spacing / stride
+        arcs = np.arange(0.0, path.length, ds)
+        value = (path.point_at(arcs), 1.0 / ds, stride, arcs.size - 1)
+        self._look_cache = (path, value)
+        return value
 
     def _feed_limit(self, path: Path) -> float:
         """Largest feed at which the exact tip-following stays on ``path``."""
@@ -436,7 +466,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         if n_in_guide:
             q[:2 * n_in_guide] = [0.0] * (2 * n_in_guide)
         prev_arc = self._metrics.foot_arc
-        q_prev = self._q
+        q_prev = self._q_list
         q_arr = np.array(q)
         diverged = False
         if self.backend == "mujoco":
@@ -450,9 +480,10 @@ class CDSLMEnv(gym.Env, EzPickle):
                 if not self.terminate_on_divergence:
                     raise
                 diverged = True
-            self._qdot = sim.data.qvel[self._joint_dof]
+            self._qdot = sim.data.qvel[self._terminal_dof].tolist()
         else:
-            self._qdot = (q_arr - q_prev) * (1.0 / self.control_period)
+            dt = self.control_period
+            self._qdot = [(q[-2] - q_prev[-2]) / dt, (q[-1] - q_prev[-1]) / dt]
         self._feed, self._q, self._q_list = feed, q_arr, q
         if self.backend == "kinematic":
             self._set_qpos()
@@ -505,24 +536,18 @@ class CDSLMEnv(gym.Env, EzPickle):
 
     def _set_qpos(self):
         """Kinematic backend: the commanded configuration is the configuration. MuJoCo's
-        forward kinematics places the sites, and its collision pipeline finds contacts
-        when the scene has obstacles."""
-        import mujoco
-
-        sim = self.sim
-        d = sim.data
+        forward kinematics places the sites, and its collision pipeline
+        (``mj_fwdPosition``) finds contacts when the scene has obstacles."""
+        d = self._sim.data
         d.qpos[self._feed_qpos] = self._feed
         d.qpos[self._joint_qpos] = self._q_list
-        if self._has_obstacles:
-            mujoco.mj_fwdPosition(sim.model, d)
-        else:
-            mujoco.mj_kinematics(sim.model, d)
+        self._kinematics(self._sim.model, d)
 
     def _measure(self) -> StepMetrics:
         sim = self.sim
         d = sim.data
         kp = d.site_xpos[self._key_sites]
-        rot = d.xmat[self._tip_body].reshape(3, 3)
+        rot = self._tip_xmat.copy()
         tip_err, arc = self.path.closest_near(kp[-1], self._foot_arc)
         self._foot_arc = arc
         ref = self.reference
@@ -530,8 +555,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         ref_kp = self._ref_kp[k] + w * self._ref_dkp[k]
         te = self._ref_tip_errors
         ref_err = te[k] + w * (te[k + 1] - te[k])
-        diff = kp[1:] - ref_kp[1:]
-        dev = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        dev = [math.sqrt(x * x + y * y + z * z) for x, y, z in (kp - ref_kp).tolist()[1:]]
         clear_tip = clear_body = self.clearance_radius
         collision = False
         if self._has_obstacles:
@@ -539,9 +563,8 @@ class CDSLMEnv(gym.Env, EzPickle):
         q1, q2 = self._q_list[-2], self._q_list[-1]
         geo = self._geometric_slack(q1, q2)
         if self.backend == "mujoco":
-            ix = sim.index
-            last = ix.cable_actuators[-1]
-            slack = np.maximum(d.ctrl[last] - d.ten_length[ix.cable_tendons[-1]], 0.0).tolist()
+            act, ten = self._terminal_cables
+            slack = [max(x, 0.0) for x in (d.ctrl[act] - d.ten_length[ten]).tolist()]
             # Pulling-cable slack beyond what the geometry of the commanded configuration
             # leaves (the decoupled drive cannot take all of it up, kinematics.pair_slack):
             # in the physics, lost tension; zero in the kinematic backend by definition.
@@ -549,9 +572,8 @@ class CDSLMEnv(gym.Env, EzPickle):
             pulling = max(slack[c1] - geo[c1], 0.0) + max(slack[c2] - geo[c2], 0.0)
         else:
             slack, pulling = geo, 0.0
-        return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, float(dev.max()),
-                           float(dev.sum()) / dev.size, clear_tip, clear_body, collision,
-                           slack, pulling)
+        return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, max(dev), sum(dev) / len(dev),
+                           clear_tip, clear_body, collision, slack, pulling)
 
     def _geometric_slack(self, t1: float, t2: float) -> list[float]:
         """Slack (m) of the terminal section's four cables (angles ``t1``, ``t2`` rad) as
@@ -565,7 +587,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             return [0.0, 0.0, 0.0, 0.0]
         h = self.robot.disc_spacing
         lengths = section_cable_lengths(t1, t2, self.robot)
-        if self.command_chain == "universal":
+        if self._universal:
             d1 = math.copysign(h - (lengths[0] if t1 >= 0.0 else lengths[2]), t1)
             d2 = math.copysign(h - (lengths[1] if t2 >= 0.0 else lengths[3]), t2)
         else:
@@ -613,31 +635,37 @@ class CDSLMEnv(gym.Env, EzPickle):
 
     def _observation(self, m: StepMetrics) -> np.ndarray:
         """The observation of ``m``, in the order of ``observation_structure``: the path
-        points (lookahead, then the foot point) and the reference tip, less the tip, are
+        points (the foot point, then the lookahead) and the reference tip, less the tip, are
         rotated into the tip frame in one product."""
-        tip = m.key_points[-1]
-        pts = self._rel_buf
         nl = self.n_lookahead
-        pts[:nl + 1] = self._path_points(m.foot_arc + self._arc_offsets)
-        pts[nl + 1] = m.reference_key_points[-1]
-        local = (pts - tip) @ m.tip_rotation  # rows: R^T (p - tip), world -> tip frame
-        obs = np.empty(self.observation_space.shape, dtype=np.float32)
-        q, qd = self._q_list, self._qdot
-        obs[:6] = (q[-2], q[-1], qd[-2], qd[-1], self._feed, self._progress(m))
-        obs[6:-6] = local.ravel()
-        obs[-6:-4] = (m.clearance_tip, m.clearance_body)
-        obs[-4:] = m.cable_slack
-        return obs
+        table, inv_ds, stride, last = self._look_table
+        x = m.foot_arc * inv_ds
+        i0 = int(x)
+        if i0 + stride * nl < last:  # all on the uniform table: rows i0, i0 + stride, ..
+            f = x - i0
+            a = table[i0:i0 + stride * nl + 1:stride]
+            b = table[i0 + 1:i0 + stride * nl + 2:stride]
+            pts = a + f * (b - a)
+        else:  # near the path's end: clamp there
+            pts = self._path_points(m.foot_arc + self._arc_offsets)
+        rel = self._rel_buf
+        rel[:nl + 1] = pts
+        rel[nl + 1] = m.reference_key_points[-1]
+        local = ((rel - m.key_points[-1]) @ m.tip_rotation).ravel().tolist()  # R^T (p - tip)
+        q = self._q_list
+        return np.array([q[-2], q[-1], *self._qdot, self._feed, self._progress(m),
+                         *local[3:3 + 3 * nl], *local[:3], *local[-3:], m.clearance_tip,
+                         m.clearance_body, *m.cable_slack], dtype=np.float32)
 
     def _path_points(self, arcs: np.ndarray) -> np.ndarray:
         """Points on the path's dense polyline at arc lengths ``arcs`` (clamped to the
         path), for observations: ``(m,)`` -> ``(m, 3)`` m."""
-        s, v, dv, inv_ds = self._path_table
+        s, v = self.path.vertex_arcs, self.path.vertices
         j = np.searchsorted(s, arcs, side="right") - 1  # >= 0: arcs >= 0 = s[0]
         np.minimum(j, s.size - 2, out=j)
-        w = (arcs - s[j]) * inv_ds[j]
+        w = (arcs - s[j]) / (s[j + 1] - s[j])
         np.minimum(w, 1.0, out=w)  # arcs beyond the end: the end
-        return v[j] + w[:, None] * dv[j]
+        return v[j] + w[:, None] * (v[j + 1] - v[j])
 
     def _progress(self, m: StepMetrics) -> float:
         goal = self.reference.goal_arc
