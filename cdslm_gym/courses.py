@@ -63,7 +63,15 @@ from cdslm_gym.sim import (
     build_model,
     obstacle_from_dict,
 )
-from cdslm_gym.tipfollow import PathTooShortError, TipFollower, TipFollowResult, follow_path
+from cdslm_gym.sim.distance import DistanceQuery
+from cdslm_gym.tipfollow import (
+    PathTooShortError,
+    ReferenceTable,
+    TipFollower,
+    TipFollowResult,
+    follow_feeds,
+    follow_path,
+)
 
 __all__ = [
     "COURSE_KINDS",
@@ -98,6 +106,10 @@ _VERIFY_STEP = 0.003
 _PROBE = 0.05
 #: Obstacles start this far along +x (m), beyond MIN_OBSTACLE_X.
 _PORT_GAP = 0.03
+#: Grid spacing (m) of the course's :class:`~cdslm_gym.tipfollow.ReferenceTable` (the
+#: environments' default ``reference_resolution``): the sweep and the MuJoCo check take
+#: their feeds from this grid, so one follower's records serve all three.
+_TABLE_RESOLUTION = 5e-4
 
 _OBSTACLE_TYPES = {Sphere: "sphere", Box: "box", Cylinder: "cylinder",
                    PlateWithHole: "plate_with_hole", PipeSection: "pipe_section"}
@@ -538,9 +550,23 @@ def _extra(sweeps: tuple[_Sweep, ...], clearance: float) -> float:
     return clearance + sweeps[0].grid_margin + _TOL
 
 
-def _reference(path: Path, robot: RobotConfig, max_feed: float) -> TipFollowResult:
-    step, n = _feed_grid(max_feed, _SWEEP_STEP)
-    return follow_path(path, robot, method="exact", step=step, n_steps=n)
+def _grid_feeds(table: ReferenceTable, max_feed: float, step: float) -> np.ndarray:
+    """Every k-th feed of ``table``'s grid below ``max_feed`` (k d <= ``step`` at the
+    largest k) and ``max_feed`` itself: ``(F,)`` m, from 0."""
+    k = max(1, int(math.floor(step / table.spacing + 1e-9)))
+    grid = table.feeds[::k]
+    grid = grid[grid < max_feed - 1e-12]
+    return np.append(grid, max_feed)
+
+
+def _reference(path: Path, robot: RobotConfig, max_feed: float):
+    """The exact tip-following of a course: ``(TipFollowResult on the sweep feeds,
+    ReferenceTable to max_feed)``, both from one follower (the sweep's feeds lie on the
+    table's grid: every ``_SWEEP_STEP`` and ``max_feed``)."""
+    table = ReferenceTable(path, robot, max_feed=max_feed, resolution=_TABLE_RESOLUTION)
+    feeds = _grid_feeds(table, max_feed, _SWEEP_STEP)
+    step = float(feeds[1] - feeds[0])
+    return follow_feeds(table.follower, feeds, step=step), table
 
 
 # ---------------------------------------------------------------------------------------------
@@ -585,12 +611,16 @@ class Course:
         clearance: the designed smallest distance (m) between the reference body and
             any obstacle.
         robot: the arm it was designed for.
-        reference: exact tip-following (:func:`~cdslm_gym.tipfollow.follow_path`) over feeds
-            ``0..max_feed`` at the sweep step (about 2 mm) the obstacles were designed on.
+        reference: exact tip-following (:func:`~cdslm_gym.tipfollow.follow_feeds`) over
+            feeds ``0..max_feed`` at the sweep step the obstacles were designed on: every
+            2 mm of the 0.5 mm grid of ``reference_table``, and ``max_feed``.
         path_spec: the path's parameters (:func:`path_from_dict` rebuilds it).
         min_clearance: the smallest robot-obstacle distance (m) MuJoCo measured on the built
             model over the check's feed grid (about 3 mm); capped at ``clearance + 0.05``;
             NaN where the course was made with ``verify=False`` or read without it.
+        reference_table: the same exact tip-following tabulated every 0.5 mm of feed up to
+            ``max_feed`` (:class:`~cdslm_gym.tipfollow.ReferenceTable`, from the follower
+            that made ``reference``): the environment's reward reference, not recomputed.
     """
 
     kind: str
@@ -602,6 +632,7 @@ class Course:
     reference: TipFollowResult = field(repr=False)
     path_spec: dict = field(repr=False)
     min_clearance: float
+    reference_table: ReferenceTable | None = field(default=None, repr=False)
 
     def swept_capsules(self) -> list[tuple[np.ndarray, float]]:
         """The reference body over the reference feeds as capsules: a list of
@@ -641,9 +672,9 @@ class Course:
         obstacles = [obstacle_from_dict(dict(o)) if isinstance(o, Mapping) else o
                      for o in data["obstacles"]]
         scene = Scene(obstacles=tuple(obstacles))
-        return cls(kind, path, scene, max_feed, float(data["clearance"]), robot,
-                   _reference(path, robot, max_feed), spec,
-                   float(data.get("min_clearance", math.nan)))
+        reference, table = _reference(path, robot, max_feed)
+        return cls(kind, path, scene, max_feed, float(data["clearance"]), robot, reference,
+                   spec, float(data.get("min_clearance", math.nan)), table)
 
 
 def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None = None,
@@ -727,19 +758,20 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
         if isinstance(made, str):
             failures.append(made)
             continue
-        path, spec, obstacles, reference = made
+        path, spec, obstacles, (reference, table) = made
         scene = Scene(obstacles=tuple(obstacles))
         if not verify:
             return Course(kind, path, scene, max_feed, clearance, robot, reference, spec,
-                          math.nan)
+                          math.nan, table)
         try:
             dist, contacts = course_clearance(path, scene, robot, max_feed=max_feed,
-                                              distmax=clearance + _PROBE)
+                                              distmax=clearance + _PROBE, reference=table)
         except ValueError as exc:  # build_model: overlap with the start configuration
             failures.append(f"build_model: {exc}")
             continue
         if contacts == 0 and dist >= clearance:
-            return Course(kind, path, scene, max_feed, clearance, robot, reference, spec, dist)
+            return Course(kind, path, scene, max_feed, clearance, robot, reference, spec, dist,
+                          table)
         failures.append(f"MuJoCo clearance {dist:.6f} m with {contacts} contacts")
     raise RuntimeError(f"make_obstacle_course(kind={kind!r}) found no valid course in "
                        f"max_tries={max_tries} draws: {failures}")
@@ -747,18 +779,24 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
 
 def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None, *,
                      max_feed: float | None = None, step: float = _VERIFY_STEP,
-                     distmax: float = 0.1) -> tuple[float, int]:
+                     distmax: float = 0.1,
+                     reference: ReferenceTable | None = None) -> tuple[float, int]:
     """MuJoCo's check of a course: replay the exact tip-following
     (``TipFollower(path, robot, method="exact")``) on the built model over feeds
-    ``0, step, ..., max_feed`` (qpos = feed, theta_1..theta_2n; ``mujoco.mj_forward``) and
-    measure the robot-obstacle distances with ``mujoco.mj_geomDistance`` (every pair whose
-    bounding-volume lower bound is below the best distance so far).
+    ``0, step, ..., max_feed`` (qpos = feed, theta_1..theta_2n; ``mujoco.mj_kinematics``
+    and ``mujoco.mj_collision``) and measure the robot-obstacle distances with
+    ``mujoco.mj_geomDistance`` (every pair whose lower bound is below the best distance so
+    far, :class:`~cdslm_gym.sim.distance.DistanceQuery`).
 
     Args:
         path, scene, robot: the course (``robot`` default ``RobotConfig()``).
         max_feed: m, default ``0.75 n L``.
         step: feed step of the check (m), in (0, L]; the grid ends at ``max_feed`` exactly.
         distmax: search radius (m), > 0: the distance returned is capped there.
+        reference: the exact tip-following of this path tabulated up to ``max_feed``
+            (a :class:`~cdslm_gym.tipfollow.ReferenceTable`), whose records to reuse: the
+            grid is then every k-th feed of its grid (the largest k with k d <= ``step``)
+            and ``max_feed``. Default: a fresh follower on the uniform grid.
 
     Returns:
         ``(min_distance, n_contacts)``: the smallest robot-obstacle distance (m) over the
@@ -773,26 +811,42 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     max_feed = _max_feed(max_feed, robot)
     step = check_real("step", step, low=0.0, high=robot.link_length, low_open=True)
     distmax = check_real("distmax", distmax, low=0.0, high=1e3, low_open=True)
+    if reference is not None:
+        if not isinstance(reference, ReferenceTable):
+            raise TypeError(f"reference must be a ReferenceTable or None, got "
+                            f"{type(reference).__name__}")
+        if reference.follower.method != "exact" or reference.robot != robot or \
+                reference.max_feed < max_feed - 1e-12:
+            raise ValueError(f"reference must be the exact tip-following of this robot up to "
+                             f"max_feed = {max_feed} m, got method "
+                             f"{reference.follower.method!r} up to {reference.max_feed} m")
+        follower = reference.follower
+        feeds = _grid_feeds(reference, max_feed, step).tolist()
+    else:
+        follower = TipFollower(path, robot, method="exact")
+        h, n = _feed_grid(max_feed, step)
+        feeds = [min(i * h, max_feed) for i in range(n + 1)]
     model = build_model(robot, scene)
     index = ModelIndex.from_model(model, robot, scene)
     data = mujoco.MjData(model)
-    follower = TipFollower(path, robot, method="exact")
-    obstacle_geoms = set(index.world_geoms.tolist())
-    robot_geoms = set(index.robot_geoms.tolist())
-    h, n = _feed_grid(max_feed, step)
-    best, contacts = distmax, 0
-    for i in range(n + 1):
-        f = min(i * h, max_feed)
+    query = DistanceQuery(model, index.robot_geoms, index.world_geoms)
+    is_robot = np.zeros(model.ngeom, dtype=bool)
+    is_robot[index.robot_geoms] = True
+    is_obstacle = np.zeros(model.ngeom, dtype=bool)
+    is_obstacle[index.world_geoms] = True
+    best, contacts, hint = distmax, 0, None
+    for f in feeds:
         data.qpos[index.feed_qpos] = f
         data.qpos[index.joint_qpos] = follower.joint_angles(f)
-        mujoco.mj_forward(model, data)
-        for c in range(data.ncon):
-            g1, g2 = (int(g) for g in data.contact.geom[c])
-            if (g1 in robot_geoms and g2 in obstacle_geoms) or \
-                    (g2 in robot_geoms and g1 in obstacle_geoms):
-                contacts += 1
-        best = min(best, index.min_distance(model, data, index.robot_geoms,
-                                            index.world_geoms, best)[0])
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        if data.ncon:
+            g = data.contact.geom[:data.ncon]
+            contacts += int(np.count_nonzero((is_robot[g[:, 0]] & is_obstacle[g[:, 1]])
+                                             | (is_robot[g[:, 1]] & is_obstacle[g[:, 0]])))
+        d, pair = query.search(data, query.bounds(data), None, best, hint)
+        if pair is not None:
+            best, hint = d, pair
     return best, contacts
 
 
@@ -815,7 +869,7 @@ def _pipe_course(rng, robot: RobotConfig, clearance: float, max_feed: float):
         reference = _reference(path, robot, max_feed)
     except ValueError as exc:
         return f"pipe reference: {exc}"
-    sweeps = _sweeps(reference, robot)
+    sweeps = _sweeps(reference[0], robot)
     wall, n_staves = 0.005, 16
     n_seg = max(2, math.ceil(angle / math.radians(5.0)))
     kwargs = dict(bend_radius=radius, bend_angle=angle, wall_thickness=wall,
@@ -868,7 +922,7 @@ def _pipe_bore(centre: np.ndarray, sweeps: tuple[_Sweep, ...], clearance: float,
 def _plates_course(rng, robot, clearance, max_feed, n_plates, lead_in):
     path = random_smooth_path(rng, robot=robot, max_feed=max_feed, lead_in=lead_in)
     reference = _reference(path, robot, max_feed)
-    sweeps = _sweeps(reference, robot)
+    sweeps = _sweeps(reference[0], robot)
     extra = _extra(sweeps, clearance)
     thickness = 0.01
     s_lo, s_hi = 0.15, max_feed - 0.05
@@ -958,7 +1012,7 @@ def _enclosing_centre(pts: np.ndarray) -> np.ndarray:
 def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in):
     path = random_smooth_path(rng, robot=robot, max_feed=max_feed, lead_in=lead_in)
     reference = _reference(path, robot, max_feed)
-    sweeps = _sweeps(reference, robot)
+    sweeps = _sweeps(reference[0], robot)
     extra = _extra(sweeps, clearance)
     max_offset = 0.3
     posts: list[Cylinder] = []

@@ -60,6 +60,7 @@ __all__ = [
     "PathTooShortError",
     "FeedRecord",
     "ReferenceTable",
+    "follow_feeds",
 ]
 
 METHODS = ("yardstick", "yardstick-interp", "exact", "bisection", "optimization")
@@ -596,6 +597,12 @@ def follow_path(path, robot: RobotConfig | None = None, *, step: float = 0.006,
             feeds.append(f)
             angles.append(q)
             targets.append(tf.solve(f).target)
+    return _make_result(method, step, robot, path, feeds, angles, times, finder, targets)
+
+
+def _make_result(method, step, robot, path, feeds, angles, times, finder,
+                 targets) -> TipFollowResult:
+    """The :class:`TipFollowResult` of a run: forward kinematics and the metrics."""
     feeds = np.asarray(feeds)
     angles = np.asarray(angles)
     kp = key_points(angles, robot, feed=feeds)
@@ -610,6 +617,47 @@ def follow_path(path, robot: RobotConfig | None = None, *, step: float = 0.006,
         finder_time=np.asarray(finder),
         limit_violations=np.abs(angles) > robot.joint_limit + 1e-12,
         cable_lengths=cable_lengths(angles, robot))
+
+
+def follow_feeds(follower: TipFollower, feeds, *, step: float) -> TipFollowResult:
+    """:func:`follow_path`'s result for an existing follower at given feeds: the records
+    the follower already holds are reused, the others solved (and kept).
+
+    Args:
+        follower: a :class:`TipFollower` (not ``"optimization"``).
+        feeds: ``(F,)`` m, increasing from 0, within [0, n L].
+        step: the nominal feed step (m) recorded in the result (``TipFollowResult.step``).
+
+    Returns:
+        :class:`TipFollowResult` whose ``step_time`` and ``finder_time`` are the time this
+        call spent per feed (a record the follower held costs only its look-up).
+
+    Raises:
+        PathTooShortError: the path ends before the last feed.
+        ValueError: bad feeds, or a joint beyond its limit with ``check_limits``.
+    """
+    if not isinstance(follower, TipFollower):
+        raise TypeError(f"follower must be a TipFollower, got {type(follower).__name__}")
+    f = np.asarray(feeds, dtype=np.float64)
+    if f.ndim != 1 or f.size < 2 or f[0] != 0.0 or np.any(np.diff(f) <= 0.0) \
+            or f[-1] > follower.max_feed + _FEED_QUANTUM:
+        raise ValueError(f"feeds must increase from 0 to at most n L = {follower.max_feed} m "
+                         f"(at least 2 of them), got {f.size} feeds from "
+                         f"{f[:1].tolist()} to {f[-1:].tolist()}")
+    step = check_real("step", step, low=0.0, high=follower.robot.link_length, low_open=True)
+    robot = follower.robot
+    angles, times, finder, targets = [np.zeros(robot.n_joints)], [], [], [np.zeros(3)]
+    for x in f[1:].tolist():
+        f0 = follower.finder_time
+        t0 = time.perf_counter()
+        rec = follower._solve(x)
+        q = follower._replay(x)
+        times.append(time.perf_counter() - t0)
+        finder.append(follower.finder_time - f0)
+        angles.append(q)
+        targets.append(rec.target)
+    return _make_result(follower.method, step, robot, follower.path, f, angles, times, finder,
+                        targets)
 
 
 def _key_point_jacobian(theta: np.ndarray, robot: RobotConfig, feed: float):
@@ -756,19 +804,38 @@ class ReferenceTable:
     between grid feeds the interpolated tip leaves the path by at most about
     ``d^2 kappa / 8`` (0.1 um for d = 0.5 mm, kappa = 10 /m).
 
+    Each grid feed's record needs only the one a link length before it, also on the grid,
+    so the table costs one solve per grid feed; the joint angles of a grid feed are the
+    records ``(n - k) L`` before it, gathered (the same records
+    :meth:`TipFollower.joint_angles` replays).
+
     Args:
         path, robot: as :class:`TipFollower`.
         max_feed: m, in (0, n L].
         resolution: target grid spacing (m); rounded so that L / d is an integer.
         method: the tip-following solver ("exact" by default).
+        follower: a :class:`TipFollower` of this path, robot and method whose records to
+            reuse (and extend); default a new one. A course builds its reference, its
+            check and the environment's table from one follower.
     """
 
     def __init__(self, path, robot: RobotConfig | None = None, *, max_feed: float,
-                 resolution: float = 5e-4, method: str = "exact"):
-        self.follower = TipFollower(path, robot, method=method)
+                 resolution: float = 5e-4, method: str = "exact",
+                 follower: TipFollower | None = None):
+        if follower is None:
+            follower = TipFollower(path, robot, method=method)
+        elif not isinstance(follower, TipFollower):
+            raise TypeError(f"follower must be a TipFollower or None, got "
+                            f"{type(follower).__name__}")
+        elif follower.method != method or (robot is not None and follower.robot != robot) \
+                or (follower.path is not path and isinstance(path, Path)):
+            raise ValueError(f"follower must follow this path with this robot and method "
+                             f"{method!r}, got one with method {follower.method!r}")
+        self.follower = follower
         self.robot = self.follower.robot
         self.path = self.follower.path
         L = self.robot.link_length
+        n = self.robot.n_sections
         self.max_feed = check_real("max_feed", max_feed, low=0.0, high=self.robot.total_length,
                                    low_open=True)
         resolution = check_real("resolution", resolution, low=1e-6, high=L)
@@ -777,10 +844,23 @@ class ReferenceTable:
         n_grid = int(math.ceil(self.max_feed / self.spacing - 1e-9))
         self.feeds = np.arange(n_grid + 1) * self.spacing
         self.feeds[-1] = min(self.feeds[-1], self.robot.total_length)
-        q = np.array([self.follower.joint_angles(f) for f in self.feeds])
+        feeds = self.feeds.tolist()
+        # in increasing feed: each solve finds the record a link length before it in place
+        recs = [self.follower._solve(f) for f in feeds]
+        term = np.array([r.angles for r in recs])  # (N+1, 2)
+        keys = np.array([_feed_key(f) for f in feeds], dtype=np.int64)
+        back = (n - 1 - np.arange(n)) * self.follower._key_L  # (n,) key offset of section k
+        rows = np.arange(len(feeds))[:, None] - (n - 1 - np.arange(n))[None] * m  # (N+1, n)
+        want = keys[:, None] - back[None]  # the record keys joint_angles(f) replays
+        on_grid = rows >= 0
+        same = np.where(on_grid, keys[np.maximum(rows, 0)] == want, want <= 0)
+        q = np.where((on_grid & (want > 0))[..., None], term[np.maximum(rows, 0)], 0.0)
+        q = q.reshape(len(feeds), 2 * n)
+        for i in np.flatnonzero(~same.all(axis=1)).tolist():  # keys off the grid's
+            q[i] = self.follower._replay(feeds[i])
         self.joint_angles = q
         self.key_points = key_points(q, self.robot, feed=self.feeds)
-        self.tip_arcs = np.array([max(self.follower.solve(f).arc, 0.0) for f in self.feeds])
+        self.tip_arcs = np.array([max(r.arc, 0.0) for r in recs])
         self.tip_arcs[0] = 0.0
 
     @property

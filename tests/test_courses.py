@@ -268,3 +268,51 @@ def test_courses_and_paths_pickle(courses):
         assert back.to_dict() == course.to_dict()
         s = np.linspace(0.0, course.path.length, 20)
         np.testing.assert_allclose(back.path.point_at(s), course.path.point_at(s), atol=1e-15)
+
+
+def test_distance_query_equals_min_distance_and_brute_force(courses):
+    """DistanceQuery (the env's and the check's clearance) gives ModelIndex.min_distance's
+    distance, and a brute-force mj_geomDistance over all pairs, on random configurations
+    near the reference of every kind, penetrating ones included."""
+    from cdslm_gym.sim.distance import DistanceQuery
+
+    rng = np.random.default_rng(1)
+    for seed in (1, 2, 3):  # pipe, plates, forest
+        course = courses[seed]
+        sim = CDSLMSim(R, course.scene, water=None)
+        m, d, ix = sim.model, sim.data, sim.index
+        query = DistanceQuery(m, ix.robot_geoms, ix.world_geoms)
+        follower = TipFollower(course.path, R)
+        hint = None
+        for i, f in enumerate(np.linspace(0.05, course.max_feed, 12)):
+            q = follower.joint_angles(f) + rng.normal(size=R.n_joints) * (0.01 * (i % 3))
+            d.qpos[ix.feed_qpos] = f
+            d.qpos[ix.joint_qpos] = np.clip(q, -R.joint_limit, R.joint_limit)
+            mujoco.mj_kinematics(m, d)
+            new, hint = query.search(d, query.bounds(d), None, 0.05, hint)
+            brute = min(mujoco.mj_geomDistance(m, d, int(a), int(b), 0.05, None)
+                        for a in ix.robot_geoms for b in ix.world_geoms)
+            assert new == pytest.approx(brute, abs=1e-9), (seed, f)
+            if brute >= 0.0:  # min_distance's bound is not one for penetration depth
+                old = ix.min_distance(m, d, ix.robot_geoms, ix.world_geoms, 0.05)[0]
+                assert new == pytest.approx(old, abs=1e-9), (seed, f)
+            assert query.min_distance(d, 0.05)[0] == pytest.approx(brute, abs=1e-9)
+
+
+def test_course_reference_table_is_the_fresh_one(courses):
+    """The table a course hands to the env equals a ReferenceTable built afresh."""
+    from cdslm_gym.tipfollow import ReferenceTable
+
+    for seed in (1, 2, 3):
+        course = courses[seed]
+        table = course.reference_table
+        fresh = ReferenceTable(course.path, R, max_feed=course.max_feed)
+        np.testing.assert_allclose(table.feeds, fresh.feeds, rtol=0, atol=0)
+        np.testing.assert_allclose(table.joint_angles, fresh.joint_angles, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(table.key_points, fresh.key_points, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(table.tip_arcs, fresh.tip_arcs, rtol=0, atol=1e-12)
+        # and the sweep reference replays the same follower
+        f = course.reference.feeds
+        np.testing.assert_allclose(
+            course.reference.joint_angles,
+            [TipFollower(course.path, R).joint_angles(x) for x in f], rtol=0, atol=1e-12)

@@ -282,3 +282,27 @@ def test_record_video(tmp_path):
     env.close()
     videos = list(tmp_path.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 0
+
+
+def test_obstacle_course_env_reuses_the_course_reference():
+    """ObstacleCourse's reward reference is the course's own table (no second follower),
+    the same as the one the env would build, and the observed clearance is the MuJoCo
+    distance of the old search."""
+    from cdslm_gym.tipfollow import ReferenceTable
+
+    env = make("cdslm_gym/ObstacleCourse-v0", backend="kinematic").unwrapped
+    env.reset(seed=3)
+    assert env.reference is env.course.reference_table
+    fresh = ReferenceTable(env.path, env.robot, max_feed=min(env.course.max_feed,
+                                                             env._feed_limit(env.path)))
+    np.testing.assert_allclose(env.reference.key_points, fresh.key_points, rtol=0, atol=1e-12)
+    assert env.max_feed == fresh.max_feed
+    ix, cap = env.sim.index, env.clearance_radius
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        obs, r, term, trunc, info = env.step(np.r_[1.0, rng.uniform(-0.3, 0.3, 2)])
+        old = ix.min_distance(env.sim.model, env.sim.data, ix.robot_geoms, ix.world_geoms,
+                              cap)[0]
+        assert info["clearance"] == pytest.approx(min(old, cap), abs=1e-9)
+        if term or trunc:
+            break

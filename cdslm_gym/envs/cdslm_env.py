@@ -331,12 +331,15 @@ class CDSLMEnv(gym.Env, EzPickle):
         key = (id(path), max_feed)
         ref = self._ref_cache.get(key)
         if ref is None:
+            ref = self._world_reference(path, max_feed)
+        if ref is None:
             limit = self.robot.total_length if max_feed is None else max_feed
             limit = min(limit, self._feed_limit(path))
             ref = ReferenceTable(path, self.robot, max_feed=limit,
                                  resolution=self.reference_resolution)
-            ref.tip_errors = path.distance(ref.key_points[:, -1])
             self._ref_cache = {key: ref}  # keep one: random paths would pile up
+        if getattr(ref, "tip_errors", None) is None:
+            ref.tip_errors = path.distance(ref.key_points[:, -1])
         self.reference = ref
         self.max_feed = ref.max_feed
         self.record.reset()
@@ -358,6 +361,11 @@ class CDSLMEnv(gym.Env, EzPickle):
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _world_reference(self, path: Path, max_feed: float | None) -> ReferenceTable | None:
+        """A reference table the world came with (None: the env builds one, to the feed
+        limit of the path)."""
+        return None
 
     def _feed_limit(self, path: Path) -> float:
         """Largest feed at which the exact tip-following stays on ``path``."""
@@ -517,21 +525,29 @@ class CDSLMEnv(gym.Env, EzPickle):
 
     def _clearance(self):
         """Tip and body clearance (m, capped at clearance_radius) and collision, from MuJoCo's
-        geom distances: the terminal link's geoms first, then the others, which only need
-        searching below the tip's figure."""
+        geom distances (``mj_geomDistance`` by :class:`~cdslm_gym.sim.distance.DistanceQuery`,
+        the same as ``ModelIndex.min_distance``): the terminal link's geoms first, then the
+        others, which only need searching below the tip's figure. The bounds of all pairs
+        come from one pass; each search first measures its nearest pair of the last step."""
+        from cdslm_gym.sim.distance import DistanceQuery
+
         sim = self.sim
         ix = sim.index
         if getattr(self, "_geom_split_key", None) != id(ix):
             tip_body = f"link_{self.robot.n_sections}"
             is_tip = np.array([b == tip_body for b in ix.robot_geom_link])
-            self._tip_geoms, self._body_geoms = ix.robot_geoms[is_tip], ix.robot_geoms[~is_tip]
+            self._tip_rows, self._body_rows = np.flatnonzero(is_tip), np.flatnonzero(~is_tip)
+            self._distance = DistanceQuery(sim.model, ix.robot_geoms, ix.world_geoms)
+            self._hints = [None, None]
             self._geom_split_key = id(ix)
-        m, d = sim.model, sim.data
-        tip = ix.min_distance(m, d, self._tip_geoms, ix.world_geoms, self.clearance_radius)[0]
-        rest = ix.min_distance(m, d, self._body_geoms, ix.world_geoms,
-                               min(tip, self.clearance_radius))[0]
+        q, d, cap = self._distance, sim.data, self.clearance_radius
+        bound = q.bounds(d)
+        tip, pair = q.search(d, bound, self._tip_rows, cap, self._hints[0])
+        self._hints[0] = pair or self._hints[0]
+        rest, pair = q.search(d, bound, self._body_rows, min(tip, cap), self._hints[1])
+        self._hints[1] = pair or self._hints[1]
         body = min(tip, rest)
-        return min(tip, self.clearance_radius), min(body, self.clearance_radius), body < 0.0
+        return min(tip, cap), min(body, cap), body < 0.0
 
     def _rewards(self, m: StepMetrics, prev_arc: float, a: np.ndarray, limit_hits: int):
         w = self.weights
@@ -664,3 +680,17 @@ class ObstacleCourseEnv(CDSLMEnv):
         self.course = make_obstacle_course(rng, robot=self.robot, kind=self.course_kind,
                                            clearance=self.course_clearance)
         return self.course.path, self.course.scene, self.course.max_feed
+
+    def _world_reference(self, path, max_feed):
+        """The course's own table (the follower that designed and checked it), where it is
+        the one this env would build: same path, max_feed and grid. The course's follower
+        reached ``max_feed``, so the path's feed limit is no lower."""
+        c = self.course
+        table = None if c is None else c.reference_table
+        if table is None or table.path is not path or max_feed != c.max_feed:
+            return None
+        m = max(1, int(round(self.robot.link_length / self.reference_resolution)))
+        if table.robot != self.robot or table.spacing != self.robot.link_length / m or \
+                table.max_feed != max_feed:
+            return None
+        return table
