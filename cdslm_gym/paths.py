@@ -139,6 +139,7 @@ class Path:
         self._s_of_t = CubicHermiteSpline(t, s, speed)
         self._tree: cKDTree | None = None
         self._cubic: list | None = None
+        self._cubic_array: np.ndarray | None = None
         self._mean_ds = self.length / (len(s) - 1)
         self._smooth = self._breakpoints().size == 0
 
@@ -301,6 +302,157 @@ class Path:
                 self._tree = cKDTree(self._v)
             i = int(self._tree.query((px, py, pz))[1])
         return self._refine_foot(i, px, py, pz)
+
+    def closest_near_many(self, points, arc_hints, *, window: float = 0.02
+                          ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`closest_near` for a batch, vectorised over the rows with the same steps
+        (Newton from the hint where safe; else the window's nearest vertex, or the KD-tree's
+        off the window's edge, and the refinement from it), so that each row's result equals
+        ``closest_near``'s.
+
+        Args:
+            points: ``(m, 3)`` m, finite. arc_hints: ``(m,)`` m. window: m, > 0.
+
+        Returns:
+            ``(distance, arc)``, each ``(m,)`` m.
+        """
+        p = np.asarray(points, dtype=np.float64)
+        hints = np.asarray(arc_hints, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3 or hints.shape != p.shape[:1]:
+            raise ValueError(f"points must have shape (m, 3) and arc_hints (m,), got "
+                             f"{p.shape} and {hints.shape}")
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(hints))):
+            raise ValueError("points and arc_hints must be finite")
+        m = p.shape[0]
+        dist, arc = np.empty(m), np.empty(m)
+        if self._cubic_array is None:
+            self._cubic_array = np.array(self._hermite())
+        if self._smooth:
+            ok = self._newton_many(p, hints, window, dist, arc)
+        else:
+            ok = np.zeros(m, dtype=bool)
+        rest = np.flatnonzero(~ok)
+        if rest.size:
+            pr = p[rest]
+            i = self._window_vertex_many(pr, hints[rest], window)
+            off = i < 0
+            if off.any():
+                if self._tree is None:
+                    self._tree = cKDTree(self._v)
+                i[off] = self._tree.query(pr[off])[1]
+            dist[rest], arc[rest] = self._refine_many(i, pr)
+        return dist, arc
+
+    def _window_vertex_many(self, p: np.ndarray, hints: np.ndarray, window: float) -> np.ndarray:
+        """Per row, the nearest dense vertex among those within ``window`` of the hint (as
+        :meth:`closest_near`), or -1 where it lies on the window's edge (not the path's
+        end) or the window holds fewer than 2 vertices."""
+        s = self._s
+        n_v = s.size
+        lo = np.maximum(np.searchsorted(s, hints - window, side="left") - 1, 0)
+        hi = np.minimum(np.searchsorted(s, hints + window, side="right") + 1, n_v)
+        width = int((hi - lo).max())
+        idx = lo[:, None] + np.arange(width)
+        inside = idx < hi[:, None]
+        np.minimum(idx, n_v - 1, out=idx)
+        diff = self._v[idx] - p[:, None, :]
+        d2 = np.einsum("ijk,ijk->ij", diff, diff)
+        d2[~inside] = np.inf
+        i = lo + np.argmin(d2, axis=1)
+        edge = ((i == lo) & (lo > 0)) | ((i == hi - 1) & (hi < n_v)) | (hi - lo < 2)
+        i[edge] = -1
+        return i
+
+    def _refine_many(self, i: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_refine_foot` over rows (vertex ``i`` (m,), points ``p`` (m, 3))."""
+        v, s, cubic = self._v, self._s, self._cubic_array
+        n_seg = s.size - 1
+        best = np.full(i.size, np.inf)
+        j = np.zeros(i.size, dtype=np.intp)
+        u = np.zeros(i.size)
+        for jj in (i - 1, i):
+            valid = (jj >= 0) & (jj < n_seg)
+            jc = np.clip(jj, 0, n_seg - 1)
+            a, e = v[jc], v[jc + 1] - v[jc]
+            uu = np.clip(np.einsum("ij,ij->i", p - a, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
+            w = a + uu[:, None] * e - p
+            dq = np.where(valid, np.einsum("ij,ij->i", w, w), np.inf)
+            better = dq < best
+            best[better], j[better], u[better] = dq[better], jc[better], uu[better]
+        act = np.arange(i.size)
+        for _ in range(16):
+            if act.size == 0:
+                break
+            ja, ua = j[act], u[act]
+            c = cubic[ja]
+            u1 = ua[:, None]
+            r = c[:, 0:3] + u1 * (c[:, 3:6] + u1 * (c[:, 6:9] + u1 * c[:, 9:12])) - p[act]
+            d = c[:, 3:6] + u1 * (2.0 * c[:, 6:9] + 3.0 * u1 * c[:, 9:12])
+            dd = 2.0 * c[:, 6:9] + 6.0 * u1 * c[:, 9:12]
+            g = np.einsum("ij,ij->i", r, d)
+            speed2 = np.einsum("ij,ij->i", d, d)
+            hess = speed2 + np.einsum("ij,ij->i", r, dd)
+            un = ua - g / np.where(hess > 0.0, hess, speed2)
+            back = (un < 0.0) & (ja > 0) & (g > 0.0)
+            fwd = ~back & (un > 1.0) & (ja < n_seg - 1) & (g < 0.0)
+            jn = np.where(back, ja - 1, np.where(fwd, ja + 1, ja))
+            un = np.where(back, 1.0, np.where(fwd, 0.0, np.clip(un, 0.0, 1.0)))
+            moved = np.abs(un - ua) * np.sqrt(speed2)
+            j[act], u[act] = jn, un
+            act = act[moved > 1e-7]
+        c = cubic[j]
+        u1 = u[:, None]
+        r = c[:, 0:3] + u1 * (c[:, 3:6] + u1 * (c[:, 6:9] + u1 * c[:, 9:12])) - p
+        return np.sqrt(np.einsum("ij,ij->i", r, r)), s[j] + u * (s[j + 1] - s[j])
+
+    def _newton_many(self, p: np.ndarray, hints: np.ndarray, reach: float, dist: np.ndarray,
+                     arc: np.ndarray) -> np.ndarray:
+        """:meth:`_newton_from` over rows, writing ``dist`` and ``arc`` where it succeeds;
+        returns the ``(m,)`` bool of those rows."""
+        s = self._s
+        cubic = self._cubic_array
+        n_seg = s.size - 1
+        j = np.clip(np.searchsorted(s, hints, side="right") - 1, 0, n_seg - 1)
+        u = np.clip((hints - s[j]) / (s[j + 1] - s[j]), 0.0, 1.0)
+        x0 = j + u
+        limit = reach / self._mean_ds
+        m = p.shape[0]
+        ok = np.ones(m, dtype=bool)
+        act = np.arange(m)
+        for _ in range(12):
+            if act.size == 0:
+                break
+            ja, ua, pa = j[act], u[act], p[act]
+            c = cubic[ja]
+            u1 = ua[:, None]
+            r = c[:, 0:3] + u1 * (c[:, 3:6] + u1 * (c[:, 6:9] + u1 * c[:, 9:12])) - pa
+            d = c[:, 3:6] + u1 * (2.0 * c[:, 6:9] + 3.0 * u1 * c[:, 9:12])
+            dd = 2.0 * c[:, 6:9] + 6.0 * u1 * c[:, 9:12]
+            g = np.einsum("ij,ij->i", r, d)
+            speed2 = np.einsum("ij,ij->i", d, d)
+            hess = speed2 + np.einsum("ij,ij->i", r, dd)
+            unsafe = hess < 0.5 * speed2
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = g / hess
+            x = ja + ua - step
+            unsafe |= np.abs(x - x0[act]) > limit
+            low, high = x <= 0.0, x >= n_seg
+            jn = np.where(low, 0, np.where(high, n_seg - 1,
+                                           np.minimum(np.floor(np.where(unsafe, 0.0, x)),
+                                                      n_seg - 1))).astype(np.intp)
+            un = np.where(low, 0.0, np.where(high, 1.0, x - jn))
+            j[act], u[act] = jn, un
+            conv = (np.abs(step) * np.sqrt(speed2) <= 1e-7) | (
+                (un == 0.0) & (jn == 0) & (g > 0.0)) | ((un == 1.0) & (jn == n_seg - 1) & (g < 0.0))
+            ok[act[unsafe]] = False
+            act = act[~unsafe & ~conv]
+        ok[act] = False  # not converged in 12 steps
+        c = cubic[j]
+        u1 = u[:, None]
+        r = c[:, 0:3] + u1 * (c[:, 3:6] + u1 * (c[:, 6:9] + u1 * c[:, 9:12])) - p
+        dist[ok] = np.sqrt(np.einsum("ij,ij->i", r, r))[ok]
+        arc[ok] = (s[j] + u * (s[j + 1] - s[j]))[ok]
+        return ok
 
     def _newton_from(self, arc: float, px: float, py: float, pz: float,
                      reach: float) -> tuple[float, float] | None:

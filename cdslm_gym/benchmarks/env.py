@@ -1,5 +1,7 @@
 """``cdslm-gym bench env``: env steps per second of both ids and backends, in one process
-and with 2 subprocess envs, beside Gymnasium's Reacher-v5 and Ant-v5 in the same run."""
+and with 2 subprocess envs, beside Gymnasium's Reacher-v5 and Ant-v5 in the same run; and
+the batched kinematic TipFollow (``gymnasium.make_vec``, one process) beside Reacher-v5 in
+Gymnasium's ``SyncVectorEnv`` of the same size."""
 
 from __future__ import annotations
 
@@ -67,13 +69,38 @@ def vectorised(env_id: str, kwargs: dict, steps: int, n_envs: int = 2, seed: int
     return n_envs * steps / dt
 
 
+def batched(env_id: str, kwargs: dict, steps: int, num_envs: int, seed: int = 0) -> float:
+    """Total steps per second of ``gymnasium.make_vec(env_id, num_envs)`` in this process:
+    ours through its vector entry point (:class:`cdslm_gym.vector.TipFollowVectorEnv`),
+    the peer's as a ``SyncVectorEnv``."""
+    import cdslm_gym  # noqa: F401
+
+    mode = "vector_entry_point" if env_id.startswith("cdslm_gym") else "sync"
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode, **kwargs)
+    rng = np.random.default_rng(seed)
+    venv.reset(seed=seed)
+    for _ in range(5):
+        venv.step(_policy_action(env_id, venv.action_space, rng))
+    n = max(steps // num_envs, 10)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        venv.step(_policy_action(env_id, venv.action_space, rng))
+    dt = time.perf_counter() - t0
+    venv.close()
+    return num_envs * n / dt
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="cdslm-gym bench env", description=__doc__)
     ap.add_argument("--steps", type=int, default=2000, help="steps per measurement")
     ap.add_argument("--no-subproc", action="store_true", help="skip the 2-subprocess runs")
+    ap.add_argument("--num-envs", type=int, nargs="+", default=[64, 256],
+                    help="batch sizes of the batched runs (0 skips them)")
     args = ap.parse_args(argv)
     if args.steps < 10:
         ap.error(f"--steps must be >= 10, got {args.steps}")
+    if any(n < 0 for n in args.num_envs):
+        ap.error(f"--num-envs must be >= 0, got {args.num_envs}")
     peers = {}
     for peer in ("Reacher-v5", "Ant-v5"):
         peers[peer] = (single(peer, {}, args.steps),
@@ -92,5 +119,14 @@ def main(argv: list[str] | None = None) -> int:
         p1 = peers[peer][0]
         print(f"{env_id:<30}{kw['backend']:<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}"
               f"{peer:>12}{p1:>12.0f}{s1 / p1:>10.2f}")
+    sizes = [n for n in args.num_envs if n > 0]
+    if sizes:
+        print(f"\n{'batched, one process':<30}{'num_envs':>9}{'steps/s':>11}"
+              f"{'Reacher-v5 sync':>17}{'ratio':>8}{'ratio to 1p':>13}")
+    for n in sizes:
+        ours = batched("cdslm_gym/TipFollow-v0", {"backend": "kinematic"}, 20 * args.steps, n)
+        peer = batched("Reacher-v5", {}, 5 * args.steps, n)
+        print(f"{'cdslm_gym/TipFollow-v0':<30}{n:>9}{ours:>11.0f}{peer:>17.0f}"
+              f"{ours / peer:>8.2f}{ours / peers['Reacher-v5'][0]:>13.2f}")
     print("\ngoals: kinematic >= Reacher-v5, mujoco >= Ant-v5 (ratio 1p >= 1)")
     return 0

@@ -18,7 +18,9 @@ def register_envs() -> None:
     """Register the environments with Gymnasium (idempotent)."""
     if "cdslm_gym/TipFollow-v0" not in registry:
         # max_feed 0.75 m: the paper's Sect. 4 experiment (125 steps of 6 mm).
+        # the vector entry point batches the kinematic backend (cdslm_gym.vector)
         register(id="cdslm_gym/TipFollow-v0", entry_point="cdslm_gym.envs.cdslm_env:TipFollowEnv",
+                 vector_entry_point="cdslm_gym.vector:make_vector_env",
                  kwargs={"max_feed": 0.75}, max_episode_steps=400)
     if "cdslm_gym/ObstacleCourse-v0" not in registry:
         register(id="cdslm_gym/ObstacleCourse-v0",

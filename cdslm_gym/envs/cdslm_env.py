@@ -611,6 +611,29 @@ class CDSLMEnv(gym.Env, EzPickle):
         rest = (h - d1, h - d2, h + d1, h + d2)
         return [max(rl - ln, 0.0) for rl, ln in zip(rest, lengths, strict=True)]
 
+    def geometric_slack_many(self, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+        """:meth:`_geometric_slack` for ``(m,)`` arrays of terminal angles -> ``(m, 4)`` m
+        (its batched twin, for the vector env), cable lengths in the closed form of
+        :func:`kinematics.section_cable_lengths`."""
+        t1, t2 = np.asarray(t1, dtype=np.float64), np.asarray(t2, dtype=np.float64)
+        if self.drive == "ideal":
+            return np.zeros(t1.shape + (4,))
+        h, r = self.robot.disc_spacing, self.robot.cable_radius
+        c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+        base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
+        u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
+        b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
+        lengths = np.sqrt(np.stack([b1 - u1, b2 - u2, b1 + u1, b2 + u2], axis=-1))
+        if self._universal:
+            d1 = np.sign(t1) * (h - np.where(t1 >= 0.0, lengths[..., 0], lengths[..., 2]))
+            d2 = np.sign(t2) * (h - np.where(t2 >= 0.0, lengths[..., 1], lengths[..., 3]))
+        else:
+            a, b, c = self._cab_a, self._cab_b, self._cab_c
+            d1 = np.sign(t1) * (h - np.sqrt(a + b * np.cos(np.abs(t1)) - c * np.sin(np.abs(t1))))
+            d2 = np.sign(t2) * (h - np.sqrt(a + b * np.cos(np.abs(t2)) - c * np.sin(np.abs(t2))))
+        rest = np.stack([h - d1, h - d2, h + d1, h + d2], axis=-1)
+        return np.maximum(rest - lengths, 0.0)
+
     def _clearance(self):
         """Tip and body clearance (m, capped at clearance_radius) and collision, from MuJoCo's
         geom distances (``mj_geomDistance`` by :class:`~cdslm_gym.sim.distance.DistanceQuery`,
@@ -638,15 +661,25 @@ class CDSLMEnv(gym.Env, EzPickle):
         return min(tip, cap), min(body, cap), body < 0.0
 
     def _rewards(self, m: StepMetrics, prev_arc: float, a: list[float], limit_hits: int):
+        return self.reward_terms(m.tip_error, m.mean_body_deviation, m.foot_arc - prev_arc,
+                                 float(m.collision), limit_hits, m.pulling_slack,
+                                 sum(x * x for x in a), math.exp)
+
+    def reward_terms(self, tip_error, mean_body_deviation, arc_advance, collision, limit_hits,
+                     pulling_slack, action_sq, exp=np.exp) -> dict:
+        """The reward terms (see Rewards) from their inputs, floats or ``(m,)`` arrays alike
+        (``exp``: ``math.exp`` for floats): tip error, mean key-point deviation and the foot
+        point's arc advance (m), collision (0/1), joint-limit hits, excess pulling-cable
+        slack (m) and |action|^2."""
         w = self.weights
         return {
-            "reward_tip": -w["tip"] * m.tip_error / self.tip_scale,
-            "reward_body": -w["body"] * m.mean_body_deviation / self.body_scale,
-            "reward_progress": w["progress"] * (m.foot_arc - prev_arc) / self.feed_step
-            * math.exp(-0.5 * (m.tip_error / self.progress_tolerance) ** 2),
-            "reward_collision": -w["collision"] * float(m.collision),
-            "reward_limit": -w["limit"] * (limit_hits + m.pulling_slack / 1e-3),
-            "reward_ctrl": -w["ctrl"] * sum(x * x for x in a),
+            "reward_tip": -w["tip"] / self.tip_scale * tip_error,
+            "reward_body": -w["body"] / self.body_scale * mean_body_deviation,
+            "reward_progress": w["progress"] / self.feed_step * arc_advance
+            * exp(-0.5 * (tip_error / self.progress_tolerance) ** 2),
+            "reward_collision": -w["collision"] * collision,
+            "reward_limit": -w["limit"] * (limit_hits + pulling_slack / 1e-3),
+            "reward_ctrl": -w["ctrl"] * action_sq,
         }
 
     def _observation(self, m: StepMetrics) -> np.ndarray:
@@ -675,13 +708,13 @@ class CDSLMEnv(gym.Env, EzPickle):
 
     def _path_points(self, arcs: np.ndarray) -> np.ndarray:
         """Points on the path's dense polyline at arc lengths ``arcs`` (clamped to the
-        path), for observations: ``(m,)`` -> ``(m, 3)`` m."""
+        path), for observations: ``(...)`` -> ``(..., 3)`` m."""
         s, v = self.path.vertex_arcs, self.path.vertices
         j = np.searchsorted(s, arcs, side="right") - 1  # >= 0: arcs >= 0 = s[0]
         np.minimum(j, s.size - 2, out=j)
         w = (arcs - s[j]) / (s[j + 1] - s[j])
         np.minimum(w, 1.0, out=w)  # arcs beyond the end: the end
-        return v[j] + w[:, None] * (v[j + 1] - v[j])
+        return v[j] + w[..., None] * (v[j + 1] - v[j])
 
     def _progress(self, m: StepMetrics) -> float:
         goal = self.reference.goal_arc

@@ -1,0 +1,428 @@
+"""A batched ``TipFollow`` for the kinematic backend: ``num_envs`` arms stepped in one set
+of numpy operations, the vector entry point of ``cdslm_gym/TipFollow-v0``.
+
+``gymnasium.make_vec("cdslm_gym/TipFollow-v0", num_envs=64, backend="kinematic")`` returns a
+:class:`TipFollowVectorEnv`; for the MuJoCo backend (or options it does not batch) the
+vector entry point returns Gymnasium's ``SyncVectorEnv`` of single envs instead.
+:func:`sb3_vec_env` wraps it as a Stable-Baselines3 ``VecEnv``.
+
+Every quantity comes from the same home as in :class:`~cdslm_gym.envs.CDSLMEnv` (the
+env's validation, reference table, lookahead table and reward terms; the core's forward
+kinematics, Eq. 6; the path's Newton projection, batched), and each step equals the single
+env's given the same actions (a test checks it to 1e-9): the single env places the arm with
+MuJoCo's forward kinematics, this one with :func:`kinematics.link_frames`, which equal
+MuJoCo's frames to 1e-15 m.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from cdslm_gym._validation import check_int
+from cdslm_gym.envs.cdslm_env import CDSLMEnv
+from cdslm_gym.kinematics import link_frames
+from cdslm_gym.tipfollow import _FEED_QUANTUM
+
+__all__ = ["TipFollowVectorEnv", "make_vector_env", "sb3_vec_env"]
+
+_INFO_KEYS = ("tip_error", "reference_tip_error", "progress", "collision", "clearance", "feed",
+              "body_deviation", "action_clipped", "limit_clipped", "diverged", "is_success")
+# keyword arguments of CDSLMEnv the batched env cannot take (other values than these)
+_UNBATCHED = {"backend": "kinematic", "random_path": False, "action_mode": "terminal",
+              "allow_retraction": False, "render_mode": None}
+
+
+def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
+                    **kwargs) -> VectorEnv:
+    """The vector entry point of ``cdslm_gym/TipFollow-v0``: :class:`TipFollowVectorEnv`
+    where the options allow (kinematic backend, fixed path, terminal actions, no
+    retraction, no rendering), else a ``SyncVectorEnv`` of ``num_envs`` single envs with
+    the same options."""
+    num_envs = check_int("num_envs", num_envs, low=1)
+    kwargs.setdefault("backend", "mujoco")  # the registered default
+    if all(kwargs.get(k, v) == v for k, v in _UNBATCHED.items()):
+        return TipFollowVectorEnv(num_envs, max_episode_steps=max_episode_steps, **kwargs)
+
+    def single():
+        return gym.make("cdslm_gym/TipFollow-v0", max_episode_steps=max_episode_steps, **kwargs)
+
+    return gym.vector.SyncVectorEnv([single] * num_envs,
+                                    autoreset_mode=AutoresetMode.SAME_STEP)
+
+
+class TipFollowVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~cdslm_gym.envs.TipFollowEnv` (kinematic backend) in
+    one batch: the same spaces (batched), rewards, ``info`` keys and episode ends, with
+    Gymnasium's ``SAME_STEP`` autoreset (a finished env starts over within the step; its
+    last observation and info are in ``info["final_obs"]`` and ``info["final_info"]``).
+
+    Args:
+        num_envs: >= 1.
+        max_episode_steps: truncation (as the registration's ``TimeLimit``), or None.
+        **kwargs: as :class:`~cdslm_gym.envs.CDSLMEnv`, except that ``backend`` must be
+            ``"kinematic"`` and ``random_path``, ``action_mode="full"``,
+            ``allow_retraction`` and rendering are not batched (ValueError naming the
+            argument; :func:`make_vector_env` falls back to single envs for them).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None, **kwargs):
+        self.num_envs = check_int("num_envs", num_envs, low=1)
+        self.max_episode_steps = None if max_episode_steps is None else check_int(
+            "max_episode_steps", max_episode_steps, low=1)
+        kwargs.setdefault("backend", "kinematic")
+        for key, allowed in _UNBATCHED.items():
+            if kwargs.get(key, allowed) != allowed:
+                raise ValueError(f"TipFollowVectorEnv batches {key}={allowed!r} only, got "
+                                 f"{key}={kwargs[key]!r}; use make_vector_env (it falls back "
+                                 "to single envs) or gymnasium.make_vec(..., "
+                                 "vectorization_mode='sync')")
+        # One single env holds the validated options, the reference table and the path's
+        # tables: the batch reads them, so each idea keeps one home.
+        self.env = env = CDSLMEnv(**kwargs)
+        env.reset(seed=0)
+        if env._has_obstacles:
+            raise ValueError("TipFollowVectorEnv batches scenes without obstacles only")
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.observation_space = batch_space(env.observation_space, self.num_envs)
+        self.action_space = batch_space(env.action_space, self.num_envs)
+        self.observation_structure = env.observation_structure
+        self.robot, self.path, self.reference = env.robot, env.path, env.reference
+        self.max_feed = env.max_feed
+        n, L = self.robot.n_sections, self.robot.link_length
+        self._lag = (n - 1 - np.arange(n)) * L  # section k replays the record at feed - lag
+        self._state_ready = False
+        self._capacity = 0
+        self.render_mode = None
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        """All envs at the start: the arm straight, feed 0 (nothing random: the path is
+        fixed). Returns ``(obs (num_envs, dim), info)``."""
+        if isinstance(seed, list | tuple):
+            seed = None if seed[0] is None else int(seed[0])
+        super().reset(seed=seed)
+        N = self.num_envs
+        self._feed = np.zeros(N)
+        self._q = np.zeros((N, self.robot.n_joints))
+        self._qdot = np.zeros((N, 2))
+        self._foot_arc = np.zeros(N)
+        self._steps = np.zeros(N, dtype=np.int64)
+        self._grow(64, fresh=True)
+        self._n_rec = np.ones(N, dtype=np.int64)
+        n1 = self.robot.n_sections + 1
+        self._kp, self._ref_kp = np.zeros((N, n1, 3)), np.zeros((N, n1, 3))
+        self._rot = np.zeros((N, 3, 3))
+        self._tip_error, self._ref_err = np.zeros(N), np.zeros(N)
+        self._max_dev, self._mean_dev = np.zeros(N), np.zeros(N)
+        self._slack = np.zeros((N, 4))
+        self._measure()
+        self._state_ready = True
+        obs = self._observation(np.arange(N))
+        info = self._info(np.arange(N), {k: np.zeros(N) for k in self.env._reward_names()},
+                          np.zeros(N, dtype=np.int64), np.zeros(N, dtype=np.int64),
+                          np.zeros(N, dtype=bool))
+        return obs, info
+
+    def step(self, actions):
+        if not self._state_ready:
+            raise RuntimeError("call reset() before step()")
+        N = self.num_envs
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            i = int(np.argmax(~np.all(np.isfinite(a), axis=1)))
+            raise ValueError(f"actions must be finite, got {a[i].tolist()} for env {i}")
+        clipped = np.count_nonzero(np.abs(a) > 1.0, axis=1)
+        a = np.clip(a, -1.0, 1.0)
+        env = self.env
+        feed = np.minimum(self._feed + 0.5 * (a[:, 0] + 1.0) * env.feed_step, self.max_feed)
+        lim = self.robot.joint_limit
+        term = self._q[:, -2:] + a[:, 1:] * env.max_joint_step
+        limit_hits = np.count_nonzero(np.abs(term) > lim, axis=1)
+        term = np.clip(term, -lim, lim)
+        self._write(feed, term)
+        prev_arc = self._foot_arc.copy()
+        q = self._replay(feed)
+        self._qdot = (q[:, -2:] - self._q[:, -2:]) / env.control_period
+        self._feed, self._q = feed, q
+        self._measure()
+        self._steps += 1
+        rows = np.arange(N)
+        terms = env.reward_terms(self._tip_error, self._mean_dev, self._foot_arc - prev_arc,
+                                 np.zeros(N), limit_hits, np.zeros(N),
+                                 np.einsum("ij,ij->i", a, a))
+        reward = (terms["reward_tip"] + terms["reward_body"] + terms["reward_progress"]
+                  + terms["reward_collision"] + terms["reward_limit"] + terms["reward_ctrl"])
+        at_end = feed >= self.max_feed - 1e-12
+        success = at_end & (self._tip_error <= env.success_tolerance)
+        terminated = at_end.copy()
+        # as Gymnasium's TimeLimit: truncated at the limit, whether or not also terminated
+        truncated = self._steps >= self.max_episode_steps if self.max_episode_steps \
+            is not None else np.zeros(N, dtype=bool)
+        obs = self._observation(rows)
+        info = self._info(rows, terms, clipped, limit_hits, success)
+        done = terminated | truncated
+        if done.any():
+            info = self._autoreset(np.flatnonzero(done), obs, info)
+        return obs, reward, terminated, truncated, info
+
+    def close_extras(self, **kwargs):
+        self.env.close()
+
+    # ------------------------------------------------------------------ record / replay
+    def _grow(self, capacity: int, fresh: bool = False) -> None:
+        """Room for ``capacity`` records per env; unused slots hold feed ``_PAD`` (above
+        any feed) so that every row stays sorted."""
+        N = self.num_envs
+        feeds = np.full((N, capacity), self._PAD)
+        angles = np.zeros((N, capacity, 2))
+        if not fresh:
+            feeds[:, :self._capacity] = self._rec_feed
+            angles[:, :self._capacity] = self._rec_angles
+        else:
+            feeds[:, 0] = 0.0
+        self._rec_feed, self._rec_angles, self._capacity = feeds, angles, capacity
+
+    _PAD = 2.0e3  # m: the feed of unused record slots
+    _ROW = 4.0e3  # m: offset between rows in the flattened search (> _PAD)
+
+    def _write(self, feed: np.ndarray, term: np.ndarray) -> None:
+        """:meth:`FeedRecord.write <cdslm_gym.tipfollow.FeedRecord.write>` for every env
+        (feeds never decrease here): a feed within the quantum of the last record replaces
+        it (the record at feed 0 keeps feed 0), a larger one is appended."""
+        rows = np.arange(self.num_envs)
+        n = self._n_rec
+        if int(n.max()) >= self._capacity:
+            self._grow(2 * self._capacity)
+        last = self._rec_feed[rows, n - 1]
+        same = last >= feed - _FEED_QUANTUM
+        at = np.where(same, n - 1, n)
+        keep_zero = same & (n == 1) & (feed < _FEED_QUANTUM)
+        self._rec_feed[rows, at] = np.where(keep_zero, 0.0, feed)
+        self._rec_angles[rows, at] = term
+        self._n_rec = np.where(same, n, n + 1)
+
+    def _replay(self, feed: np.ndarray) -> np.ndarray:
+        """:meth:`FeedRecord.replay_list <cdslm_gym.tipfollow.FeedRecord.replay_list>` for
+        every env, sections in the guide tube straight: ``(num_envs, 2n)`` rad."""
+        N, K = self.num_envs, self._capacity
+        f = feed[:, None] - self._lag  # (N, n): the feed each section replays
+        offset = (np.arange(N) * self._ROW)[:, None]
+        flat = (self._rec_feed + offset).ravel()
+        j = np.searchsorted(flat, (f + offset).ravel(), side="left").reshape(f.shape)
+        j -= (np.arange(N) * K)[:, None]
+        last = (self._n_rec - 1)[:, None]
+        hi = np.clip(j, 1, None)
+        hi = np.minimum(hi, last)
+        lo = np.maximum(hi - 1, 0)
+        rows = np.arange(N)[:, None]
+        f0, f1 = self._rec_feed[rows, lo], self._rec_feed[rows, hi]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            w = np.where(f1 > f0, (f - f0) / (f1 - f0), 1.0)
+        w = np.clip(w, 0.0, 1.0)
+        w = np.where(j > last, 1.0, np.where(j == 0, 0.0, w))[..., None]
+        a0, a1 = self._rec_angles[rows, lo], self._rec_angles[rows, hi]
+        ang = a0 + w * (a1 - a0)
+        ang[f <= 1e-12] = 0.0  # on the feed line, and in the guide tube
+        return ang.reshape(N, -1)
+
+    # ------------------------------------------------------------------ measurement
+    def _measure(self, rows: np.ndarray | None = None) -> None:
+        """Key points, tip frame, tip error and foot arc, reference and body deviation and
+        cable slack of the envs ``rows`` (default all): the batched
+        :meth:`CDSLMEnv._measure`."""
+        env = self.env
+        if rows is None:
+            rows = slice(None)
+        q, feed = self._q[rows], self._feed[rows]
+        frames = link_frames(q, self.robot, feed=feed)
+        kp = frames[..., :3, 3]
+        self._kp[rows] = kp
+        self._rot[rows] = frames[:, -1, :3, :3]
+        self._tip_error[rows], self._foot_arc[rows] = self.path.closest_near_many(
+            kp[:, -1], self._foot_arc[rows])
+        ref = self.reference
+        x = np.clip(feed, 0.0, float(ref.feeds[-1])) / ref.spacing
+        k = np.minimum(x.astype(np.intp), ref.feeds.size - 2)
+        w = x - k
+        ref_kp = env._ref_kp[k] + w[:, None, None] * env._ref_dkp[k]
+        self._ref_kp[rows] = ref_kp
+        te = ref.tip_errors
+        self._ref_err[rows] = te[k] + w * (te[k + 1] - te[k])
+        dev = np.linalg.norm(kp[:, 1:] - ref_kp[:, 1:], axis=-1)
+        self._max_dev[rows], self._mean_dev[rows] = dev.max(axis=1), dev.mean(axis=1)
+        self._slack[rows] = env.geometric_slack_many(q[:, -2], q[:, -1])
+
+    def _observation(self, rows: np.ndarray) -> np.ndarray:
+        """The batched :meth:`CDSLMEnv._observation` for the envs ``rows``."""
+        env = self.env
+        nl = env.n_lookahead
+        table, inv_ds, stride, last = env._look_table
+        x = self._foot_arc[rows] * inv_ds
+        i0 = x.astype(np.intp)
+        idx = i0[:, None] + stride * np.arange(nl + 1)
+        pts = np.empty((rows.size, nl + 1, 3))
+        fast = i0 + stride * nl < last
+        if fast.any():
+            ia = idx[fast]
+            f = (x - i0)[fast][:, None, None]
+            pts[fast] = table[ia] + f * (table[ia + 1] - table[ia])
+        if not fast.all():  # near the path's end, as the single env
+            slow = ~fast
+            pts[slow] = env._path_points(self._foot_arc[rows[slow]][:, None] + env._arc_offsets)
+        rel = np.concatenate([pts[:, 1:], pts[:, :1], self._ref_kp[rows, -1:]], axis=1)
+        local = np.matmul(rel - self._kp[rows, -1:], self._rot[rows])  # R^T (p - tip)
+        obs = np.empty((rows.size, env.observation_space.shape[0]), dtype=np.float32)
+        obs[:, 0:2] = self._q[rows, -2:]
+        obs[:, 2:4] = self._qdot[rows]
+        obs[:, 4] = self._feed[rows]
+        obs[:, 5] = self._progress(rows)
+        obs[:, 6:-6] = local.reshape(rows.size, -1)
+        obs[:, -6:-4] = env.clearance_radius
+        obs[:, -4:] = self._slack[rows]
+        return obs
+
+    def _progress(self, rows: np.ndarray) -> np.ndarray:
+        goal = self.reference.goal_arc
+        if goal <= 0:
+            return np.zeros(rows.size)
+        return np.clip(self._foot_arc[rows] / goal, 0.0, 1.0)
+
+    def _info(self, rows, terms, clipped, limit_hits, success) -> dict[str, Any]:
+        """Gymnasium's vector info: one ``(num_envs,)`` array per key of the single env's
+        ``info``, each with its all-true ``_key`` mask."""
+        N = rows.size
+        values = {
+            "tip_error": self._tip_error[rows], "reference_tip_error": self._ref_err[rows],
+            "progress": self._progress(rows), "collision": np.zeros(N, dtype=bool),
+            "clearance": np.full(N, self.env.clearance_radius), "feed": self._feed[rows],
+            "body_deviation": self._max_dev[rows], "action_clipped": clipped,
+            "limit_clipped": limit_hits, "diverged": np.zeros(N, dtype=bool),
+            "is_success": success, "tip_position": self._kp[rows, -1].copy(),
+        }
+        values.update({k: np.asarray(v, dtype=np.float64) for k, v in terms.items()})
+        info: dict[str, Any] = {}
+        mask = np.ones(N, dtype=bool)
+        for key, value in values.items():
+            info[key] = value
+            info[f"_{key}"] = mask
+        return info
+
+    def _autoreset(self, done: np.ndarray, obs: np.ndarray, info: dict) -> dict:
+        """``SAME_STEP`` autoreset of the envs ``done``: their final observation and info
+        into ``info["final_obs"]`` / ``info["final_info"]``, then their state, observation
+        and info are those of a fresh episode."""
+        N = self.num_envs
+        final_obs = np.full(N, None, dtype=object)
+        for i in done.tolist():
+            final_obs[i] = obs[i].copy()
+        mask = np.zeros(N, dtype=bool)
+        mask[done] = True
+        final_info = {}
+        for key, value in info.items():
+            if key.startswith("_"):
+                final_info[key] = mask
+            else:
+                arr = np.zeros_like(value)
+                arr[done] = value[done]
+                final_info[key] = arr
+        # fresh episodes
+        self._feed[done] = 0.0
+        self._q[done] = 0.0
+        self._qdot[done] = 0.0
+        self._foot_arc[done] = 0.0
+        self._steps[done] = 0
+        self._n_rec[done] = 1
+        self._rec_feed[done] = self._PAD
+        self._rec_feed[done, 0] = 0.0
+        self._rec_angles[done] = 0.0
+        self._measure(done)
+        obs[done] = self._observation(done)
+        zero = {k: np.zeros(done.size) for k in self.env._reward_names()}
+        fresh = self._info(done, zero, np.zeros(done.size, dtype=np.int64),
+                           np.zeros(done.size, dtype=np.int64), np.zeros(done.size, dtype=bool))
+        for key, value in fresh.items():
+            if not key.startswith("_"):
+                info[key][done] = value
+        info["final_obs"], info["_final_obs"] = final_obs, mask
+        info["final_info"], info["_final_info"] = final_info, mask
+        return info
+
+
+def sb3_vec_env(venv: VectorEnv):
+    """A Stable-Baselines3 ``VecEnv`` over a Gymnasium vector env with ``SAME_STEP``
+    autoreset (e.g. :class:`TipFollowVectorEnv`): SB3's conventions (done = terminated or
+    truncated, ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]``, a
+    list of per-env info dicts)."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    class _SB3VecEnv(VecEnv):
+        def __init__(self, venv):
+            mode = venv.metadata.get("autoreset_mode")
+            if mode != AutoresetMode.SAME_STEP:
+                raise ValueError(f"venv must autoreset in SAME_STEP mode, got {mode!r}")
+            self.venv = venv
+            super().__init__(venv.num_envs, venv.single_observation_space,
+                             venv.single_action_space)
+            self._actions = None
+            self._seed = None
+
+        def reset(self):
+            obs, _ = self.venv.reset(seed=self._seed)
+            self._seed = None
+            return obs
+
+        def step_async(self, actions):
+            self._actions = actions
+
+        def step_wait(self):
+            obs, rew, term, trunc, info = self.venv.step(self._actions)
+            dones = term | trunc
+            infos = []
+            keys = [k for k in info if not k.startswith("_") and k not in
+                    ("final_obs", "final_info")]
+            final = info.get("final_info", {})
+            for i in range(self.num_envs):
+                if dones[i]:
+                    d = {k: _item(final[k][i]) for k in keys if k in final}
+                    d["terminal_observation"] = info["final_obs"][i]
+                    d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                else:
+                    d = {k: _item(info[k][i]) for k in keys}
+                infos.append(d)
+            return obs, rew.astype(np.float32), dones, infos
+
+        def close(self):
+            self.venv.close()
+
+        def seed(self, seed=None):
+            self._seed = seed
+            return [seed] * self.num_envs
+
+        def get_attr(self, attr_name, indices=None):
+            return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+        def set_attr(self, attr_name, value, indices=None):
+            setattr(self.venv, attr_name, value)
+
+        def env_method(self, method_name, *args, indices=None, **kwargs):
+            result = getattr(self.venv, method_name)(*args, **kwargs)
+            return [result] * len(self._get_indices(indices))
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False] * len(self._get_indices(indices))
+
+    return _SB3VecEnv(venv)
+
+
+def _item(value):
+    return value.item() if isinstance(value, np.generic) else value
