@@ -212,6 +212,23 @@ def test_drive_rejects_bad_commands():
         joints_to_ctrl(model, np.zeros(14), 0.0, index=index, chain="nope")
 
 
+@pytest.mark.parametrize("drive, chain", [("pair", "universal"), ("pair", "paper"),
+                                           ("ideal", "universal")])
+def test_command_checked_writes_what_set_joint_targets_writes(drive, chain):
+    """The env's unchecked per-step path (one linear map for the pair drive) and the
+    checked public one give the same controls."""
+    sim = CDSLMSim(R, physics=RobotPhysics(drive=drive), chain=chain)
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        theta = rng.uniform(-LIM, LIM, 14)
+        theta[:8] = 0.0  # sections 1-4 are in the guide at this feed
+        sim.set_joint_targets(theta, 0.4)
+        expected = sim.data.ctrl.copy()
+        sim.data.ctrl[:] = 0.0
+        sim.command_checked(theta, 0.4)
+        np.testing.assert_allclose(sim.data.ctrl, expected, rtol=0, atol=1e-15)
+
+
 def test_universal_chain_equals_paper_chain_for_single_rotations_and_fits_the_geometry():
     theta = np.zeros(14)
     theta[0::2] = np.linspace(-1.0, 1.0, 7)

@@ -48,6 +48,47 @@ def single(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> float:
     return steps / dt
 
 
+def baseline_actions(env_id: str = "cdslm_gym/TipFollow-v0") -> np.ndarray:
+    """The exact tip-following baseline's actions for one episode of ``env_id`` (kinematic
+    backend, seed 0), ``(steps, 3)``: what a trained agent's actions look like, replayed
+    by :func:`single` so that only the env is timed."""
+    import cdslm_gym  # noqa: F401
+    from cdslm_gym.baselines import YardstickPolicy
+
+    env = gym.make(env_id, backend="kinematic")
+    env.reset(seed=0)
+    pol = YardstickPolicy(env)
+    actions = []
+    while True:
+        a = pol.action(env.unwrapped)
+        actions.append(a)
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            break
+    env.close()
+    return np.array(actions)
+
+
+def replayed(env_id: str, kwargs: dict, steps: int, actions: np.ndarray) -> float:
+    """Steps per second of one env replaying ``actions`` episode after episode (seed 0,
+    resets included)."""
+    import cdslm_gym  # noqa: F401
+
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    k = 0
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(actions[k])
+        k += 1
+        if term or trunc or k == len(actions):
+            env.reset(seed=0)
+            k = 0
+    dt = time.perf_counter() - t0
+    env.close()
+    return steps / dt
+
+
 def vectorised(env_id: str, kwargs: dict, steps: int, n_envs: int = 2, seed: int = 0) -> float:
     """Total steps per second of ``n_envs`` envs in SB3 subprocesses."""
     from stable_baselines3.common.env_util import make_vec_env
@@ -119,6 +160,14 @@ def main(argv: list[str] | None = None) -> int:
         p1 = peers[peer][0]
         print(f"{env_id:<30}{kw['backend']:<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}"
               f"{peer:>12}{p1:>12.0f}{s1 / p1:>10.2f}")
+    actions = baseline_actions()
+    print(f"\n{'baseline actions, one process':<30}{'backend':<11}{'1 proc /s':>11}"
+          f"{'peer':>14}{'peer 1p /s':>12}{'ratio 1p':>10}")
+    for backend, peer in (("kinematic", "Reacher-v5"), ("mujoco", "Ant-v5")):
+        s1 = replayed("cdslm_gym/TipFollow-v0", {"backend": backend}, args.steps, actions)
+        p1 = peers[peer][0]
+        print(f"{'cdslm_gym/TipFollow-v0':<30}{backend:<11}{s1:>11.0f}{peer:>14}{p1:>12.0f}"
+              f"{s1 / p1:>10.2f}")
     sizes = [n for n in args.num_envs if n > 0]
     if sizes:
         print(f"\n{'batched, one process':<30}{'num_envs':>9}{'steps/s':>11}"

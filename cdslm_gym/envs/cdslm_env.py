@@ -11,7 +11,7 @@ collision pipeline on the same model, with ``qpos`` set directly).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import gymnasium as gym
 import mujoco
@@ -48,10 +48,10 @@ def _as_slice(index) -> slice | np.ndarray:
     return idx
 
 
-@dataclass(frozen=True)
-class StepMetrics:
+class StepMetrics(NamedTuple):
     """The derived quantities of one state, computed in one place and read by the
-    observation, the reward and ``info`` alike."""
+    observation, the reward and ``info`` alike (immutable; a NamedTuple, which is built
+    five times faster than a frozen dataclass, once per step)."""
 
     key_points: np.ndarray  # (n+1, 3) m
     tip_rotation: np.ndarray  # (3, 3)
@@ -64,7 +64,7 @@ class StepMetrics:
     clearance_tip: float  # m
     clearance_body: float  # m
     collision: bool
-    cable_slack: np.ndarray  # (n, 4) m
+    cable_slack: list  # (4,) m, the terminal section's cables
     pulling_slack: float  # m, terminal pulling-cable slack beyond the geometric slack
 
 

@@ -203,14 +203,14 @@ def _universal_motor(th: np.ndarray, robot: RobotConfig) -> np.ndarray:
     length in the closed form of :func:`kinematics.section_cable_lengths` (with |sin|, the
     inner cable of either sign), batched."""
     h, r = robot.disc_spacing, robot.cable_radius
-    t1, t2 = th[..., 0::2], th[..., 1::2]
-    c1, c2 = np.cos(t1), np.cos(t2)
-    base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
-    delta = np.empty_like(th)
-    hr, r2 = h * r, 2.0 * r * r
-    delta[..., 0::2] = h - np.sqrt(base - r2 * c1 - hr * np.abs(np.sin(t1)) * (1.0 + c2))
-    delta[..., 1::2] = h - np.sqrt(base - r2 * c2 - hr * np.abs(np.sin(t2)) * (1.0 + c1))
-    delta *= np.sign(th)  # zero for a straight joint; negative angles pull cables 2, 3
+    pairs = th.reshape(th.shape[:-1] + (-1, 2))  # (..., n, 2): each section's two angles
+    c = np.cos(pairs)
+    # inner cable of joint i (the other angle's cosine c_o): 0.5 h^2 (1 + c1 c2) + 2 r^2
+    # - 2 r^2 c_i - h r |sin theta_i| (1 + c_o)
+    base = (0.5 * h * h) * (c[..., :1] * c[..., 1:]) + (0.5 * h * h + 2.0 * r * r)
+    inner2 = base - (2.0 * r * r) * c - (h * r) * np.abs(np.sin(pairs)) * (1.0 + c[..., ::-1])
+    # sign: zero for a straight joint; negative angles pull cables 2, 3
+    delta = (h - np.sqrt(inner2)).reshape(th.shape) * np.sign(th)
     return delta * (2.0 * robot.reduction / robot.gear_diameter)  # Eq. 1 inverted
 
 

@@ -18,6 +18,7 @@ from cdslm_gym._validation import check_int, check_real
 from cdslm_gym.robot import RobotConfig
 from cdslm_gym.sim.drive import (
     CableState,
+    _universal_motor,
     cable_state,
     check_chain,
     check_joint_angles,
@@ -41,6 +42,7 @@ PORT_TOLERANCE = 1.0e-3
 #: velocity, and controls written to ``data.ctrl`` by hand (the setters raise before that).
 _WATCHED_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                      mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADCTRL)
+_WATCHED_INDEX = np.array([int(w) for w in _WATCHED_WARNINGS])
 
 
 class SimulationDiverged(RuntimeError):
@@ -150,6 +152,8 @@ class CDSLMSim:
         self._renderer: mujoco.Renderer | None = None
         self._diverged = False
         self._warnings = self._warning_counts()
+        self._warnings_list = list(self._warnings)
+        self._pair_map = None
         self.reset()
 
     # ------------------------------------------------------------------ timing
@@ -223,6 +227,7 @@ class CDSLMSim:
                                     include_guide=False)
         self._diverged = False
         self._warnings = self._warning_counts()
+        self._warnings_list = list(self._warnings)
 
     # ------------------------------------------------------------------ commands
     def set_motors(self, motor_angles, feed: float) -> None:
@@ -270,13 +275,31 @@ class CDSLMSim:
         ``joint_angles`` a float ``(2n,)`` array within +-joint_limit and zero for the
         sections in the guide tube, ``feed`` within [0, n L] (the environments' per-step
         path, whose actions are checked and clamped before this)."""
-        write_checked_joints(self.index, self.robot, joint_angles, feed, self.chain,
-                             self.data.ctrl)
+        idx = self.index
+        if idx.drive != "pair" or self.chain != "universal":
+            write_checked_joints(idx, self.robot, joint_angles, feed, self.chain,
+                                 self.data.ctrl)
+            return
+        if self._pair_map is None:
+            # Eq. 1 and Eq. 5 as one linear map, motor angles (2n,) -> rest lengths (4n,)
+            # in the order of the cable actuators (what drive._pair_rest computes)
+            n_j = idx.motor_cells.shape[0]
+            gain = np.zeros((idx.motor_cells.size, n_j))
+            for i in range(n_j):
+                gain[idx.motor_cells[i], i] = idx.motor_rest_per_rad[i]
+            cables = np.asarray(idx.cable_actuators).ravel()
+            contiguous = bool(np.all(np.diff(cables) == 1))
+            self._pair_map = (gain, slice(int(cables[0]), int(cables[-1]) + 1) if contiguous
+                              else cables)
+        gain, cables = self._pair_map
+        ctrl = self.data.ctrl
+        ctrl[idx.feed_actuator] = feed
+        ctrl[cables] = gain @ _universal_motor(joint_angles, self.robot) + idx.rest_straight
 
     # ------------------------------------------------------------------ stepping
     def _warning_counts(self) -> tuple[int, ...]:
-        w = self.data.warning
-        return tuple(int(w[i].number) for i in _WATCHED_WARNINGS)
+        number = self.data.warning.number  # all counts, one array
+        return tuple(int(number[i]) for i in _WATCHED_WARNINGS)
 
     def step(self, n_periods: int = 1) -> None:
         """Advance ``n_periods`` control periods (``n_substeps`` MuJoCo steps each).
@@ -297,13 +320,14 @@ class CDSLMSim:
 
     def _check(self) -> None:
         d = self.data
-        counts = self._warning_counts()
-        if counts != self._warnings:
+        number = d.warning.number
+        if number[_WATCHED_INDEX].tolist() != self._warnings_list:
+            counts = self._warning_counts()
             self._diverged = True
             names = [w.name for w, a, b in zip(_WATCHED_WARNINGS, counts, self._warnings,
                                                strict=True) if a != b]
             raise SimulationDiverged(f"MuJoCo warning {', '.join(names)}", time=self.time)
-        if not math.isfinite(float(d.qpos.sum() + d.qvel.sum() + d.qacc.sum())):
+        if not math.isfinite(d.qpos.sum() + d.qvel.sum() + d.qacc.sum()):
             self._diverged = True
             raise SimulationDiverged("non-finite qpos, qvel or qacc", time=self.time)
 
