@@ -152,6 +152,37 @@ class EpisodeTracking(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+def vec_episode_tracking(venv):
+    """:class:`EpisodeTracking` for an SB3 ``VecEnv`` whose finished envs report their last
+    step's info (as :func:`cdslm_gym.vector.sb3_vec_env` does): the same statistics in the
+    info of each env's last step."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class VecEpisodeTracking(VecEnvWrapper):
+        def reset(self):
+            n = self.num_envs
+            self._sq, self._max, self._body = np.zeros(n), np.zeros(n), np.zeros(n)
+            self._n = np.zeros(n, dtype=np.int64)
+            return self.venv.reset()
+
+        def step_wait(self):
+            obs, rewards, dones, infos = self.venv.step_wait()
+            for i, info in enumerate(infos):
+                e = float(info["tip_error"])
+                self._sq[i] += e * e
+                self._max[i] = max(self._max[i], e)
+                self._body[i] = max(self._body[i], float(info["body_deviation"]))
+                self._n[i] += 1
+                if dones[i]:
+                    info.update(tip_rmse=math.sqrt(self._sq[i] / self._n[i]),
+                                tip_max=self._max[i], body_deviation_max=self._body[i])
+                    self._sq[i] = self._max[i] = self._body[i] = 0.0
+                    self._n[i] = 0
+            return obs, rewards, dones, infos
+
+    return VecEpisodeTracking(venv)
+
+
 def make_env(env_id: str, **kwargs) -> gym.Env:
     """``gymnasium.make(env_id, **kwargs)`` wrapped in :class:`EpisodeTracking`; importable
     by subprocess workers (it registers the ids itself)."""

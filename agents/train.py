@@ -53,10 +53,16 @@ from agents.common import (
     parse_key_values,
     prepare_hyperparams,
     resolve_env,
+    vec_episode_tracking,
     versions,
 )
 
 __all__ = ["train", "build_vec_env", "write_learning_curve", "main", "EVAL_SEED_OFFSET"]
+
+#: How training envs are vectorised: SB3's DummyVecEnv / SubprocVecEnv of single envs, or
+#: ``gymnasium.make_vec``'s vector entry point in this process (TipFollow's kinematic
+#: backend is batched in numpy there, :mod:`cdslm_gym.vector`).
+VEC_ENVS = ("dummy", "subproc", "batched")
 
 #: The eval env's seeds start here above the training seed (other scenes than training).
 EVAL_SEED_OFFSET = 10_000
@@ -71,10 +77,29 @@ def build_vec_env(setup: EnvSetup, *, n_envs: int, seed: int, monitor_dir: Path 
     :data:`~agents.common.MONITOR_KEYWORDS` to ``monitor_dir`` if given) around
     :class:`~agents.common.EpisodeTracking`; seeds ``seed + rank``."""
     from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-    if vec_env not in ("dummy", "subproc"):
-        raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
+    if vec_env == "batched":  # gymnasium.make_vec's vector entry point, in this process
+        import gymnasium as gym
+
+        import cdslm_gym  # noqa: F401
+        from cdslm_gym.vector import sb3_vec_env
+
+        if gym.spec(setup.env_id).vector_entry_point:
+            venv = gym.make_vec(setup.env_id, num_envs=n_envs,
+                                vectorization_mode="vector_entry_point", **setup.kwargs())
+        else:  # no batched version: single envs, reset within the step as SB3 expects
+            venv = gym.make_vec(setup.env_id, num_envs=n_envs, vectorization_mode="sync",
+                                vector_kwargs={"autoreset_mode":
+                                               gym.vector.AutoresetMode.SAME_STEP},
+                                **setup.kwargs())
+        if monitor_dir is not None:
+            monitor_dir.mkdir(parents=True, exist_ok=True)
+        return VecMonitor(vec_episode_tracking(sb3_vec_env(venv)),
+                          None if monitor_dir is None else str(monitor_dir / "batched"),
+                          info_keywords=MONITOR_KEYWORDS)
     cls = DummyVecEnv if vec_env == "dummy" else SubprocVecEnv
     return make_vec_env(functools.partial(make_env, setup.env_id), n_envs=n_envs, seed=seed,
                         env_kwargs=setup.kwargs(), vec_env_cls=cls,
@@ -213,7 +238,10 @@ def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None
             env; ``<= 0`` disables. eval_episodes: episodes per evaluation.
         save_freq: checkpoint every this many timesteps; ``<= 0`` disables.
         vec_env: ``"dummy"`` (default; the envs step in well under a millisecond, so
-            subprocesses rarely pay on 2 cores) or ``"subproc"``.
+            subprocesses rarely pay on 2 cores), ``"subproc"``, or ``"batched"``
+            (``gymnasium.make_vec``'s vector entry point in this process: TipFollow's
+            kinematic backend batched in numpy, :mod:`cdslm_gym.vector`; other envs as
+            Gymnasium's ``SyncVectorEnv``).
         n_threads: torch threads (``<= 0``: torch's default).
         progress_bar, tensorboard, verbose: SB3's.
         callbacks: further SB3 callbacks for ``learn``.
@@ -276,7 +304,9 @@ def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None
     if eval_freq > 0:
         from stable_baselines3.common.callbacks import BaseCallback
 
-        eval_env = build_vec_env(setup, n_envs=1, seed=seed + EVAL_SEED_OFFSET)
+        # the same vectorisation as training, so that SB3 can sync the VecNormalize stats
+        eval_env = build_vec_env(setup, n_envs=1, seed=seed + EVAL_SEED_OFFSET,
+                                 vec_env="batched" if vec_env == "batched" else "dummy")
         if prep.normalize is not None:
             eval_env = VecNormalize(eval_env, **{**prep.normalize, "training": False,
                                                  "norm_reward": False})
@@ -363,7 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--eval-freq", type=int, default=10_000, help="timesteps; <= 0: none")
     ap.add_argument("--eval-episodes", type=int, default=3)
     ap.add_argument("--save-freq", type=int, default=50_000, help="timesteps; <= 0: none")
-    ap.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
+    ap.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
+                    help="batched: gymnasium.make_vec's batched TipFollow (kinematic backend)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (<= 0: default)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--no-tensorboard", action="store_true")

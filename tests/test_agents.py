@@ -96,6 +96,22 @@ def test_train_smoke_saves_and_reloads(algo, tmp_path, ppo_trained):
         assert a.shape == (3,) and np.all(np.abs(a) <= 1)
 
 
+def test_train_on_the_batched_vector_env(tmp_path):
+    """``vec_env="batched"``: the training envs are one TipFollowVectorEnv, episodes reach the
+    learning curve with their tracking statistics, and evaluation (VecNormalize synced)
+    runs."""
+    import csv
+
+    run = tr.train("ppo", config=KINEMATIC, env_kwargs=SHORT, overrides={**TINY["ppo"],
+                   "n_envs": 4}, timesteps=512, out=tmp_path / "b", eval_freq=256,
+                   eval_episodes=1, save_freq=0, progress_bar=False, vec_env="batched")
+    with open(run / "learning_curve.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) >= 4  # 20-step episodes, 4 envs, 512 steps
+    assert all(float(r["tip_rmse_mm"]) > 0 and int(r["length"]) > 0 for r in rows)
+    assert (run / "model.zip").exists()
+
+
 def test_same_seed_same_run(tmp_path, ppo_run):
     import torch
 
