@@ -293,10 +293,41 @@ def test_distance_query_equals_min_distance_and_brute_force(courses):
             brute = min(mujoco.mj_geomDistance(m, d, int(a), int(b), 0.05, None)
                         for a in ix.robot_geoms for b in ix.world_geoms)
             assert new == pytest.approx(brute, abs=1e-9), (seed, f)
-            if brute >= 0.0:  # min_distance's bound is not one for penetration depth
-                old = ix.min_distance(m, d, ix.robot_geoms, ix.world_geoms, 0.05)[0]
-                assert new == pytest.approx(old, abs=1e-9), (seed, f)
+            old = ix.min_distance(m, d, ix.robot_geoms, ix.world_geoms, 0.05)[0]
+            assert old == pytest.approx(brute, abs=1e-9), (seed, f)
             assert query.min_distance(d, 0.05)[0] == pytest.approx(brute, abs=1e-9)
+
+
+def test_min_distance_equals_brute_force_when_penetrating(courses):
+    """ModelIndex.min_distance is the brute-force minimum of mj_geomDistance over all pairs,
+    in either argument order, on configurations driven deep into the obstacles (the
+    reference's joint angles plus 0.05 rad noise: most penetrate by centimetres) and with
+    the floor plane among the geoms."""
+    rng = np.random.default_rng(7)
+    n_deep = 0
+    for seed in (1, 2, 3):  # pipe, plates, forest
+        course = courses[seed]
+        sim = CDSLMSim(R, course.scene, water=None)
+        m, d, ix = sim.model, sim.data, sim.index
+        follower = TipFollower(course.path, R)
+        for _ in range(20):
+            f = rng.uniform(0.1, course.max_feed)
+            q = follower.joint_angles(f) + rng.normal(size=R.n_joints) * 0.05
+            d.qpos[ix.feed_qpos] = f
+            d.qpos[ix.joint_qpos] = np.clip(q, -R.joint_limit, R.joint_limit)
+            mujoco.mj_kinematics(m, d)
+            for a, b in ((ix.robot_geoms, ix.world_geoms), (ix.world_geoms, ix.robot_geoms)):
+                dists = [(mujoco.mj_geomDistance(m, d, int(ga), int(gb), 0.05, None), ga, gb)
+                         for ga in a for gb in b]
+                brute = min(x[0] for x in dists)
+                got, ga, gb, ft = ix.min_distance(m, d, a, b, 0.05)
+                assert got == pytest.approx(brute, abs=1e-9), seed
+                if brute < 0.05:
+                    assert mujoco.mj_geomDistance(m, d, ga, gb, 0.05, None) == \
+                        pytest.approx(got, abs=1e-9)
+                    assert ft is not None and ft.shape == (6,)
+            n_deep += brute < -0.005
+    assert n_deep >= 20  # the test does cover deep penetration
 
 
 def test_course_reference_table_is_the_fresh_one(courses):

@@ -687,7 +687,11 @@ class ModelIndex:
         ``mujoco.mj_geomDistance``. The bound is the distance from each ``a`` geom's
         bounding sphere to each ``b`` geom's oriented bounding box (``model.geom_aabb``), or
         the signed distance to the plane where either geom is a plane: tighter than
-        sphere-to-sphere for long boxes (pipe staves).
+        sphere-to-sphere for long boxes (pipe staves). The bound is a lower bound on a
+        non-negative distance only (a sphere and a box that overlap have a negative bound
+        however deep the geoms penetrate), so every pair whose bound is negative is
+        measured as well: the result is the brute-force minimum over all pairs, penetration
+        depth included.
         Returns ``(distance, ga, gb, fromto (6,))``, or ``(distmax, -1, -1, None)`` when no
         pair is closer than ``distmax`` (m).
         """
@@ -711,13 +715,13 @@ class ModelIndex:
                 bound[ia, :] = ((data.geom_xpos[geoms_b] - data.geom_xpos[g]) @ normal
                                 - model.geom_rbound[geoms_b])
         bound = bound.ravel()
-        cand = np.flatnonzero(bound < distmax)
+        cand = np.flatnonzero((bound < distmax) | (bound < 0.0))
         cand = cand[np.argsort(bound[cand], kind="stable")]
         nb = geoms_b.size
         best, best_pair, best_ft = distmax, (-1, -1), None
         fromto = np.zeros(6)
         for k in cand.tolist():
-            if bound[k] >= best:
+            if bound[k] >= best and bound[k] >= 0.0:
                 break
             ga, gb = int(geoms_a[k // nb]), int(geoms_b[k % nb])
             d = mujoco.mj_geomDistance(model, data, ga, gb, best, fromto)
