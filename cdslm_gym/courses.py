@@ -40,6 +40,7 @@ such a lead-in.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -70,7 +71,6 @@ from cdslm_gym.tipfollow import (
     TipFollower,
     TipFollowResult,
     follow_feeds,
-    follow_path,
 )
 
 __all__ = [
@@ -312,12 +312,19 @@ def _path_rejection(path: Path, robot: RobotConfig, *, step: float, n_steps: int
         return "heading"
     if n_steps * step > path.length:
         return "too short"
+    # follow_path(path, robot, method="exact", step=step, n_steps=n_steps,
+    # check_limits=False)'s joint angles, without the result's metrics (tip error and body
+    # deviation cost more than the solves)
+    follower = TipFollower(path, robot, method="exact", check_limits=False)
+    largest = 0.0
     try:
-        res = follow_path(path, robot, method="exact", step=step, n_steps=n_steps,
-                          check_limits=False)
+        for i in range(1, n_steps + 1):
+            f = i * step
+            follower._solve(f)
+            largest = max(largest, float(np.abs(follower._replay(f)).max()))
     except PathTooShortError:
         return "too short"
-    if np.abs(res.joint_angles).max() > max_joint_angle:
+    if largest > max_joint_angle:
         return "joint angle"
     return None
 
@@ -517,13 +524,14 @@ class _Sweep:
         return min(float(d), bound)
 
 
-def _sweeps(reference: TipFollowResult, robot: RobotConfig) -> tuple[_Sweep, ...]:
-    """The reference body as two families of capsules, as the simulator builds each link:
+def _sweeps(kp: np.ndarray, robot: RobotConfig) -> tuple[_Sweep, ...]:
+    """The reference body, key points ``kp`` ``(F, n+1, 3)`` m over the sweep's feeds
+    (:func:`_sweep_key_points`), as two families of capsules, as the simulator builds each
+    link:
     the disc zones (``[0, h/2 + t/2]`` and ``[L - h/2 - t/2, L]`` along the link: the
     universal joint's cross, a joint disc, the end effector) of radius ``disc_diameter / 2``,
     with the carriage behind K1; and the link tube between them, of radius
     ``link_diameter / 2``. The MuJoCo check of every course confirms the geometry."""
-    kp = reference.key_points  # (F, n+1, 3)
     k0 = kp[:, :-1].reshape(-1, 3)
     k1 = kp[:, 1:].reshape(-1, 3)
     L = robot.link_length
@@ -559,14 +567,26 @@ def _grid_feeds(table: ReferenceTable, max_feed: float, step: float) -> np.ndarr
     return np.append(grid, max_feed)
 
 
-def _reference(path: Path, robot: RobotConfig, max_feed: float):
-    """The exact tip-following of a course: ``(TipFollowResult on the sweep feeds,
-    ReferenceTable to max_feed)``, both from one follower (the sweep's feeds lie on the
-    table's grid: every ``_SWEEP_STEP`` and ``max_feed``)."""
-    table = ReferenceTable(path, robot, max_feed=max_feed, resolution=_TABLE_RESOLUTION)
-    feeds = _grid_feeds(table, max_feed, _SWEEP_STEP)
-    step = float(feeds[1] - feeds[0])
-    return follow_feeds(table.follower, feeds, step=step), table
+def _reference(path: Path, robot: RobotConfig, max_feed: float) -> ReferenceTable:
+    """The exact tip-following of a course tabulated to ``max_feed``: its follower also
+    serves the sweep (:func:`_sweep_key_points`), the MuJoCo check and
+    :attr:`Course.reference`."""
+    return ReferenceTable(path, robot, max_feed=max_feed, resolution=_TABLE_RESOLUTION)
+
+
+def _sweep_key_points(table: ReferenceTable, max_feed: float) -> np.ndarray:
+    """Key points ``(F, n+1, 3)`` m of the exact tip-following at the sweep's feeds
+    (``_grid_feeds(table, max_feed, _SWEEP_STEP)``), read off ``table`` (the same records
+    :func:`~cdslm_gym.tipfollow.follow_feeds` replays): the body the obstacles are
+    designed against, without the metrics of a :class:`TipFollowResult`."""
+    k = max(1, int(math.floor(_SWEEP_STEP / table.spacing + 1e-9)))
+    rows = np.arange(0, len(table.feeds), k)
+    rows = rows[table.feeds[rows] < max_feed - 1e-12]
+    if table.feeds[-1] == max_feed:
+        last = table.key_points[-1]
+    else:
+        last = table.follower.key_points(max_feed)
+    return np.concatenate([table.key_points[rows], last[None]])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -613,7 +633,10 @@ class Course:
         robot: the arm it was designed for.
         reference: exact tip-following (:func:`~cdslm_gym.tipfollow.follow_feeds`) over
             feeds ``0..max_feed`` at the sweep step the obstacles were designed on: every
-            2 mm of the 0.5 mm grid of ``reference_table``, and ``max_feed``.
+            2 mm of the 0.5 mm grid of ``reference_table``, and ``max_feed``. Pass None
+            (with a ``reference_table``) to have it made from the table's follower on
+            first access: its metrics (tip error, body deviation) cost more than the
+            design itself needs.
         path_spec: the path's parameters (:func:`path_from_dict` rebuilds it).
         min_clearance: the smallest robot-obstacle distance (m) MuJoCo measured on the built
             model over the check's feed grid (about 3 mm); capped at ``clearance + 0.05``;
@@ -629,17 +652,25 @@ class Course:
     max_feed: float
     clearance: float
     robot: RobotConfig = field(repr=False)
-    reference: TipFollowResult = field(repr=False)
+    reference: TipFollowResult | None = field(repr=False)
     path_spec: dict = field(repr=False)
     min_clearance: float
     reference_table: ReferenceTable | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if self.__dict__.get("reference") is None:
+            if self.reference_table is None:
+                raise ValueError("Course needs a reference or a reference_table, got neither")
+            # made on first access by the class's cached property (_course_reference)
+            del self.__dict__["reference"]
 
     def swept_capsules(self) -> list[tuple[np.ndarray, float]]:
         """The reference body over the reference feeds as capsules: a list of
         ``(segments (M, 2, 3) m, radius m)``, the joint-disc zones of every link (and the
         carriage) with ``disc_diameter / 2`` and the link tubes with ``link_diameter / 2``."""
-        return [(np.stack([sw.a, sw.b], axis=1), sw.radius)
-                for sw in _sweeps(self.reference, self.robot)]
+        kp = self.reference.key_points if self.reference_table is None else \
+            _sweep_key_points(self.reference_table, self.max_feed)
+        return [(np.stack([sw.a, sw.b], axis=1), sw.radius) for sw in _sweeps(kp, self.robot)]
 
     def to_dict(self) -> dict:
         """Plain, YAML-friendly description (SI units): kind, max_feed, clearance,
@@ -672,9 +703,23 @@ class Course:
         obstacles = [obstacle_from_dict(dict(o)) if isinstance(o, Mapping) else o
                      for o in data["obstacles"]]
         scene = Scene(obstacles=tuple(obstacles))
-        reference, table = _reference(path, robot, max_feed)
-        return cls(kind, path, scene, max_feed, float(data["clearance"]), robot, reference,
+        table = _reference(path, robot, max_feed)
+        return cls(kind, path, scene, max_feed, float(data["clearance"]), robot, None,
                    spec, float(data.get("min_clearance", math.nan)), table)
+
+
+def _course_reference(course: Course) -> TipFollowResult:
+    """:attr:`Course.reference` made from the course's table: its follower already holds
+    every record, so this costs the result's metrics only."""
+    table = course.reference_table
+    feeds = _grid_feeds(table, course.max_feed, _SWEEP_STEP)
+    return follow_feeds(table.follower, feeds, step=float(feeds[1] - feeds[0]))
+
+
+# a Course made with reference=None drops the field from its __dict__ (__post_init__):
+# the attribute then falls through to this cached property, computed once on first access
+Course.reference = functools.cached_property(_course_reference)
+Course.reference.__set_name__(Course, "reference")
 
 
 def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None = None,
@@ -758,10 +803,10 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
         if isinstance(made, str):
             failures.append(made)
             continue
-        path, spec, obstacles, (reference, table) = made
+        path, spec, obstacles, table = made
         scene = Scene(obstacles=tuple(obstacles))
         if not verify:
-            return Course(kind, path, scene, max_feed, clearance, robot, reference, spec,
+            return Course(kind, path, scene, max_feed, clearance, robot, None, spec,
                           math.nan, table)
         try:
             dist, contacts = course_clearance(path, scene, robot, max_feed=max_feed,
@@ -770,7 +815,7 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
             failures.append(f"build_model: {exc}")
             continue
         if contacts == 0 and dist >= clearance:
-            return Course(kind, path, scene, max_feed, clearance, robot, reference, spec, dist,
+            return Course(kind, path, scene, max_feed, clearance, robot, None, spec, dist,
                           table)
         failures.append(f"MuJoCo clearance {dist:.6f} m with {contacts} contacts")
     raise RuntimeError(f"make_obstacle_course(kind={kind!r}) found no valid course in "
@@ -869,7 +914,7 @@ def _pipe_course(rng, robot: RobotConfig, clearance: float, max_feed: float):
         reference = _reference(path, robot, max_feed)
     except ValueError as exc:
         return f"pipe reference: {exc}"
-    sweeps = _sweeps(reference[0], robot)
+    sweeps = _sweeps(_sweep_key_points(reference, max_feed), robot)
     wall, n_staves = 0.005, 16
     n_seg = max(2, math.ceil(angle / math.radians(5.0)))
     kwargs = dict(bend_radius=radius, bend_angle=angle, wall_thickness=wall,
@@ -922,7 +967,7 @@ def _pipe_bore(centre: np.ndarray, sweeps: tuple[_Sweep, ...], clearance: float,
 def _plates_course(rng, robot, clearance, max_feed, n_plates, lead_in):
     path = random_smooth_path(rng, robot=robot, max_feed=max_feed, lead_in=lead_in)
     reference = _reference(path, robot, max_feed)
-    sweeps = _sweeps(reference[0], robot)
+    sweeps = _sweeps(_sweep_key_points(reference, max_feed), robot)
     extra = _extra(sweeps, clearance)
     thickness = 0.01
     s_lo, s_hi = 0.15, max_feed - 0.05
@@ -1012,7 +1057,7 @@ def _enclosing_centre(pts: np.ndarray) -> np.ndarray:
 def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in):
     path = random_smooth_path(rng, robot=robot, max_feed=max_feed, lead_in=lead_in)
     reference = _reference(path, robot, max_feed)
-    sweeps = _sweeps(reference[0], robot)
+    sweeps = _sweeps(_sweep_key_points(reference, max_feed), robot)
     extra = _extra(sweeps, clearance)
     max_offset = 0.3
     posts: list[Cylinder] = []

@@ -180,6 +180,22 @@ def test_swept_capsules(courses):
     assert caps[1][0].shape == (f * R.n_sections, 2, 3)
 
 
+def test_sweep_reads_the_reference(courses):
+    """The sweep's key points (read off the course's table) are the lazily made reference's
+    (follow_feeds on the sweep feeds, max_feed last); a course read back from its dict
+    makes the same reference; one made with neither reference nor table is refused."""
+    from cdslm_gym.courses import Course, _sweep_key_points
+
+    for seed in (1, 2, 3):
+        course = courses[seed]
+        kp = _sweep_key_points(course.reference_table, course.max_feed)
+        assert course.reference.feeds[-1] == course.max_feed
+        np.testing.assert_allclose(kp, course.reference.key_points, rtol=0, atol=1e-12)
+        assert course.reference is course.reference  # made once
+    with pytest.raises(ValueError, match="reference_table"):
+        Course("pipe", courses[1].path, courses[1].scene, 0.5, 0.01, R, None, {}, 0.0)
+
+
 # ------------------------------------------------------------------------ random paths
 
 
