@@ -317,10 +317,10 @@ def _path_rejection(path: Path, robot: RobotConfig, *, step: float, n_steps: int
     # deviation cost more than the solves)
     follower = TipFollower(path, robot, method="exact", check_limits=False)
     largest = 0.0
+    feeds = [i * step for i in range(1, n_steps + 1)]
     try:
-        for i in range(1, n_steps + 1):
-            f = i * step
-            follower._solve(f)
+        follower._solve_many(feeds)  # the records f, f - L, .. in blocks of a link length
+        for f in feeds:
             largest = max(largest, float(np.abs(follower._replay(f)).max()))
     except PathTooShortError:
         return "too short"
@@ -434,20 +434,27 @@ def _segment_distance(p0, p1, q0, q1) -> np.ndarray:
 
 
 def _line_window(a: np.ndarray, b: np.ndarray, origin: np.ndarray, direction: np.ndarray,
-                 lo: float, hi: float):
+                 lo, hi):
     """Radial extent of segments ``[a, b]`` (``(M, 3)``) about the line ``origin + z d``
-    where their axial coordinate z lies in ``[lo, hi]``.
+    where their axial coordinate z lies in ``[lo, hi]``, for W windows at once.
 
-    Returns ``(inside, rho_max, rho_min)``, each ``(M,)``: whether any part of the segment
-    lies in the window, and the largest and smallest distance of that part from the line
-    (the distance is convex along a segment, so its largest value is at an end of the part).
+    Args:
+        lo, hi: window bounds (m), floats or ``(W,)`` arrays.
+
+    Returns ``(inside, rho_max, rho_min)``, each ``(M,)`` (float windows) or ``(W, M)``:
+    whether any part of the segment lies in the window, and the largest and smallest
+    distance of that part from the line (the distance is convex along a segment, so its
+    largest value is at an end of the part).
     """
+    lo = np.asarray(lo, dtype=float)[..., None]
+    hi = np.asarray(hi, dtype=float)[..., None]
     za = (a - origin) @ direction
     zb = (b - origin) @ direction
     dz = zb - za
+    flat = np.abs(dz) > 1e-15
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_lo = np.where(np.abs(dz) > 1e-15, (lo - za) / dz, np.where(za >= lo, -np.inf, np.inf))
-        t_hi = np.where(np.abs(dz) > 1e-15, (hi - za) / dz, np.where(za <= hi, np.inf, -np.inf))
+        t_lo = np.where(flat, (lo - za) / dz, np.where(za >= lo, -np.inf, np.inf))
+        t_hi = np.where(flat, (hi - za) / dz, np.where(za <= hi, np.inf, -np.inf))
     t0 = np.maximum(np.minimum(t_lo, t_hi), 0.0)
     t1 = np.minimum(np.maximum(t_lo, t_hi), 1.0)
     inside = t0 <= t1
@@ -456,13 +463,13 @@ def _line_window(a: np.ndarray, b: np.ndarray, origin: np.ndarray, direction: np
     # perpendicular components
     wa = (a - origin) - za[:, None] * direction
     wd = (b - a) - dz[:, None] * direction
-    rho0 = np.linalg.norm(wa + t0[:, None] * wd, axis=1)
-    rho1 = np.linalg.norm(wa + t1[:, None] * wd, axis=1)
+    rho0 = np.linalg.norm(wa + t0[..., None] * wd, axis=-1)
+    rho1 = np.linalg.norm(wa + t1[..., None] * wd, axis=-1)
     ww = np.einsum("ij,ij->i", wd, wd)
     with np.errstate(divide="ignore", invalid="ignore"):
         ts = np.where(ww > 1e-18, -np.einsum("ij,ij->i", wa, wd) / ww, t0)
     ts = np.clip(ts, t0, t1)
-    rho_s = np.linalg.norm(wa + ts[:, None] * wd, axis=1)
+    rho_s = np.linalg.norm(wa + ts[..., None] * wd, axis=-1)
     return inside, np.maximum(rho0, rho1), np.minimum(np.minimum(rho0, rho1), rho_s)
 
 
@@ -476,7 +483,8 @@ def _radial_need(sweeps: tuple[_Sweep, ...], origin: np.ndarray, direction: np.n
     coordinate lies in ``[lo, hi]`` must keep ``rho <= r - gap``; beyond the ends, at axial
     distance ``dz`` in ``(0, gap)``, it needs only ``r - rho >= sqrt(gap^2 - dz^2)`` (taken on
     ``bands`` sub-windows, each with its nearer ``dz``); a piece whose smallest ``rho`` is at
-    least ``outer +`` its gap is clear on the outside.
+    least ``outer +`` its gap is clear on the outside. All ``2 bands + 1`` windows of a
+    sweep are measured in one :func:`_line_window` call.
     """
     need = 0.0
     for sw in sweeps:
@@ -491,11 +499,11 @@ def _radial_need(sweeps: tuple[_Sweep, ...], origin: np.ndarray, direction: np.n
             dz0, dz1 = gap * k / bands, gap * (k + 1) / bands
             g = math.sqrt(max(gap * gap - dz0 * dz0, 0.0))
             windows += [(hi + dz0, hi + dz1, g), (lo - dz1, lo - dz0, g)]
-        for w_lo, w_hi, g in windows:
-            inside, rmax, rmin = _line_window(a, b, origin, direction, w_lo, w_hi)
-            near = inside & (rmin < outer + g)
-            if np.any(near):
-                need = max(need, float(rmax[near].max()) + g)
+        w_lo, w_hi, g = (np.array(v) for v in zip(*windows, strict=True))
+        inside, rmax, rmin = _line_window(a, b, origin, direction, w_lo, w_hi)
+        near = inside & (rmin < (outer + g)[:, None])
+        if np.any(near):
+            need = max(need, float((rmax + g[:, None])[near].max()))
     return need
 
 

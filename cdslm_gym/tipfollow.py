@@ -226,6 +226,151 @@ class TipFollower:
         return TerminalRecord(feed, np.array([t1, t2]), np.array(rot), tip, target,
                               abs(dist - L), arc, index)
 
+    def _solve_many(self, feeds) -> list[TerminalRecord]:
+        """The records at ``feeds`` (m, each in [0, n L]), in their order, solving those not
+        held yet. ``"exact"`` solves the missing ones in blocks of one link length of feed
+        (:meth:`_solve_block`): a record at feed f needs only the one at f - L, so every
+        feed of ``[f0, f0 + L)`` is solved at once, in numpy, once those below f0 are
+        known; the other methods solve one at a time. The records equal :meth:`solve`'s."""
+        keys = [_feed_key(f) for f in feeds]
+        records = self._records
+        if self.method == "exact":
+            # every record the feeds need (the chains f - L, f - 2 L, .. down to the feed
+            # line), in increasing feed
+            need, key_l = set(), self._key_L
+            for k in keys:
+                while k > 0 and k not in records and k not in need:
+                    need.add(k)
+                    k -= key_l
+            todo = sorted(need)
+            i = 0
+            while i < len(todo):
+                j = bisect.bisect_left(todo, todo[i] + key_l, lo=i)
+                self._solve_block(todo[i:j])
+                i = j
+        return [records.get(k) or self._solve_key(k) for k in keys]
+
+    def _solve_block(self, keys: list[int]) -> None:
+        """Solve the terminal records at ``keys`` (increasing, within one link length of
+        feed of each other, so each one's record at f - L is held or on the feed line) as
+        one batch: the sphere tracing and secant iteration of :meth:`_exact` and Eq. 10-11
+        of :meth:`_solve_terminal`, elementwise in numpy, the same operations as the scalar
+        solver's. A block with a joint beyond its limit (with ``check_limits``) or past the
+        path's end is solved one at a time instead, which raises as :meth:`solve` does."""
+        t_start = time.perf_counter()
+        path, L = self.path, self._L
+        L2 = L * L
+        records = self._records
+        n_k = len(keys)
+        feed = np.array(keys, dtype=float) * _FEED_QUANTUM
+        centre = np.zeros((n_k, 3))
+        r_prev = np.broadcast_to(_EYE3, (n_k, 3, 3)).copy()
+        arc_lo = feed.copy()  # on the feed line: chord <= arc + (L - f) < L before arc f
+        for row, key in enumerate(keys):
+            prev_key = key - self._key_L
+            if prev_key <= 0:
+                centre[row, 0] = prev_key * _FEED_QUANTUM
+            else:
+                prev = records[prev_key]
+                centre[row], r_prev[row] = prev.tip, prev.rotation
+                arc_lo[row] = prev.arc + L
+        arcs, params, verts = path._s, path._t, path._v
+        n_v = len(arcs)
+        # sphere tracing (see _exact), every row at once until each has its first vertex
+        # outside the sphere
+        i = np.maximum(np.searchsorted(arcs, arc_lo - 1e-6, side="left") - 1, 0)
+        j = np.zeros(n_k, dtype=np.int64)
+        active = np.arange(n_k)
+        while active.size:
+            ia = i[active]
+            d = verts[ia] - centre[active]
+            gap = L - np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2)
+            out = gap <= 0.0
+            j[active[out]] = ia[out]
+            active, ia, gap = active[~out], ia[~out], gap[~out]
+            k = np.searchsorted(arcs, arcs[ia] + gap, side="right") - 1
+            i[active] = np.where(k > ia, k, ia + 1)
+            if np.any(i[active] >= n_v):
+                self.finder_time += time.perf_counter() - t_start
+                for key in keys:  # raises PathTooShortError at the first such feed
+                    self._solve_key(key)
+                return
+        j = np.maximum(j, 1)
+        # closed-form sphere-segment root on [V_(j-1), V_j], then the secant iteration
+        a, b = verts[j - 1], verts[j]
+        e, w = b - a, a - centre
+        qa = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2]
+        qb = e[:, 0] * w[:, 0] + e[:, 1] * w[:, 1] + e[:, 2] * w[:, 2]
+        ga = w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1] + w[:, 2] * w[:, 2] - L2
+        db = b - centre
+        gb = db[:, 0] ** 2 + db[:, 1] ** 2 + db[:, 2] ** 2 - L2
+        u = np.minimum(np.maximum((-qb + np.sqrt(np.maximum(qb * qb - qa * ga, 0.0))) / qa,
+                                  0.0), 1.0)
+        ta, tb = params[j - 1], params[j]
+        t = ta + u * (tb - ta)
+        low = u < 0.5
+        t_prev, g_prev = np.where(low, ta, tb), np.where(low, ga, gb)
+        target = np.empty((n_k, 3))
+        t_final = t.copy()
+        active = np.arange(n_k)
+        tol = self.tol
+        for _ in range(60):
+            p = path._eval(t[active])
+            d = p - centre[active]
+            gr = d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2 - L2
+            target[active], t_final[active] = p, t[active]
+            conv = np.abs(np.sqrt(gr + L2) - L) <= tol
+            keep = ~conv
+            active, gr, ta_, tb_ = active[keep], gr[keep], ta[active[keep]], tb[active[keep]]
+            if not active.size:
+                break
+            ga_, gb_, tc = ga[active], gb[active], t[active]
+            inner = gr < 0.0
+            ta_ = np.where(inner, tc, ta_)
+            ga_ = np.where(inner, gr, ga_)
+            tb_ = np.where(inner, tb_, tc)
+            gb_ = np.where(inner, gb_, gr)
+            tp, gp = t_prev[active], g_prev[active]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_new = np.where(gr != gp, tc - gr * (tc - tp) / (gr - gp), np.nan)
+                bad = ~((ta_ < t_new) & (t_new < tb_))
+                t_new = np.where(bad, ta_ - ga_ * (tb_ - ta_) / (gb_ - ga_), t_new)
+            bad = ~((ta_ < t_new) & (t_new < tb_))
+            t_new = np.where(bad, 0.5 * (ta_ + tb_), t_new)
+            ta[active], tb[active], ga[active], gb[active] = ta_, tb_, ga_, gb_
+            t_prev[active], g_prev[active], t[active] = tc, gr, t_new
+        else:  # rows the 60 steps left unconverged: the scalar solver's last t
+            t_final[active] = t[active]
+        w_t = (t_final - params[j - 1]) / (params[j] - params[j - 1])
+        arc = arcs[j - 1] + w_t * (arcs[j] - arcs[j - 1])
+        self.finder_time += time.perf_counter() - t_start
+        # Eq. 10-11 per row, as _solve_terminal: u = R_prev^T (target - K_n) / |..|
+        d = target - centre
+        dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+        r = r_prev
+        ux = (r[:, 0, 0] * d[:, 0] + r[:, 1, 0] * d[:, 1] + r[:, 2, 0] * d[:, 2]) / dist
+        uy = (r[:, 0, 1] * d[:, 0] + r[:, 1, 1] * d[:, 1] + r[:, 2, 1] * d[:, 2]) / dist
+        uz = (r[:, 0, 2] * d[:, 0] + r[:, 1, 2] * d[:, 1] + r[:, 2, 2] * d[:, 2]) / dist
+        t1, t2 = np.arctan2(uy, ux), np.arcsin(np.minimum(np.maximum(uz, -1.0), 1.0))
+        lim = self.robot.joint_limit
+        if self.check_limits and (np.any(np.abs(t1) > lim) or np.any(np.abs(t2) > lim)):
+            for key in keys:  # raises the scalar solver's ValueError at the first feed
+                self._solve_key(key)
+            return
+        c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+        zero = np.zeros(n_k)
+        q = np.stack([np.stack([c1 * c2, -s1, -c1 * s2], axis=-1),
+                      np.stack([s1 * c2, c1, -s1 * s2], axis=-1),
+                      np.stack([s2, zero, c2], axis=-1)], axis=1)  # section_rotation
+        rot = (r[:, :, 0, None] * q[:, None, 0] + r[:, :, 1, None] * q[:, None, 1]
+               + r[:, :, 2, None] * q[:, None, 2])  # R_prev Q, summed as the scalar one
+        tip = centre + L * rot[:, :, 0]
+        angles = np.stack([t1, t2], axis=-1)
+        chord = np.abs(dist - L)
+        for row, key in enumerate(keys):
+            records[key] = TerminalRecord(float(feed[row]), angles[row], rot[row], tip[row],
+                                          target[row], float(chord[row]), float(arc[row]), -1)
+
     # ------------------------------------------------------------------ target finders
     def _too_short(self, feed: float) -> PathTooShortError:
         return PathTooShortError(
@@ -866,7 +1011,7 @@ class ReferenceTable:
         self.feeds[-1] = min(self.feeds[-1], self.robot.total_length)
         feeds = self.feeds.tolist()
         # in increasing feed: each solve finds the record a link length before it in place
-        recs = [self.follower._solve(f) for f in feeds]
+        recs = self.follower._solve_many(feeds)
         term = np.array([r.angles for r in recs])  # (N+1, 2)
         keys = np.array([_feed_key(f) for f in feeds], dtype=np.int64)
         back = (n - 1 - np.arange(n)) * self.follower._key_L  # (n,) key offset of section k

@@ -181,3 +181,53 @@ def test_path_too_short_and_not_at_origin():
         follow_path(SPIRAL.shifted([0.1, 0, 0]), R, n_steps=10)
     ok = follow_path(SPIRAL.shifted([0.1, 0, 0]).shifted([-0.1, 0, 0]), R, n_steps=10)
     assert ok.tip_error.max() <= 1e-9
+
+
+# ---------------------------------------------------------------------- batched exact solver
+def _records_close(a, b, atol=1e-12):
+    assert a.feed == b.feed and a.index == b.index
+    for name in ("angles", "rotation", "tip", "target"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=atol)
+    assert a.chord_error == pytest.approx(b.chord_error, abs=atol)
+    assert a.arc == pytest.approx(b.arc, abs=atol)
+
+
+@pytest.mark.parametrize("which", ["spiral", "random0", "random1", "bend", "helix"])
+def test_batched_exact_solver_equals_the_scalar_one(which):
+    """TipFollower._solve_many (blocks of one link length solved in numpy) gives the
+    scalar solver's records to 1e-12, on the 0.5 mm table grid and at random off-grid
+    feeds (whose chains f - L, f - 2 L, .. are solved in the blocks too)."""
+    from cdslm_gym.courses import bend_path, random_smooth_path
+
+    path = {"spiral": SPIRAL, "helix": helix_path(),
+            "random0": random_smooth_path(np.random.default_rng(0)),
+            "random1": random_smooth_path(np.random.default_rng(1)),
+            "bend": bend_path(0.2, 0.3, 1.5, 0.5)}[which]
+    top = min(R.total_length, path.length - 1.2 * R.link_length)
+    grid = np.arange(int(top / 5e-4)) * 5e-4
+    off = np.sort(np.random.default_rng(2).uniform(0.0, top, 200))
+    for feeds in (grid, off):
+        scalar = TipFollower(path, R, check_limits=False)
+        batch = TipFollower(path, R, check_limits=False)
+        got = batch._solve_many(feeds)
+        assert len(got) == len(feeds)
+        for f, rec in zip(feeds.tolist(), got, strict=True):
+            _records_close(rec, scalar._solve(f))
+        assert batch._records.keys() == scalar._records.keys()
+        np.testing.assert_allclose(batch.joint_angles(feeds[-1]), scalar.joint_angles(feeds[-1]),
+                                   rtol=0, atol=1e-12)
+
+
+def test_batched_exact_solver_raises_as_the_scalar_one():
+    """A joint beyond its limit or the path's end: the same error as the scalar solver."""
+    tight = RobotConfig(joint_limit=math.radians(5.0))
+    feeds = np.arange(1, 400) * 5e-4
+    with pytest.raises(ValueError, match="joint limits") as batch:
+        TipFollower(SPIRAL, tight)._solve_many(feeds)
+    with pytest.raises(ValueError, match="joint limits") as scalar:
+        for f in feeds:
+            TipFollower(SPIRAL, tight)._solve(f)
+    assert str(batch.value) == str(scalar.value)
+    short = line_path(length=0.3)
+    with pytest.raises(PathTooShortError):
+        TipFollower(short, R)._solve_many(np.arange(1, 1000) * 5e-4)
