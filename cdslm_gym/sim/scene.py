@@ -408,6 +408,10 @@ class PipeSection:
         ext[:-1, 1] = ext_at
         e1 = _perpendicular(dirs[0])
         out = []
+        phis = [2.0 * math.pi * j / nst for j in range(nst)]
+        cos_phi = np.array([math.cos(phi) for phi in phis])[:, None]  # (nst, 1)
+        sin_phi = np.array([math.sin(phi) for phi in phis])[:, None]
+        box = mujoco.mjtGeom.mjGEOM_BOX
         for i, a in enumerate(dirs):
             if i > 0:
                 # parallel transport of e1 from dirs[i-1] to a (Rodrigues)
@@ -422,14 +426,14 @@ class PipeSection:
             e2 = np.cross(a, e1)
             lo, hi = -ext[i, 0], lengths[i] + ext[i, 1]
             mid = pts[i] + a * (lo + hi) / 2
+            # the segment's nst staves at once: radial (nst, 3), frames (nst, 3, 3)
+            radial = cos_phi * e1 + sin_phi * e2
+            tangent = np.cross(radial, a)  # (tangent, radial, a) right-handed
+            mats = np.stack([tangent, radial, np.broadcast_to(a, radial.shape)], axis=2)
+            centres = mid + radial * (r + t / 2)
+            size = np.array([half_w, t / 2, (hi - lo) / 2])
             for j in range(nst):
-                phi = 2.0 * math.pi * j / nst
-                radial = math.cos(phi) * e1 + math.sin(phi) * e2
-                tangent = np.cross(radial, a)  # (tangent, radial, a) right-handed
-                mat = np.stack([tangent, radial, a], axis=1)
-                out.append(GeomShape(mujoco.mjtGeom.mjGEOM_BOX,
-                                     np.array([half_w, t / 2, (hi - lo) / 2]),
-                                     mid + radial * (r + t / 2), _quat_from_matrix(mat)))
+                out.append(GeomShape(box, size.copy(), centres[j], _quat_from_matrix(mats[j])))
         return out
 
 
