@@ -127,9 +127,10 @@ class DistanceQuery:
         box = m.geom_aabb[g]
         centre = data.geom_xpos[g] + np.einsum("bij,bj->bi", rot, box[:, :3])
         rt = np.transpose(rot, (0, 2, 1))  # rows: box axes
-        self._axes = rt.reshape(-1, 3).T.copy()  # (3, 3B): p @ axes -> local coords
-        self._offset = np.einsum("bij,bj->bi", rt, centre).reshape(-1)  # (3B,)
-        self._half = box[:, 3:].reshape(-1)  # (3B,)
+        # (3, 3B), coordinate-major: p @ axes -> [local x of every box | y | z]
+        self._axes = np.concatenate([rot[:, :, k].T for k in range(3)], axis=1)
+        self._offset = np.einsum("bij,bj->bi", rt, centre).T.reshape(-1)  # (3B,)
+        self._half = box[:, 3:].T.reshape(-1)  # (3B,)
         self._plane_n = rot[:, :, 2]  # (B, 3) plane normals (z)
         self._plane_p = data.geom_xpos[g].copy()
 
@@ -141,9 +142,16 @@ class DistanceQuery:
         p = data.geom_xpos[self.moving][self._owner] + np.einsum("sij,sj->si", rot,
                                                                  self._local)
         nb = self.static.size
-        local = (p @ self._axes - self._offset).reshape(-1, nb, 3)
-        out = np.maximum(np.abs(local) - self._half.reshape(nb, 3), 0.0)
-        bound = np.sqrt(np.einsum("sbk,sbk->sb", out, out)) - self._radius[:, None]
+        out = p @ self._axes  # (S, 3B): each sphere centre in each box's frame, by axis
+        out -= self._offset
+        np.abs(out, out=out)
+        out -= self._half
+        np.maximum(out, 0.0, out=out)  # outside the box along each axis
+        out *= out
+        bound = out[:, :nb] + out[:, nb:2 * nb]
+        bound += out[:, 2 * nb:]
+        np.sqrt(bound, out=bound)
+        bound -= self._radius[:, None]
         if self._is_plane.any():
             j = np.flatnonzero(self._is_plane)
             bound[:, j] = np.einsum("sk,bk->sb", p, self._plane_n[j]) - np.einsum(
