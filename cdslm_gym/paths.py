@@ -18,7 +18,6 @@ tip-following expects a path that starts at the entry port, the origin
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Callable
 
@@ -26,6 +25,7 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline, CubicSpline
 from scipy.spatial import cKDTree
 
+from cdslm_gym import _kernels
 from cdslm_gym._validation import as_float_array, check_real
 
 __all__ = [
@@ -138,8 +138,7 @@ class Path:
         self._t_of_s = CubicHermiteSpline(s, t, 1.0 / speed)
         self._s_of_t = CubicHermiteSpline(t, s, speed)
         self._tree: cKDTree | None = None
-        self._cubic: list | None = None
-        self._cubic_array: np.ndarray | None = None
+        self._cubic: np.ndarray | None = None
         self._mean_ds = self.length / (len(s) - 1)
         self._smooth = self._breakpoints().size == 0
 
@@ -264,8 +263,9 @@ class Path:
         table (vertices and one-sided dP/dt), started at ``arc_hint`` where that is safe (a
         smooth path, the point not near a centre of curvature); otherwise from the nearest
         dense vertex in the window (or, when that lies on the window's edge and the edge is
-        not the path's end, the nearest vertex of the whole path) and the projection onto
-        its two polyline segments, refined by the same Newton steps. Newton stops once a
+        not the path's end, the nearest vertex of the whole path, by brute force) and the
+        projection onto its two polyline segments, refined by the same Newton steps
+        (compiled: :func:`cdslm_gym._kernels.foot_near`). Newton stops once a
         step moves the foot by less than 0.1 um (the foot is then within about 1e-13 m, as
         Newton converges quadratically). The interpolant departs from the curve by about
         ds^4 |d4P/ds4| / 384 (1e-14 m on the spiral at ds = 0.25 mm; exact for polylines,
@@ -284,31 +284,17 @@ class Path:
             raise ValueError(f"point must be a finite (3,) array, got {point!r}") from None
         if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
             raise ValueError(f"point must be a finite (3,) array, got {point!r}")
-        found = self._newton_from(arc_hint, px, py, pz, window)
-        if found is not None:
-            return found
-        arcs = self._slist
-        n_v = len(arcs)
-        lo = max(bisect.bisect_left(arcs, arc_hint - window) - 1, 0)
-        hi = min(bisect.bisect_right(arcs, arc_hint + window) + 1, n_v)
-        i = -1
-        if hi - lo >= 2:
-            seg = self._v[lo:hi] - np.array((px, py, pz))
-            i = lo + int(np.argmin(np.einsum("ij,ij->i", seg, seg)))
-            if (i == lo and lo > 0) or (i == hi - 1 and hi < n_v):
-                i = -1
-        if i < 0:
-            if self._tree is None:
-                self._tree = cKDTree(self._v)
-            i = int(self._tree.query((px, py, pz))[1])
-        return self._refine_foot(i, px, py, pz)
+        if not window > 0.0:
+            raise ValueError(f"window must be > 0 m, got {window!r}")
+        if not math.isfinite(arc_hint):
+            raise ValueError(f"arc_hint must be finite, got {arc_hint!r}")
+        return _kernels.foot_near(self._v, self._s, self._hermite(), self._mean_ds,
+                                  self._smooth, px, py, pz, float(arc_hint), float(window))
 
     def closest_near_many(self, points, arc_hints, *, window: float = 0.02
                           ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`closest_near` for a batch, vectorised over the rows with the same steps
-        (Newton from the hint where safe; else the window's nearest vertex, or the KD-tree's
-        off the window's edge, and the refinement from it), so that each row's result equals
-        ``closest_near``'s.
+        """:meth:`closest_near` for a batch: the same compiled search row by row
+        (:func:`cdslm_gym._kernels.foot_near_many`).
 
         Args:
             points: ``(m, 3)`` m, finite. arc_hints: ``(m,)`` m. window: m, > 0.
@@ -323,202 +309,18 @@ class Path:
                              f"{p.shape} and {hints.shape}")
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(hints))):
             raise ValueError("points and arc_hints must be finite")
-        m = p.shape[0]
-        dist, arc = np.empty(m), np.empty(m)
-        if self._cubic_array is None:
-            self._cubic_array = np.array(self._hermite())
-        if self._smooth:
-            ok = self._newton_many(p, hints, window, dist, arc)
-        else:
-            ok = np.zeros(m, dtype=bool)
-        rest = np.flatnonzero(~ok)
-        if rest.size:
-            pr = p[rest]
-            i = self._window_vertex_many(pr, hints[rest], window)
-            off = i < 0
-            if off.any():
-                if self._tree is None:
-                    self._tree = cKDTree(self._v)
-                i[off] = self._tree.query(pr[off])[1]
-            dist[rest], arc[rest] = self._refine_many(i, pr)
+        if not window > 0.0:
+            raise ValueError(f"window must be > 0 m, got {window!r}")
+        dist, arc = np.empty(p.shape[0]), np.empty(p.shape[0])
+        _kernels.foot_near_many(self._v, self._s, self._hermite(), self._mean_ds, self._smooth,
+                                np.ascontiguousarray(p), np.ascontiguousarray(hints),
+                                float(window), dist, arc)
         return dist, arc
 
-    def _window_vertex_many(self, p: np.ndarray, hints: np.ndarray, window: float) -> np.ndarray:
-        """Per row, the nearest dense vertex among those within ``window`` of the hint (as
-        :meth:`closest_near`), or -1 where it lies on the window's edge (not the path's
-        end) or the window holds fewer than 2 vertices."""
-        s = self._s
-        n_v = s.size
-        lo = np.maximum(np.searchsorted(s, hints - window, side="left") - 1, 0)
-        hi = np.minimum(np.searchsorted(s, hints + window, side="right") + 1, n_v)
-        width = int((hi - lo).max())
-        idx = lo[:, None] + np.arange(width)
-        inside = idx < hi[:, None]
-        np.minimum(idx, n_v - 1, out=idx)
-        diff = self._v[idx] - p[:, None, :]
-        d2 = np.einsum("ijk,ijk->ij", diff, diff)
-        d2[~inside] = np.inf
-        i = lo + np.argmin(d2, axis=1)
-        edge = ((i == lo) & (lo > 0)) | ((i == hi - 1) & (hi < n_v)) | (hi - lo < 2)
-        i[edge] = -1
-        return i
-
-    def _refine_many(self, i: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_refine_foot` over rows (vertex ``i`` (m,), points ``p`` (m, 3))."""
-        v, s, cubic = self._v, self._s, self._cubic_array
-        n_seg = s.size - 1
-        best = np.full(i.size, np.inf)
-        j = np.zeros(i.size, dtype=np.intp)
-        u = np.zeros(i.size)
-        for jj in (i - 1, i):
-            valid = (jj >= 0) & (jj < n_seg)
-            jc = np.clip(jj, 0, n_seg - 1)
-            a, e = v[jc], v[jc + 1] - v[jc]
-            uu = np.clip(np.einsum("ij,ij->i", p - a, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0)
-            w = a + uu[:, None] * e - p
-            dq = np.where(valid, np.einsum("ij,ij->i", w, w), np.inf)
-            better = dq < best
-            best[better], j[better], u[better] = dq[better], jc[better], uu[better]
-        act = np.arange(i.size)
-        for _ in range(16):
-            if act.size == 0:
-                break
-            ja, ua = j[act], u[act]
-            c = cubic[ja]
-            u1 = ua[:, None]
-            r = c[:, 0:3] + u1 * (c[:, 3:6] + u1 * (c[:, 6:9] + u1 * c[:, 9:12])) - p[act]
-            d = c[:, 3:6] + u1 * (2.0 * c[:, 6:9] + 3.0 * u1 * c[:, 9:12])
-            dd = 2.0 * c[:, 6:9] + 6.0 * u1 * c[:, 9:12]
-            g = np.einsum("ij,ij->i", r, d)
-            speed2 = np.einsum("ij,ij->i", d, d)
-            hess = speed2 + np.einsum("ij,ij->i", r, dd)
-            un = ua - g / np.where(hess > 0.0, hess, speed2)
-            back = (un < 0.0) & (ja > 0) & (g > 0.0)
-            fwd = ~back & (un > 1.0) & (ja < n_seg - 1) & (g < 0.0)
-            jn = np.where(back, ja - 1, np.where(fwd, ja + 1, ja))
-            un = np.where(back, 1.0, np.where(fwd, 0.0, np.clip(un, 0.0, 1.0)))
-            moved = np.abs(un - ua) * np.sqrt(speed2)
-            j[act], u[act] = jn, un
-            act = act[moved > 1e-7]
-        c = cubic[j]
-        u1 = u[:, None]
-        r = c[:, 0:3] + u1 * (c[:, 3:6] + u1 * (c[:, 6:9] + u1 * c[:, 9:12])) - p
-        return np.sqrt(np.einsum("ij,ij->i", r, r)), s[j] + u * (s[j + 1] - s[j])
-
-    def _newton_many(self, p: np.ndarray, hints: np.ndarray, reach: float, dist: np.ndarray,
-                     arc: np.ndarray) -> np.ndarray:
-        """:meth:`_newton_from` over rows, writing ``dist`` and ``arc`` where it succeeds;
-        returns the ``(m,)`` bool of those rows."""
-        s = self._s
-        cubic = self._cubic_array
-        n_seg = s.size - 1
-        j = np.clip(np.searchsorted(s, hints, side="right") - 1, 0, n_seg - 1)
-        u = np.clip((hints - s[j]) / (s[j + 1] - s[j]), 0.0, 1.0)
-        x0 = j + u
-        limit = reach / self._mean_ds
-        m = p.shape[0]
-        ok = np.ones(m, dtype=bool)
-        act = np.arange(m)
-        for _ in range(12):
-            if act.size == 0:
-                break
-            ja, ua, pa = j[act], u[act], p[act]
-            c = cubic[ja]
-            u1 = ua[:, None]
-            r = c[:, 0:3] + u1 * (c[:, 3:6] + u1 * (c[:, 6:9] + u1 * c[:, 9:12])) - pa
-            d = c[:, 3:6] + u1 * (2.0 * c[:, 6:9] + 3.0 * u1 * c[:, 9:12])
-            dd = 2.0 * c[:, 6:9] + 6.0 * u1 * c[:, 9:12]
-            g = np.einsum("ij,ij->i", r, d)
-            speed2 = np.einsum("ij,ij->i", d, d)
-            hess = speed2 + np.einsum("ij,ij->i", r, dd)
-            unsafe = hess < 0.5 * speed2
-            with np.errstate(divide="ignore", invalid="ignore"):
-                step = g / hess
-            x = ja + ua - step
-            unsafe |= np.abs(x - x0[act]) > limit
-            low, high = x <= 0.0, x >= n_seg
-            jn = np.where(low, 0, np.where(high, n_seg - 1,
-                                           np.minimum(np.floor(np.where(unsafe, 0.0, x)),
-                                                      n_seg - 1))).astype(np.intp)
-            un = np.where(low, 0.0, np.where(high, 1.0, x - jn))
-            j[act], u[act] = jn, un
-            conv = (np.abs(step) * np.sqrt(speed2) <= 1e-7) | (
-                (un == 0.0) & (jn == 0) & (g > 0.0)) | ((un == 1.0) & (jn == n_seg - 1) & (g < 0.0))
-            ok[act[unsafe]] = False
-            act = act[~unsafe & ~conv]
-        ok[act] = False  # not converged in 12 steps
-        c = cubic[j]
-        u1 = u[:, None]
-        r = c[:, 0:3] + u1 * (c[:, 3:6] + u1 * (c[:, 6:9] + u1 * c[:, 9:12])) - p
-        dist[ok] = np.sqrt(np.einsum("ij,ij->i", r, r))[ok]
-        arc[ok] = (s[j] + u * (s[j + 1] - s[j]))[ok]
-        return ok
-
-    def _newton_from(self, arc: float, px: float, py: float, pz: float,
-                     reach: float) -> tuple[float, float] | None:
-        """Newton's method on the Hermite cubics for the foot of ``p``, started at the foot
-        arc ``arc`` of an earlier call and moving across segments freely (the dense
-        vertices are nearly equally spaced, so a step in one segment's u is a step in the
-        next one's). Returns ``(distance, arc)``, or None where Newton is not safe: the
-        point lies on the concave side of an iterate beyond half its radius of curvature
-        (towards the centre of curvature, where the foot becomes ambiguous), the foot
-        moves more than ``reach`` (m), or the path has corners (a point near a corner has
-        a foot on either side)."""
-        if not self._smooth:
-            return None
-        arcs = self._slist
-        n_seg = len(arcs) - 1
-        j = min(max(bisect.bisect_right(arcs, arc) - 1, 0), n_seg - 1)
-        u = min(max((arc - arcs[j]) / (arcs[j + 1] - arcs[j]), 0.0), 1.0)
-        x0 = j + u
-        limit = reach / self._mean_ds
-        cubic = self._hermite()
-        for _ in range(12):
-            c = cubic[j]
-            rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
-            ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
-            rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
-            dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
-            dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
-            dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
-            ddx = 2.0 * c[6] + 6.0 * u * c[9]
-            ddy = 2.0 * c[7] + 6.0 * u * c[10]
-            ddz = 2.0 * c[8] + 6.0 * u * c[11]
-            g = rx * dx + ry * dy + rz * dz
-            speed2 = dx * dx + dy * dy + dz * dz
-            # half the second derivative of the squared distance, |P'|^2 (1 - d kappa cos):
-            # always above |P'|^2 on the convex side; on the concave side it vanishes at
-            # the centre of curvature, where the foot is ambiguous: keep off that half
-            hess = speed2 + rx * ddx + ry * ddy + rz * ddz
-            if hess < 0.5 * speed2:
-                return None
-            step = g / hess
-            x = j + u - step
-            if abs(x - x0) > limit:
-                return None
-            if x <= 0.0:  # the path's start: the foot if the distance rises from there
-                j, u = 0, 0.0
-            elif x >= n_seg:
-                j, u = n_seg - 1, 1.0
-            else:
-                j = min(int(x), n_seg - 1)
-                u = x - j
-            # quadratic convergence: after a move below 0.1 um the foot is within ~1e-13 m
-            if abs(step) * math.sqrt(speed2) <= 1e-7 or (u == 0.0 and j == 0 and g > 0.0) or \
-                    (u == 1.0 and j == n_seg - 1 and g < 0.0):
-                break
-        else:
-            return None
-        c = cubic[j]
-        rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
-        ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
-        rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
-        return math.sqrt(rx * rx + ry * ry + rz * rz), arcs[j] + u * (arcs[j + 1] - arcs[j])
-
-    def _hermite(self) -> list:
+    def _hermite(self) -> np.ndarray:
         """Per dense segment j, the cubic ``P(u) = c0 + c1 u + c2 u^2 + c3 u^3`` (u in
-        [0, 1]) of the Hermite interpolant of its end vertices and one-sided dP/dt, as
-        lists of 12 floats ``c0, c1, c2, c3`` (built on first use)."""
+        [0, 1]) of the Hermite interpolant of its end vertices and one-sided dP/dt:
+        ``(n_vertices - 1, 12)``, columns ``c0, c1, c2, c3`` (built on first use)."""
         if self._cubic is None:
             t, v = self._t, self._v
             dt = np.diff(t)
@@ -528,58 +330,8 @@ class Path:
             p0, p1 = v[:-1], v[1:]
             c2 = 3.0 * (p1 - p0) - 2.0 * d0 - d1
             c3 = 2.0 * (p0 - p1) + d0 + d1
-            self._cubic = np.concatenate([p0, d0, c2, c3], axis=1).tolist()
+            self._cubic = np.ascontiguousarray(np.concatenate([p0, d0, c2, c3], axis=1))
         return self._cubic
-
-    def _refine_foot(self, i: int, px: float, py: float, pz: float) -> tuple[float, float]:
-        """Foot of ``p`` near dense vertex ``i``: chord projection onto the segments either
-        side, then Newton on the Hermite cubic, crossing into a neighbouring segment where
-        the foot moves there. Returns ``(distance, arc)``."""
-        vl = self._vlist
-        n_seg = len(vl) - 1
-        best, j, u = math.inf, 0, 0.0
-        for jj in (i - 1, i):
-            if jj < 0 or jj >= n_seg:
-                continue
-            (ax, ay, az), (bx, by, bz) = vl[jj], vl[jj + 1]
-            ex, ey, ez = bx - ax, by - ay, bz - az
-            uu = ((px - ax) * ex + (py - ay) * ey + (pz - az) * ez) / (ex * ex + ey * ey + ez * ez)
-            uu = min(max(uu, 0.0), 1.0)
-            dq = (ax + uu * ex - px) ** 2 + (ay + uu * ey - py) ** 2 + (az + uu * ez - pz) ** 2
-            if dq < best:
-                best, j, u = dq, jj, uu
-        cubic = self._hermite()
-        for _ in range(16):
-            c = cubic[j]
-            rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
-            ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
-            rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
-            dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
-            dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
-            dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
-            g = rx * dx + ry * dy + rz * dz
-            speed2 = dx * dx + dy * dy + dz * dz
-            hess = (speed2 + rx * (2.0 * c[6] + 6.0 * u * c[9])
-                    + ry * (2.0 * c[7] + 6.0 * u * c[10]) + rz * (2.0 * c[8] + 6.0 * u * c[11]))
-            u_new = u - (g / hess if hess > 0.0 else g / speed2)  # Gauss-Newton if not convex
-            if u_new < 0.0 and j > 0 and g > 0.0:
-                j, u_new = j - 1, 1.0
-            elif u_new > 1.0 and j < n_seg - 1 and g < 0.0:
-                j, u_new = j + 1, 0.0
-            else:
-                u_new = min(max(u_new, 0.0), 1.0)
-            moved = abs(u_new - u) * math.sqrt(speed2)
-            u = u_new
-            # Newton converges quadratically: after a move of 1e-7 m the foot is within
-            # about kappa * 1e-14 m (the distance, second order in it, far closer)
-            if moved <= 1e-7:
-                break
-        c = cubic[j]
-        rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
-        ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
-        rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
-        arcs = self._slist
-        return math.sqrt(rx * rx + ry * ry + rz * rz), arcs[j] + u * (arcs[j + 1] - arcs[j])
 
     def distance(self, points) -> np.ndarray:
         """Exact distance (m) from ``(..., 3)`` points to the continuous path -> ``(...)``."""

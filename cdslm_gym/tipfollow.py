@@ -40,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import minimize
 
+from cdslm_gym import _kernels
 from cdslm_gym._validation import check_int, check_real
 from cdslm_gym.kinematics import (
     cable_lengths,
@@ -882,81 +883,57 @@ class FeedRecord:
 
     def reset(self) -> None:
         """Forget everything: the arm is straight, feed 0."""
-        self._feeds: list[float] = [0.0]
-        self._angles: list[tuple[float, float]] = [(0.0, 0.0)]
+        self._feeds = np.zeros(64)
+        self._angles = np.zeros((64, 2))
+        self._n = 1
+        self._out = np.empty(self.robot.n_joints)
+
+    def __len__(self) -> int:
+        return self._n
 
     @property
     def feeds(self) -> np.ndarray:
         """Recorded feeds (m), increasing."""
-        return np.asarray(self._feeds)
+        return self._feeds[:self._n].copy()
 
     @property
     def angles(self) -> np.ndarray:
         """Recorded terminal angles, ``(m, 2)`` rad."""
-        return np.asarray(self._angles)
+        return self._angles[:self._n].copy()
 
     def write(self, feed: float, angles) -> None:
         """Record the terminal section's ``angles`` (2,) rad at ``feed`` (m, >= 0)."""
         a0, a1 = float(angles[0]), float(angles[1])
+        feed = float(feed)
         if not (math.isfinite(feed) and math.isfinite(a0) and math.isfinite(a1)):
             raise ValueError(f"feed and angles must be finite, got {feed}, {(a0, a1)}")
         if feed < 0.0:
             raise ValueError(f"feed must be >= 0, got {feed}")
-        feeds = self._feeds
-        while feeds and feeds[-1] >= feed - _FEED_QUANTUM:
-            if len(feeds) == 1 and feed < _FEED_QUANTUM:
-                break
-            feeds.pop()
-            self._angles.pop()
-        if feeds and feeds[-1] >= feed - _FEED_QUANTUM:  # overwriting feed 0
-            self._angles[-1] = (a0, a1)
-        else:
-            feeds.append(feed)
-            self._angles.append((a0, a1))
+        if self._n >= self._feeds.size:  # room for one more: double it
+            self._feeds = np.concatenate([self._feeds, np.zeros(self._feeds.size)])
+            self._angles = np.concatenate([self._angles, np.zeros_like(self._angles)])
+        self._n = _kernels.record_write(self._feeds, self._angles, self._n, feed, a0, a1,
+                                        _FEED_QUANTUM)
 
     def at(self, feed: float) -> tuple[float, float]:
         """The recorded terminal angles at ``feed`` (interpolated; zero for feed <= 0)."""
-        if feed <= 0.0:
-            return (0.0, 0.0)
-        feeds = self._feeds
-        k = bisect.bisect_left(feeds, feed)
-        if k >= len(feeds):
-            return self._angles[-1]
-        if k == 0:
-            return self._angles[0]
-        f0, f1 = feeds[k - 1], feeds[k]
-        w = (feed - f0) / (f1 - f0)
-        (a0, a1), (b0, b1) = self._angles[k - 1], self._angles[k]
-        return (a0 + w * (b0 - a0), a1 + w * (b1 - a1))
+        out = np.empty(2)
+        _kernels.record_replay(self._feeds, self._angles, self._n, float(feed), 1, 0.0, 0.0,
+                               out)
+        return float(out[0]), float(out[1])
 
-    def replay(self, feed: float) -> np.ndarray:
-        """All 2n joint angles at ``feed``: section k from the record at ``feed - (n-k) L``.
-        ``(2n,)`` rad."""
-        return np.array(self.replay_list(feed))
+    def replay(self, feed: float, *, guide_tolerance: float = 0.0) -> np.ndarray:
+        """All 2n joint angles at ``feed``: section k from the record at ``feed - (n-k) L``,
+        zero where that feed is at most ``guide_tolerance`` (m; the section is still on the
+        feed line). ``(2n,)`` rad, a new array."""
+        r = self.robot
+        _kernels.record_replay(self._feeds, self._angles, self._n, float(feed), r.n_sections,
+                               r.link_length, guide_tolerance, self._out)
+        return self._out.copy()
 
     def replay_list(self, feed: float) -> list[float]:
-        """:meth:`replay` as a list of 2n floats (what :meth:`at` gives for each section,
-        in one pass: the per-step call of the envs)."""
-        n, L = self.robot.n_sections, self.robot.link_length
-        feeds, angles = self._feeds, self._angles
-        m = len(feeds)
-        out: list[float] = []
-        for k in range(n):
-            f = feed - (n - 1 - k) * L
-            if f <= 0.0:
-                out += (0.0, 0.0)
-                continue
-            j = bisect.bisect_left(feeds, f)
-            if j >= m:
-                out += angles[-1]
-            elif j == 0:
-                out += angles[0]
-            else:
-                f0 = feeds[j - 1]
-                w = (f - f0) / (feeds[j] - f0)
-                (a0, a1), (b0, b1) = angles[j - 1], angles[j]
-                out += (a0 + w * (b0 - a0), a1 + w * (b1 - a1))
-        return out
+        """:meth:`replay` as a list of 2n floats."""
+        return self.replay(feed).tolist()
 
 
 class ReferenceTable:

@@ -23,6 +23,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from cdslm_gym import _kernels
 from cdslm_gym._validation import check_int
 from cdslm_gym.envs.cdslm_env import CDSLMEnv
 from cdslm_gym.kinematics import link_frames
@@ -96,8 +97,6 @@ class TipFollowVectorEnv(VectorEnv):
         self.observation_structure = env.observation_structure
         self.robot, self.path, self.reference = env.robot, env.path, env.reference
         self.max_feed = env.max_feed
-        n, L = self.robot.n_sections, self.robot.link_length
-        self._lag = (n - 1 - np.arange(n)) * L  # section k replays the record at feed - lag
         self._state_ready = False
         self._capacity = 0
         self.render_mode = None
@@ -180,60 +179,30 @@ class TipFollowVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ record / replay
     def _grow(self, capacity: int, fresh: bool = False) -> None:
-        """Room for ``capacity`` records per env; unused slots hold feed ``_PAD`` (above
-        any feed) so that every row stays sorted."""
+        """Room for ``capacity`` records per env (the rows of ``FeedRecord``'s arrays)."""
         N = self.num_envs
-        feeds = np.full((N, capacity), self._PAD)
+        feeds = np.zeros((N, capacity))
         angles = np.zeros((N, capacity, 2))
         if not fresh:
             feeds[:, :self._capacity] = self._rec_feed
             angles[:, :self._capacity] = self._rec_angles
-        else:
-            feeds[:, 0] = 0.0
         self._rec_feed, self._rec_angles, self._capacity = feeds, angles, capacity
-
-    _PAD = 2.0e3  # m: the feed of unused record slots
-    _ROW = 4.0e3  # m: offset between rows in the flattened search (> _PAD)
 
     def _write(self, feed: np.ndarray, term: np.ndarray) -> None:
         """:meth:`FeedRecord.write <cdslm_gym.tipfollow.FeedRecord.write>` for every env
-        (feeds never decrease here): a feed within the quantum of the last record replaces
-        it (the record at feed 0 keeps feed 0), a larger one is appended."""
-        rows = np.arange(self.num_envs)
-        n = self._n_rec
-        if int(n.max()) >= self._capacity:
+        (the same kernel, row by row)."""
+        if int(self._n_rec.max()) >= self._capacity:
             self._grow(2 * self._capacity)
-        last = self._rec_feed[rows, n - 1]
-        same = last >= feed - _FEED_QUANTUM
-        at = np.where(same, n - 1, n)
-        keep_zero = same & (n == 1) & (feed < _FEED_QUANTUM)
-        self._rec_feed[rows, at] = np.where(keep_zero, 0.0, feed)
-        self._rec_angles[rows, at] = term
-        self._n_rec = np.where(same, n, n + 1)
+        _kernels.record_write_many(self._rec_feed, self._rec_angles, self._n_rec, feed,
+                                   np.ascontiguousarray(term), _FEED_QUANTUM)
 
     def _replay(self, feed: np.ndarray) -> np.ndarray:
-        """:meth:`FeedRecord.replay_list <cdslm_gym.tipfollow.FeedRecord.replay_list>` for
-        every env, sections in the guide tube straight: ``(num_envs, 2n)`` rad."""
-        N, K = self.num_envs, self._capacity
-        f = feed[:, None] - self._lag  # (N, n): the feed each section replays
-        offset = (np.arange(N) * self._ROW)[:, None]
-        flat = (self._rec_feed + offset).ravel()
-        j = np.searchsorted(flat, (f + offset).ravel(), side="left").reshape(f.shape)
-        j -= (np.arange(N) * K)[:, None]
-        last = (self._n_rec - 1)[:, None]
-        hi = np.clip(j, 1, None)
-        hi = np.minimum(hi, last)
-        lo = np.maximum(hi - 1, 0)
-        rows = np.arange(N)[:, None]
-        f0, f1 = self._rec_feed[rows, lo], self._rec_feed[rows, hi]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            w = np.where(f1 > f0, (f - f0) / (f1 - f0), 1.0)
-        w = np.clip(w, 0.0, 1.0)
-        w = np.where(j > last, 1.0, np.where(j == 0, 0.0, w))[..., None]
-        a0, a1 = self._rec_angles[rows, lo], self._rec_angles[rows, hi]
-        ang = a0 + w * (a1 - a0)
-        ang[f <= 1e-12] = 0.0  # on the feed line, and in the guide tube
-        return ang.reshape(N, -1)
+        """:meth:`FeedRecord.replay <cdslm_gym.tipfollow.FeedRecord.replay>` for every env,
+        sections in the guide tube straight: ``(num_envs, 2n)`` rad."""
+        out = np.empty((self.num_envs, self.robot.n_joints))
+        _kernels.record_replay_many(self._rec_feed, self._rec_angles, self._n_rec, feed,
+                                    self.robot.n_sections, self.robot.link_length, 1e-12, out)
+        return out
 
     # ------------------------------------------------------------------ measurement
     def _measure(self, rows: np.ndarray | None = None) -> None:
@@ -342,8 +311,7 @@ class TipFollowVectorEnv(VectorEnv):
         self._foot_arc[done] = 0.0
         self._steps[done] = 0
         self._n_rec[done] = 1
-        self._rec_feed[done] = self._PAD
-        self._rec_feed[done, 0] = 0.0
+        self._rec_feed[done] = 0.0
         self._rec_angles[done] = 0.0
         self._measure(done)
         obs[done] = self._observation(done)

@@ -19,8 +19,9 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from cdslm_gym import _kernels
 from cdslm_gym._validation import check_int, check_real
-from cdslm_gym.kinematics import cable_coefficients, section_cable_lengths
+from cdslm_gym.kinematics import cable_coefficients
 from cdslm_gym.paths import Path, as_path, spiral_path
 from cdslm_gym.robot import RobotConfig
 from cdslm_gym.tipfollow import FeedRecord, ReferenceTable
@@ -277,13 +278,17 @@ class CDSLMEnv(gym.Env, EzPickle):
         self.record = FeedRecord(self.robot)
         # Eq. 2-4 in closed form, L(theta)^2 = A + B cos(theta) + C sin(theta)
         self._cab_a, self._cab_b, self._cab_c = cable_coefficients(self.robot)
+        self._slack_consts = (self.robot.disc_spacing, self.robot.cable_radius,
+                              self.drive == "ideal", self._universal, self._cab_a, self._cab_b,
+                              self._cab_c)
+        self._slack_buf = np.empty(4)
         self._viewer = None
         self._state_ready = False
         # per-step: arcs of the foot point and the lookahead points from the foot, and the
         # buffer of points to rotate into the tip frame (those, then the reference tip)
         self._arc_offsets = self.lookahead_spacing * np.arange(self.n_lookahead + 1)
         self._look_stride = max(1, round(self.lookahead_spacing / 2.5e-4))
-        self._rel_buf = np.empty((self.n_lookahead + 2, 3))
+        self._obs_dim = self.observation_space.shape[0]
 
     # ------------------------------------------------------------------ world
     def _make_world(self, rng: np.random.Generator):
@@ -343,6 +348,7 @@ class CDSLMEnv(gym.Env, EzPickle):
                              f"{path.start.tolist()} m; use path.shifted(-path.start)")
         self.path, self.scene = path, scene
         self._look_table = self._lookahead_table(path)
+        self._path_arcs, self._path_vertices = path.vertex_arcs, path.vertices
         key = (id(path), max_feed)
         ref = self._ref_cache.get(key)
         if ref is None:
@@ -358,7 +364,8 @@ class CDSLMEnv(gym.Env, EzPickle):
         self.reference = ref
         self._ref_kp = ref.key_points
         self._ref_dkp = np.diff(ref.key_points, axis=0)
-        self._ref_tip_errors = ref.tip_errors.tolist()
+        self._ref_tip_error_array = np.ascontiguousarray(ref.tip_errors, dtype=np.float64)
+        self._ref_last_feed = float(ref.feeds[-1])
         self.max_feed = ref.max_feed
         self.record.reset()
         self._feed = 0.0
@@ -461,7 +468,9 @@ class CDSLMEnv(gym.Env, EzPickle):
                     limit_hits += 1
                 term.append(t)
             self.record.write(feed, term)
-            q = self.record.replay_list(feed)
+            # sections still in the guide tube (their replayed feed <= 1e-12) stay straight
+            q_arr = self.record.replay(feed, guide_tolerance=1e-12)
+            q = q_arr.tolist()
         else:
             q = []
             for prev, x in zip(self._q_list, vals[1:], strict=True):
@@ -470,12 +479,12 @@ class CDSLMEnv(gym.Env, EzPickle):
                     t = lim if t > lim else -lim
                     limit_hits += 1
                 q.append(t)
-        n_in_guide = self._sections_in_guide(feed)
-        if n_in_guide:
-            q[:2 * n_in_guide] = [0.0] * (2 * n_in_guide)
+            n_in_guide = self._sections_in_guide(feed)
+            if n_in_guide:
+                q[:2 * n_in_guide] = [0.0] * (2 * n_in_guide)
+            q_arr = np.array(q)
         prev_arc = self._metrics.foot_arc
         q_prev = self._q_list
-        q_arr = np.array(q)
         diverged = False
         if self.backend == "mujoco":
             from cdslm_gym.sim import SimulationDiverged
@@ -552,18 +561,15 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._kinematics(self._sim.model, d)
 
     def _measure(self) -> StepMetrics:
-        sim = self.sim
-        d = sim.data
+        d = self._sim.data
         kp = d.site_xpos[self._key_sites]
         rot = self._tip_xmat.copy()
         tip_err, arc = self.path.closest_near(kp[-1], self._foot_arc)
         self._foot_arc = arc
-        ref = self.reference
-        k, w = ref._locate(self._feed)
-        ref_kp = self._ref_kp[k] + w * self._ref_dkp[k]
-        te = self._ref_tip_errors
-        ref_err = te[k] + w * (te[k + 1] - te[k])
-        dev = [math.sqrt(x * x + y * y + z * z) for x, y, z in (kp - ref_kp).tolist()[1:]]
+        ref_kp = np.empty_like(kp)
+        ref_err, max_dev, mean_dev = _kernels.reference_deviation(
+            self._ref_kp, self._ref_dkp, self._ref_tip_error_array, self.reference.spacing,
+            self._ref_last_feed, self._feed, kp, ref_kp)
         clear_tip = clear_body = self.clearance_radius
         collision = False
         if self._has_obstacles:
@@ -580,7 +586,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             pulling = max(slack[c1] - geo[c1], 0.0) + max(slack[c2] - geo[c2], 0.0)
         else:
             slack, pulling = geo, 0.0
-        return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, max(dev), sum(dev) / len(dev),
+        return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, max_dev, mean_dev,
                            clear_tip, clear_body, collision, slack, pulling)
 
     def _geometric_slack(self, t1: float, t2: float) -> list[float]:
@@ -590,49 +596,19 @@ class CDSLMEnv(gym.Env, EzPickle):
         exactly (no slack); the pair drive shortens the pulling cable of each pair by
         ``d`` and lets the other out by as much, ``d`` exact for the pulling cable of the
         universal joint (``command_chain="universal"``) or Eq. 2-4 for each angle alone
-        (``"paper"``)."""
-        if self.drive == "ideal":
-            return [0.0, 0.0, 0.0, 0.0]
-        h = self.robot.disc_spacing
-        lengths = section_cable_lengths(t1, t2, self.robot)
-        if self._universal:
-            d1 = math.copysign(h - (lengths[0] if t1 >= 0.0 else lengths[2]), t1)
-            d2 = math.copysign(h - (lengths[1] if t2 >= 0.0 else lengths[3]), t2)
-        else:
-            a, b, c = self._cab_a, self._cab_b, self._cab_c
-            d1 = math.copysign(h - math.sqrt(a + b * math.cos(abs(t1)) - c * math.sin(abs(t1))),
-                               t1)
-            d2 = math.copysign(h - math.sqrt(a + b * math.cos(abs(t2)) - c * math.sin(abs(t2))),
-                               t2)
-        if t1 == 0.0:
-            d1 = 0.0
-        if t2 == 0.0:
-            d2 = 0.0
-        rest = (h - d1, h - d2, h + d1, h + d2)
-        return [max(rl - ln, 0.0) for rl, ln in zip(rest, lengths, strict=True)]
+        (``"paper"``). Compiled: :func:`cdslm_gym._kernels.geometric_slack`."""
+        out = self._slack_buf
+        _kernels.geometric_slack(t1, t2, *self._slack_consts, out)
+        return out.tolist()
 
     def geometric_slack_many(self, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
         """:meth:`_geometric_slack` for ``(m,)`` arrays of terminal angles -> ``(m, 4)`` m
-        (its batched twin, for the vector env), cable lengths in the closed form of
-        :func:`kinematics.section_cable_lengths`."""
-        t1, t2 = np.asarray(t1, dtype=np.float64), np.asarray(t2, dtype=np.float64)
-        if self.drive == "ideal":
-            return np.zeros(t1.shape + (4,))
-        h, r = self.robot.disc_spacing, self.robot.cable_radius
-        c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-        base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
-        u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
-        b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
-        lengths = np.sqrt(np.stack([b1 - u1, b2 - u2, b1 + u1, b2 + u2], axis=-1))
-        if self._universal:
-            d1 = np.sign(t1) * (h - np.where(t1 >= 0.0, lengths[..., 0], lengths[..., 2]))
-            d2 = np.sign(t2) * (h - np.where(t2 >= 0.0, lengths[..., 1], lengths[..., 3]))
-        else:
-            a, b, c = self._cab_a, self._cab_b, self._cab_c
-            d1 = np.sign(t1) * (h - np.sqrt(a + b * np.cos(np.abs(t1)) - c * np.sin(np.abs(t1))))
-            d2 = np.sign(t2) * (h - np.sqrt(a + b * np.cos(np.abs(t2)) - c * np.sin(np.abs(t2))))
-        rest = np.stack([h - d1, h - d2, h + d1, h + d2], axis=-1)
-        return np.maximum(rest - lengths, 0.0)
+        (for the vector env; the same kernel, row by row)."""
+        t1 = np.ascontiguousarray(t1, dtype=np.float64)
+        t2 = np.ascontiguousarray(t2, dtype=np.float64)
+        out = np.empty(t1.shape + (4,))
+        _kernels.geometric_slack_many(t1, t2, *self._slack_consts, out)
+        return out
 
     def _clearance(self):
         """Tip and body clearance (m, capped at clearance_radius) and collision, from MuJoCo's
@@ -684,27 +660,19 @@ class CDSLMEnv(gym.Env, EzPickle):
 
     def _observation(self, m: StepMetrics) -> np.ndarray:
         """The observation of ``m``, in the order of ``observation_structure``: the path
-        points (the foot point, then the lookahead) and the reference tip, less the tip, are
-        rotated into the tip frame in one product."""
-        nl = self.n_lookahead
+        points (lookahead, foot point) and the reference tip, less the tip, rotated into the
+        tip frame (compiled: :func:`cdslm_gym._kernels.observation`)."""
+        q, qd = self._q_list, self._qdot
+        slack = m.cable_slack
+        obs = np.empty(self._obs_dim, dtype=np.float32)
         table, inv_ds, stride, last = self._look_table
-        x = m.foot_arc * inv_ds
-        i0 = int(x)
-        if i0 + stride * nl < last:  # all on the uniform table: rows i0, i0 + stride, ..
-            f = x - i0
-            a = table[i0:i0 + stride * nl + 1:stride]
-            b = table[i0 + 1:i0 + stride * nl + 2:stride]
-            pts = a + f * (b - a)
-        else:  # near the path's end: clamp there
-            pts = self._path_points(m.foot_arc + self._arc_offsets)
-        rel = self._rel_buf
-        rel[:nl + 1] = pts
-        rel[nl + 1] = m.reference_key_points[-1]
-        local = ((rel - m.key_points[-1]) @ m.tip_rotation).ravel().tolist()  # R^T (p - tip)
-        q = self._q_list
-        return np.array([q[-2], q[-1], *self._qdot, self._feed, self._progress(m),
-                         *local[3:3 + 3 * nl], *local[:3], *local[-3:], m.clearance_tip,
-                         m.clearance_body, *m.cable_slack], dtype=np.float32)
+        _kernels.observation(table, inv_ds, stride, last, self._path_arcs, self._path_vertices,
+                             m.foot_arc, self.lookahead_spacing, self.n_lookahead,
+                             m.key_points[-1], m.tip_rotation, m.reference_key_points[-1],
+                             np.array((q[-2], q[-1], qd[0], qd[1], self._feed, self._progress(m))),
+                             np.array((m.clearance_tip, m.clearance_body, slack[0], slack[1],
+                                       slack[2], slack[3])), obs)
+        return obs
 
     def _path_points(self, arcs: np.ndarray) -> np.ndarray:
         """Points on the path's dense polyline at arc lengths ``arcs`` (clamped to the

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from cdslm_gym import kinematics
+from cdslm_gym import _kernels, kinematics
 from cdslm_gym._validation import as_float_array, check_real
 from cdslm_gym.robot import RobotConfig
 from cdslm_gym.sim.model import ModelIndex
@@ -201,17 +201,12 @@ def universal_joint_to_motor(joint_angles, robot: RobotConfig | None = None) -> 
 def _universal_motor(th: np.ndarray, robot: RobotConfig) -> np.ndarray:
     """:func:`universal_joint_to_motor` for checked ``(..., 2n)`` angles: the inner cable's
     length in the closed form of :func:`kinematics.section_cable_lengths` (with |sin|, the
-    inner cable of either sign), batched."""
-    h, r = robot.disc_spacing, robot.cable_radius
-    pairs = th.reshape(th.shape[:-1] + (-1, 2))  # (..., n, 2): each section's two angles
-    c = np.cos(pairs)
-    # inner cable of joint i (the other angle's cosine c_o): 0.5 h^2 (1 + c1 c2) + 2 r^2
-    # - 2 r^2 c_i - h r |sin theta_i| (1 + c_o)
-    base = (0.5 * h * h) * (c[..., :1] * c[..., 1:]) + (0.5 * h * h + 2.0 * r * r)
-    inner2 = base - (2.0 * r * r) * c - (h * r) * np.abs(np.sin(pairs)) * (1.0 + c[..., ::-1])
-    # sign: zero for a straight joint; negative angles pull cables 2, 3
-    delta = (h - np.sqrt(inner2)).reshape(th.shape) * np.sign(th)
-    return delta * (2.0 * robot.reduction / robot.gear_diameter)  # Eq. 1 inverted
+    inner cable of either sign), compiled (:func:`cdslm_gym._kernels.universal_motor`)."""
+    rows = np.ascontiguousarray(th, dtype=np.float64).reshape(-1, th.shape[-1])
+    out = np.empty_like(rows)
+    _kernels.universal_motor_many(rows, robot.disc_spacing, robot.cable_radius,
+                                  2.0 * robot.reduction / robot.gear_diameter, out)
+    return out.reshape(th.shape)
 
 
 #: Inverse chains joint -> motor of the pair drive.

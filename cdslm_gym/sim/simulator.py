@@ -14,11 +14,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from cdslm_gym import _kernels
 from cdslm_gym._validation import check_int, check_real
 from cdslm_gym.robot import RobotConfig
 from cdslm_gym.sim.drive import (
     CableState,
-    _universal_motor,
     cable_state,
     check_chain,
     check_joint_angles,
@@ -289,12 +289,15 @@ class CDSLMSim:
                 gain[idx.motor_cells[i], i] = idx.motor_rest_per_rad[i]
             cables = np.asarray(idx.cable_actuators).ravel()
             contiguous = bool(np.all(np.diff(cables) == 1))
+            r = self.robot
             self._pair_map = (gain, slice(int(cables[0]), int(cables[-1]) + 1) if contiguous
-                              else cables)
-        gain, cables = self._pair_map
+                              else cables, np.empty(n_j),
+                              (r.disc_spacing, r.cable_radius, 2.0 * r.reduction / r.gear_diameter))
+        gain, cables, motors, consts = self._pair_map
+        _kernels.universal_motor(joint_angles, *consts, motors)
         ctrl = self.data.ctrl
         ctrl[idx.feed_actuator] = feed
-        ctrl[cables] = gain @ _universal_motor(joint_angles, self.robot) + idx.rest_straight
+        ctrl[cables] = gain @ motors + idx.rest_straight
 
     # ------------------------------------------------------------------ stepping
     def _warning_counts(self) -> tuple[int, ...]:

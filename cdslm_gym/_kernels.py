@@ -1,0 +1,375 @@
+"""Compiled (numba) kernels of the per-step path: each is the one implementation of its idea,
+called by the single env, the batched env and the core alike, so that a step costs
+microseconds rather than a hundred numpy calls. Callers validate their inputs; the kernels
+trust them (shapes, finiteness, ranges).
+
+* the foot point of a point on a path (:meth:`cdslm_gym.paths.Path.closest_near`): Newton on
+  the cubic Hermite interpolant of the dense table, the window and global vertex searches,
+  the refinement from a vertex;
+* the record replay of :class:`cdslm_gym.tipfollow.FeedRecord`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["foot_near", "foot_near_many", "record_write", "record_replay", "record_write_many",
+           "record_replay_many"]
+
+
+# ----------------------------------------------------------------------------- paths
+@njit(cache=True)
+def _newton(cubic, s, mean_ds, arc, px, py, pz, reach):
+    """Newton from the foot arc ``arc`` of an earlier call, moving across segments; returns
+    ``(ok, distance, arc)``, ok False where Newton is not safe (see Path.closest_near)."""
+    n_seg = s.size - 1
+    j = np.searchsorted(s, arc, side="right") - 1
+    j = min(max(j, 0), n_seg - 1)
+    u = min(max((arc - s[j]) / (s[j + 1] - s[j]), 0.0), 1.0)
+    x0 = j + u
+    limit = reach / mean_ds
+    converged = False
+    for _ in range(12):
+        c = cubic[j]
+        rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+        ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+        rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+        dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
+        dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
+        dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
+        ddx = 2.0 * c[6] + 6.0 * u * c[9]
+        ddy = 2.0 * c[7] + 6.0 * u * c[10]
+        ddz = 2.0 * c[8] + 6.0 * u * c[11]
+        g = rx * dx + ry * dy + rz * dz
+        speed2 = dx * dx + dy * dy + dz * dz
+        # half the second derivative of the squared distance, |P'|^2 (1 - d kappa cos):
+        # above |P'|^2 on the convex side; vanishing at the centre of curvature, where
+        # the foot is ambiguous: keep off that half
+        hess = speed2 + rx * ddx + ry * ddy + rz * ddz
+        if hess < 0.5 * speed2:
+            return False, 0.0, 0.0
+        step = g / hess
+        x = j + u - step
+        if abs(x - x0) > limit:
+            return False, 0.0, 0.0
+        if x <= 0.0:  # the path's start: the foot if the distance rises from there
+            j, u = 0, 0.0
+        elif x >= n_seg:
+            j, u = n_seg - 1, 1.0
+        else:
+            j = min(int(x), n_seg - 1)
+            u = x - j
+        # quadratic convergence: after a move below 0.1 um the foot is within ~1e-13 m
+        if abs(step) * math.sqrt(speed2) <= 1e-7 or (u == 0.0 and j == 0 and g > 0.0) or (
+                u == 1.0 and j == n_seg - 1 and g < 0.0):
+            converged = True
+            break
+    if not converged:
+        return False, 0.0, 0.0
+    c = cubic[j]
+    rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+    ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+    rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+    return True, math.sqrt(rx * rx + ry * ry + rz * rz), s[j] + u * (s[j + 1] - s[j])
+
+
+@njit(cache=True)
+def _window_vertex(v, s, arc, px, py, pz, window):
+    """The dense vertex nearest to p among those within ``window`` of ``arc``, or -1 where
+    it lies on the window's edge (not the path's end) or the window holds < 2 vertices."""
+    n_v = s.size
+    lo = max(np.searchsorted(s, arc - window, side="left") - 1, 0)
+    hi = min(np.searchsorted(s, arc + window, side="right") + 1, n_v)
+    if hi - lo < 2:
+        return -1
+    best = np.inf
+    i = lo
+    for k in range(lo, hi):
+        ex, ey, ez = v[k, 0] - px, v[k, 1] - py, v[k, 2] - pz
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 < best:
+            best, i = d2, k
+    if (i == lo and lo > 0) or (i == hi - 1 and hi < n_v):
+        return -1
+    return i
+
+
+@njit(cache=True)
+def _nearest_vertex(v, px, py, pz):
+    """The dense vertex nearest to p, by brute force (a few microseconds for thousands)."""
+    best = np.inf
+    i = 0
+    for k in range(v.shape[0]):
+        ex, ey, ez = v[k, 0] - px, v[k, 1] - py, v[k, 2] - pz
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 < best:
+            best, i = d2, k
+    return i
+
+
+@njit(cache=True)
+def _refine(v, s, cubic, i, px, py, pz):
+    """Foot of p near dense vertex i: chord projection onto the segments either side, then
+    Newton on the Hermite cubic, crossing into a neighbouring segment where the foot moves
+    there. Returns ``(distance, arc)``."""
+    n_seg = s.size - 1
+    best, j, u = np.inf, 0, 0.0
+    for jj in (i - 1, i):
+        if jj < 0 or jj >= n_seg:
+            continue
+        ax, ay, az = v[jj, 0], v[jj, 1], v[jj, 2]
+        ex, ey, ez = v[jj + 1, 0] - ax, v[jj + 1, 1] - ay, v[jj + 1, 2] - az
+        uu = ((px - ax) * ex + (py - ay) * ey + (pz - az) * ez) / (ex * ex + ey * ey + ez * ez)
+        uu = min(max(uu, 0.0), 1.0)
+        dq = (ax + uu * ex - px) ** 2 + (ay + uu * ey - py) ** 2 + (az + uu * ez - pz) ** 2
+        if dq < best:
+            best, j, u = dq, jj, uu
+    for _ in range(16):
+        c = cubic[j]
+        rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+        ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+        rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+        dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
+        dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
+        dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
+        g = rx * dx + ry * dy + rz * dz
+        speed2 = dx * dx + dy * dy + dz * dz
+        hess = (speed2 + rx * (2.0 * c[6] + 6.0 * u * c[9])
+                + ry * (2.0 * c[7] + 6.0 * u * c[10]) + rz * (2.0 * c[8] + 6.0 * u * c[11]))
+        u_new = u - (g / hess if hess > 0.0 else g / speed2)  # Gauss-Newton if not convex
+        if u_new < 0.0 and j > 0 and g > 0.0:
+            j, u_new = j - 1, 1.0
+        elif u_new > 1.0 and j < n_seg - 1 and g < 0.0:
+            j, u_new = j + 1, 0.0
+        else:
+            u_new = min(max(u_new, 0.0), 1.0)
+        moved = abs(u_new - u) * math.sqrt(speed2)
+        u = u_new
+        if moved <= 1e-7:
+            break
+    c = cubic[j]
+    rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+    ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+    rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+    return math.sqrt(rx * rx + ry * ry + rz * rz), s[j] + u * (s[j + 1] - s[j])
+
+
+@njit(cache=True)
+def foot_near(v, s, cubic, mean_ds, smooth, px, py, pz, hint, window):
+    """Distance from p to the path and the arc of its foot, near the arc ``hint``: Newton
+    from the hint where safe (smooth paths), else the window's nearest vertex (the whole
+    path's off the window's edge) and the refinement from it. ``v`` (nv, 3) dense vertices,
+    ``s`` (nv,) their arcs, ``cubic`` (nv - 1, 12) the Hermite cubics. -> (distance, arc)."""
+    if smooth:
+        ok, dist, arc = _newton(cubic, s, mean_ds, hint, px, py, pz, window)
+        if ok:
+            return dist, arc
+    i = _window_vertex(v, s, hint, px, py, pz, window)
+    if i < 0:
+        i = _nearest_vertex(v, px, py, pz)
+    return _refine(v, s, cubic, i, px, py, pz)
+
+
+@njit(cache=True)
+def foot_near_many(v, s, cubic, mean_ds, smooth, points, hints, window, dist, arc):
+    """:func:`foot_near` for rows of ``points`` (m, 3) and ``hints`` (m,), into ``dist`` and
+    ``arc`` (m,)."""
+    for k in range(points.shape[0]):
+        dist[k], arc[k] = foot_near(v, s, cubic, mean_ds, smooth, points[k, 0], points[k, 1],
+                                    points[k, 2], hints[k], window)
+
+
+# ----------------------------------------------------------------------------- record
+@njit(cache=True)
+def record_write(feeds, angles, n, feed, a0, a1, quantum):
+    """Record the terminal angles ``(a0, a1)`` at ``feed`` into ``feeds`` (K,) / ``angles``
+    (K, 2) holding ``n`` records with increasing feeds; returns the new count. Records at
+    or beyond ``feed - quantum`` are dropped first (a retraction writes new history; the
+    same feed overwrites), except that the record at feed 0 stays at feed 0. The caller
+    makes room (K > n)."""
+    while n > 0 and feeds[n - 1] >= feed - quantum:
+        if n == 1 and feed < quantum:
+            angles[0, 0], angles[0, 1] = a0, a1
+            return 1
+        n -= 1
+    feeds[n] = feed
+    angles[n, 0], angles[n, 1] = a0, a1
+    return n + 1
+
+
+@njit(cache=True)
+def record_replay(feeds, angles, n, feed, n_sections, link_length, guide_tol, out):
+    """All 2n joint angles at ``feed`` into ``out`` (2n,): section k replays the record at
+    ``f = feed - (n - 1 - k) L``, linearly interpolated between recorded feeds, the first
+    (last) record before (after) them; zero where ``f <= guide_tol`` (on the feed line and
+    in the guide tube)."""
+    for k in range(n_sections):
+        f = feed - (n_sections - 1 - k) * link_length
+        if f <= guide_tol:
+            out[2 * k] = 0.0
+            out[2 * k + 1] = 0.0
+            continue
+        j = np.searchsorted(feeds[:n], f, side="left")
+        if j >= n:
+            out[2 * k], out[2 * k + 1] = angles[n - 1, 0], angles[n - 1, 1]
+        elif j == 0:
+            out[2 * k], out[2 * k + 1] = angles[0, 0], angles[0, 1]
+        else:
+            f0 = feeds[j - 1]
+            w = (f - f0) / (feeds[j] - f0)
+            out[2 * k] = angles[j - 1, 0] + w * (angles[j, 0] - angles[j - 1, 0])
+            out[2 * k + 1] = angles[j - 1, 1] + w * (angles[j, 1] - angles[j - 1, 1])
+
+
+@njit(cache=True)
+def record_write_many(feeds, angles, n, feed, term, quantum):
+    """:func:`record_write` for every row: ``feeds`` (N, K), ``angles`` (N, K, 2), counts
+    ``n`` (N,) (updated in place), ``feed`` (N,), ``term`` (N, 2)."""
+    for i in range(feeds.shape[0]):
+        n[i] = record_write(feeds[i], angles[i], n[i], feed[i], term[i, 0], term[i, 1], quantum)
+
+
+@njit(cache=True)
+def record_replay_many(feeds, angles, n, feed, n_sections, link_length, guide_tol, out):
+    """:func:`record_replay` for every row, into ``out`` (N, 2n)."""
+    for i in range(feeds.shape[0]):
+        record_replay(feeds[i], angles[i], n[i], feed[i], n_sections, link_length, guide_tol,
+                      out[i])
+
+
+# ----------------------------------------------------------------------------- env step
+@njit(cache=True)
+def reference_deviation(ref_kp, ref_dkp, ref_err, spacing, last_feed, feed, kp, out_ref):
+    """The reference (exact tip-following) key points at ``feed``, linearly interpolated on
+    the table's grid (``ref_kp`` (G, n+1, 3), its differences ``ref_dkp`` (G-1, n+1, 3),
+    spacing m, feeds clamped to [0, last_feed]) into ``out_ref`` (n+1, 3), and the body's
+    deviation from it: returns ``(reference tip error, largest and mean |K_j - K_j^ref|
+    over j = 2..n+1)``, m."""
+    x = min(max(feed, 0.0), last_feed) / spacing
+    k = min(int(x), ref_kp.shape[0] - 2)
+    w = x - k
+    worst, total = 0.0, 0.0
+    for j in range(ref_kp.shape[1]):
+        d2 = 0.0
+        for c in range(3):
+            r = ref_kp[k, j, c] + w * ref_dkp[k, j, c]
+            out_ref[j, c] = r
+            e = kp[j, c] - r
+            d2 += e * e
+        if j > 0:
+            d = math.sqrt(d2)
+            worst = max(worst, d)
+            total += d
+    return ref_err[k] + w * (ref_err[k + 1] - ref_err[k]), worst, total / (ref_kp.shape[1] - 1)
+
+
+@njit(cache=True)
+def geometric_slack(t1, t2, h, r, ideal, universal, cab_a, cab_b, cab_c, out):
+    """Slack (m) of one section's four cables (angles ``t1``, ``t2`` rad) as the drive
+    leaves it, into ``out`` (4,): rest length minus hole-to-hole length (the closed form
+    of :func:`cdslm_gym.kinematics.section_cable_lengths`), >= 0. ``ideal``: every cable
+    exact (no slack); else the pair drive, which shortens the pulling cable of each pair
+    by d and lets the other out by as much, d exact for the universal joint's pulling
+    cable (``universal``) or Eq. 2-4 for each angle alone (L^2 = A + B cos - C sin)."""
+    if ideal:
+        for c in range(4):
+            out[c] = 0.0
+        return
+    c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
+    base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
+    u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
+    b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
+    l0, l1, l2, l3 = math.sqrt(b1 - u1), math.sqrt(b2 - u2), math.sqrt(b1 + u1), \
+        math.sqrt(b2 + u2)
+    if universal:
+        d1 = h - (l0 if t1 >= 0.0 else l2)
+        d2 = h - (l1 if t2 >= 0.0 else l3)
+    else:
+        d1 = h - math.sqrt(cab_a + cab_b * math.cos(abs(t1)) - cab_c * math.sin(abs(t1)))
+        d2 = h - math.sqrt(cab_a + cab_b * math.cos(abs(t2)) - cab_c * math.sin(abs(t2)))
+    d1 = 0.0 if t1 == 0.0 else (d1 if t1 > 0.0 else -d1)
+    d2 = 0.0 if t2 == 0.0 else (d2 if t2 > 0.0 else -d2)
+    out[0] = max(h - d1 - l0, 0.0)
+    out[1] = max(h - d2 - l1, 0.0)
+    out[2] = max(h + d1 - l2, 0.0)
+    out[3] = max(h + d2 - l3, 0.0)
+
+
+@njit(cache=True)
+def universal_motor(theta, h, r, scale, out):
+    """Motor angles (rad) of the pair drive that make each pair's pulling cable exactly as
+    long as the universal joint needs, into ``out`` (2n,): ``sign(theta_i) (h - L_inner)``
+    (the inner cable's closed-form length) times ``scale = 2 I / D`` (Eq. 1 inverted)."""
+    for k in range(theta.size // 2):
+        t1, t2 = theta[2 * k], theta[2 * k + 1]
+        c1, c2 = math.cos(t1), math.cos(t2)
+        base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
+        for i in range(2):
+            t, c, co = (t1, c1, c2) if i == 0 else (t2, c2, c1)
+            if t == 0.0:
+                out[2 * k + i] = 0.0
+                continue
+            inner = math.sqrt(base - 2.0 * r * r * c - h * r * abs(math.sin(t)) * (1.0 + co))
+            d = h - inner
+            out[2 * k + i] = scale * (d if t > 0.0 else -d)
+
+
+@njit(cache=True)
+def observation(table, inv_ds, stride, last, s, v, foot_arc, spacing, n_look, tip, rot,
+                ref_tip, head, tail, out):
+    """The observation vector into ``out`` (6 + 3 (n_look + 2) + 6,) float32: ``head``
+    (6,) (terminal angles and velocities, feed, progress), then the lookahead points (arcs
+    ``foot_arc + k spacing``, k = 1..n_look), the foot point and ``ref_tip``, each less
+    ``tip`` and rotated into the tip frame (``rot`` (3, 3), world <- tip: R^T (p - tip)),
+    then ``tail`` (6,) (clearances, cable slack). Path points come from the equal-arc
+    ``table`` (rows i, i + stride, ..; ``inv_ds`` 1/m, ``last`` its last row below the
+    path's end) or, near the end, from the dense vertices ``v`` at arcs ``s`` (clamped)."""
+    for i in range(6):
+        out[i] = head[i]
+    x = foot_arc * inv_ds
+    i0 = int(x)
+    f = x - i0
+    fast = i0 + stride * n_look < last
+    for k in range(n_look + 2):
+        # slot k: lookahead k + 1 for k < n_look, then the foot (arc offset 0), then ref
+        if k == n_look + 1:
+            px, py, pz = ref_tip[0], ref_tip[1], ref_tip[2]
+        else:
+            m = k + 1 if k < n_look else 0
+            if fast:
+                a = i0 + stride * m
+                px = table[a, 0] + f * (table[a + 1, 0] - table[a, 0])
+                py = table[a, 1] + f * (table[a + 1, 1] - table[a, 1])
+                pz = table[a, 2] + f * (table[a + 1, 2] - table[a, 2])
+            else:
+                arc = foot_arc + m * spacing
+                j = np.searchsorted(s, arc, side="right") - 1
+                j = min(j, s.size - 2)
+                w = min((arc - s[j]) / (s[j + 1] - s[j]), 1.0)  # beyond the end: the end
+                px = v[j, 0] + w * (v[j + 1, 0] - v[j, 0])
+                py = v[j, 1] + w * (v[j + 1, 1] - v[j, 1])
+                pz = v[j, 2] + w * (v[j + 1, 2] - v[j, 2])
+        ex, ey, ez = px - tip[0], py - tip[1], pz - tip[2]
+        for c in range(3):
+            out[6 + 3 * k + c] = ex * rot[0, c] + ey * rot[1, c] + ez * rot[2, c]
+    base = 6 + 3 * (n_look + 2)
+    for i in range(6):
+        out[base + i] = tail[i]
+
+
+@njit(cache=True)
+def universal_motor_many(theta, h, r, scale, out):
+    """:func:`universal_motor` for rows of ``theta`` (m, 2n), into ``out`` (m, 2n)."""
+    for i in range(theta.shape[0]):
+        universal_motor(theta[i], h, r, scale, out[i])
+
+
+@njit(cache=True)
+def geometric_slack_many(t1, t2, h, r, ideal, universal, cab_a, cab_b, cab_c, out):
+    """:func:`geometric_slack` for arrays of angles ``t1``, ``t2`` (m,), into ``out``
+    (m, 4)."""
+    for i in range(t1.size):
+        geometric_slack(t1[i], t2[i], h, r, ideal, universal, cab_a, cab_b, cab_c, out[i])
