@@ -373,3 +373,13 @@ def geometric_slack_many(t1, t2, h, r, ideal, universal, cab_a, cab_b, cab_c, ou
     (m, 4)."""
     for i in range(t1.size):
         geometric_slack(t1[i], t2[i], h, r, ideal, universal, cab_a, cab_b, cab_c, out[i])
+
+
+@njit(cache=True)
+def finite_state(qpos, qvel, qacc):
+    """Whether every entry of qpos, qvel and qacc is finite."""
+    total = 0.0
+    for a in (qpos, qvel, qacc):
+        for x in a:
+            total += x
+    return math.isfinite(total)

@@ -24,6 +24,7 @@ from cdslm_gym._validation import check_int, check_real
 from cdslm_gym.kinematics import cable_coefficients
 from cdslm_gym.paths import Path, as_path, spiral_path
 from cdslm_gym.robot import RobotConfig
+from cdslm_gym.sim import SimulationDiverged
 from cdslm_gym.tipfollow import FeedRecord, ReferenceTable
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics"]
@@ -289,6 +290,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._arc_offsets = self.lookahead_spacing * np.arange(self.n_lookahead + 1)
         self._look_stride = max(1, round(self.lookahead_spacing / 2.5e-4))
         self._obs_dim = self.observation_space.shape[0]
+        self._indexed = None  # the sim whose model indices are cached
 
     # ------------------------------------------------------------------ world
     def _make_world(self, rng: np.random.Generator):
@@ -361,11 +363,12 @@ class CDSLMEnv(gym.Env, EzPickle):
             self._ref_cache = {key: ref}  # keep one: random paths would pile up
         if getattr(ref, "tip_errors", None) is None:
             ref.tip_errors = path.distance(ref.key_points[:, -1])
+        if ref is not self.reference:  # the per-step interpolation tables of a new reference
+            self._ref_kp = np.ascontiguousarray(ref.key_points)
+            self._ref_dkp = np.diff(ref.key_points, axis=0)
+            self._ref_tip_error_array = np.ascontiguousarray(ref.tip_errors, dtype=np.float64)
+            self._ref_last_feed = float(ref.feeds[-1])
         self.reference = ref
-        self._ref_kp = ref.key_points
-        self._ref_dkp = np.diff(ref.key_points, axis=0)
-        self._ref_tip_error_array = np.ascontiguousarray(ref.tip_errors, dtype=np.float64)
-        self._ref_last_feed = float(ref.feeds[-1])
         self.max_feed = ref.max_feed
         self.record.reset()
         self._feed = 0.0
@@ -377,18 +380,20 @@ class CDSLMEnv(gym.Env, EzPickle):
         sim = self._sim_for(scene)
         sim.reset(0.0, self._q)
         self._has_obstacles = bool(scene is not None and scene.obstacles)
-        self._tip_body = sim.model.body(f"link_{self.robot.n_sections}").id
-        ix = sim.index
-        self._key_sites = ix.key_sites
-        self._terminal_dof = _as_slice(ix.joint_dof[-2:])
-        # the terminal section's cable actuators and tendons (slack = rest - length)
-        self._terminal_cables = (_as_slice(ix.cable_actuators[-1]),
-                                 _as_slice(ix.cable_tendons[-1]))
-        self._tip_xmat = sim.data.xmat[self._tip_body].reshape(3, 3)  # a view
+        if self._indexed is not sim:  # the model's indices, once per model
+            self._tip_body = sim.model.body(f"link_{self.robot.n_sections}").id
+            ix = sim.index
+            self._key_sites = ix.key_sites
+            self._terminal_dof = _as_slice(ix.joint_dof[-2:])
+            # the terminal section's cable actuators and tendons (slack = rest - length)
+            self._terminal_cables = (_as_slice(ix.cable_actuators[-1]),
+                                     _as_slice(ix.cable_tendons[-1]))
+            self._tip_xmat = sim.data.xmat[self._tip_body].reshape(3, 3)  # a view
+            self._feed_qpos = int(ix.feed_qpos)
+            self._joint_qpos = _as_slice(ix.joint_qpos)
+            self._indexed = sim
         self._kinematics = mujoco.mj_fwdPosition if self._has_obstacles else \
             mujoco.mj_kinematics
-        self._feed_qpos = int(ix.feed_qpos)
-        self._joint_qpos = _as_slice(ix.joint_qpos)
         if self.backend == "mujoco":
             self.control_period = sim.control_period
         self._metrics = self._measure()
@@ -487,9 +492,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         q_prev = self._q_list
         diverged = False
         if self.backend == "mujoco":
-            from cdslm_gym.sim import SimulationDiverged
-
-            sim = self.sim
+            sim = self._sim
             sim.command_checked(q_arr, feed)
             try:
                 sim.step()
@@ -557,7 +560,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         (``mj_fwdPosition``) finds contacts when the scene has obstacles."""
         d = self._sim.data
         d.qpos[self._feed_qpos] = self._feed
-        d.qpos[self._joint_qpos] = self._q_list
+        d.qpos[self._joint_qpos] = self._q
         self._kinematics(self._sim.model, d)
 
     def _measure(self) -> StepMetrics:
@@ -669,9 +672,9 @@ class CDSLMEnv(gym.Env, EzPickle):
         _kernels.observation(table, inv_ds, stride, last, self._path_arcs, self._path_vertices,
                              m.foot_arc, self.lookahead_spacing, self.n_lookahead,
                              m.key_points[-1], m.tip_rotation, m.reference_key_points[-1],
-                             np.array((q[-2], q[-1], qd[0], qd[1], self._feed, self._progress(m))),
-                             np.array((m.clearance_tip, m.clearance_body, slack[0], slack[1],
-                                       slack[2], slack[3])), obs)
+                             (q[-2], q[-1], qd[0], qd[1], self._feed, self._progress(m)),
+                             (m.clearance_tip, m.clearance_body, slack[0], slack[1], slack[2],
+                              slack[3]), obs)
         return obs
 
     def _path_points(self, arcs: np.ndarray) -> np.ndarray:

@@ -8,7 +8,6 @@ automatic reset is switched off so a diverged state is never silently replaced.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco
@@ -330,7 +329,7 @@ class CDSLMSim:
             names = [w.name for w, a, b in zip(_WATCHED_WARNINGS, counts, self._warnings,
                                                strict=True) if a != b]
             raise SimulationDiverged(f"MuJoCo warning {', '.join(names)}", time=self.time)
-        if not math.isfinite(d.qpos.sum() + d.qvel.sum() + d.qacc.sum()):
+        if not _kernels.finite_state(d.qpos, d.qvel, d.qacc):
             self._diverged = True
             raise SimulationDiverged("non-finite qpos, qvel or qacc", time=self.time)
 
