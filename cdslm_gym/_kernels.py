@@ -383,3 +383,23 @@ def finite_state(qpos, qvel, qacc):
         for x in a:
             total += x
     return math.isfinite(total)
+
+
+@njit(cache=True)
+def reference_deviation_many(ref_kp, ref_dkp, ref_err, spacing, last_feed, feed, kp, out_ref,
+                             out_err, out_max, out_mean):
+    """:func:`reference_deviation` for rows: ``feed`` (N,), ``kp`` (N, n+1, 3), into
+    ``out_ref`` (N, n+1, 3) and ``out_err``, ``out_max``, ``out_mean`` (N,)."""
+    for i in range(feed.size):
+        out_err[i], out_max[i], out_mean[i] = reference_deviation(
+            ref_kp, ref_dkp, ref_err, spacing, last_feed, feed[i], kp[i], out_ref[i])
+
+
+@njit(cache=True)
+def observation_many(table, inv_ds, stride, last, s, v, foot_arc, spacing, n_look, tip, rot,
+                     ref_tip, head, tail, out):
+    """:func:`observation` for rows: ``foot_arc`` (N,), ``tip``, ``ref_tip`` (N, 3), ``rot``
+    (N, 3, 3), ``head``, ``tail`` (N, 6), into ``out`` (N, dim)."""
+    for i in range(foot_arc.size):
+        observation(table, inv_ds, stride, last, s, v, foot_arc[i], spacing, n_look, tip[i],
+                    rot[i], ref_tip[i], head[i], tail[i], out[i])

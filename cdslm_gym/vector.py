@@ -214,50 +214,42 @@ class TipFollowVectorEnv(VectorEnv):
             rows = slice(None)
         q, feed = self._q[rows], self._feed[rows]
         frames = link_frames(q, self.robot, feed=feed)
-        kp = frames[..., :3, 3]
+        kp = np.ascontiguousarray(frames[..., :3, 3])
         self._kp[rows] = kp
         self._rot[rows] = frames[:, -1, :3, :3]
         self._tip_error[rows], self._foot_arc[rows] = self.path.closest_near_many(
             kp[:, -1], self._foot_arc[rows])
-        ref = self.reference
-        x = np.clip(feed, 0.0, float(ref.feeds[-1])) / ref.spacing
-        k = np.minimum(x.astype(np.intp), ref.feeds.size - 2)
-        w = x - k
-        ref_kp = env._ref_kp[k] + w[:, None, None] * env._ref_dkp[k]
-        self._ref_kp[rows] = ref_kp
-        te = ref.tip_errors
-        self._ref_err[rows] = te[k] + w * (te[k + 1] - te[k])
-        dev = np.linalg.norm(kp[:, 1:] - ref_kp[:, 1:], axis=-1)
-        self._max_dev[rows], self._mean_dev[rows] = dev.max(axis=1), dev.mean(axis=1)
+        m = kp.shape[0]
+        ref_kp = np.empty_like(kp)
+        err, worst, mean = np.empty(m), np.empty(m), np.empty(m)
+        _kernels.reference_deviation_many(env._ref_kp, env._ref_dkp, env._ref_tip_error_array,
+                                          self.reference.spacing, env._ref_last_feed,
+                                          np.ascontiguousarray(feed), kp, ref_kp, err, worst,
+                                          mean)
+        self._ref_kp[rows], self._ref_err[rows] = ref_kp, err
+        self._max_dev[rows], self._mean_dev[rows] = worst, mean
         self._slack[rows] = env.geometric_slack_many(q[:, -2], q[:, -1])
 
     def _observation(self, rows: np.ndarray) -> np.ndarray:
-        """The batched :meth:`CDSLMEnv._observation` for the envs ``rows``."""
+        """:meth:`CDSLMEnv._observation` for the envs ``rows``: the same kernel, row by row."""
         env = self.env
-        nl = env.n_lookahead
+        n = rows.size
+        head = np.empty((n, 6))
+        head[:, 0:2] = self._q[rows, -2:]
+        head[:, 2:4] = self._qdot[rows]
+        head[:, 4] = self._feed[rows]
+        head[:, 5] = self._progress(rows)
+        tail = np.empty((n, 6))
+        tail[:, 0:2] = env.clearance_radius
+        tail[:, 2:] = self._slack[rows]
+        obs = np.empty((n, env.observation_space.shape[0]), dtype=np.float32)
         table, inv_ds, stride, last = env._look_table
-        x = self._foot_arc[rows] * inv_ds
-        i0 = x.astype(np.intp)
-        idx = i0[:, None] + stride * np.arange(nl + 1)
-        pts = np.empty((rows.size, nl + 1, 3))
-        fast = i0 + stride * nl < last
-        if fast.any():
-            ia = idx[fast]
-            f = (x - i0)[fast][:, None, None]
-            pts[fast] = table[ia] + f * (table[ia + 1] - table[ia])
-        if not fast.all():  # near the path's end, as the single env
-            slow = ~fast
-            pts[slow] = env._path_points(self._foot_arc[rows[slow]][:, None] + env._arc_offsets)
-        rel = np.concatenate([pts[:, 1:], pts[:, :1], self._ref_kp[rows, -1:]], axis=1)
-        local = np.matmul(rel - self._kp[rows, -1:], self._rot[rows])  # R^T (p - tip)
-        obs = np.empty((rows.size, env.observation_space.shape[0]), dtype=np.float32)
-        obs[:, 0:2] = self._q[rows, -2:]
-        obs[:, 2:4] = self._qdot[rows]
-        obs[:, 4] = self._feed[rows]
-        obs[:, 5] = self._progress(rows)
-        obs[:, 6:-6] = local.reshape(rows.size, -1)
-        obs[:, -6:-4] = env.clearance_radius
-        obs[:, -4:] = self._slack[rows]
+        _kernels.observation_many(table, inv_ds, stride, last, env._path_arcs,
+                                  env._path_vertices, np.ascontiguousarray(self._foot_arc[rows]),
+                                  env.lookahead_spacing, env.n_lookahead,
+                                  np.ascontiguousarray(self._kp[rows, -1]),
+                                  np.ascontiguousarray(self._rot[rows]),
+                                  np.ascontiguousarray(self._ref_kp[rows, -1]), head, tail, obs)
         return obs
 
     def _progress(self, rows: np.ndarray) -> np.ndarray:
