@@ -882,7 +882,7 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     model = build_model(robot, scene)
     index = ModelIndex.from_model(model, robot, scene)
     data = mujoco.MjData(model)
-    query = DistanceQuery(model, index.robot_geoms, index.world_geoms)
+    query = DistanceQuery.for_scene(model, index, scene)
     is_robot = np.zeros(model.ngeom, dtype=bool)
     is_robot[index.robot_geoms] = True
     is_obstacle = np.zeros(model.ngeom, dtype=bool)
@@ -897,7 +897,7 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
             g = data.contact.geom[:data.ncon]
             contacts += int(np.count_nonzero((is_robot[g[:, 0]] & is_obstacle[g[:, 1]])
                                              | (is_robot[g[:, 1]] & is_obstacle[g[:, 0]])))
-        d, pair = query.search(data, query.bounds(data), None, best, hint)
+        d, pair = query.nearest(data, None, best, hint)
         if pair is not None:
             best, hint = d, pair
     return best, contacts

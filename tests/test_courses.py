@@ -363,3 +363,74 @@ def test_course_reference_table_is_the_fresh_one(courses):
         np.testing.assert_allclose(
             course.reference.joint_angles,
             [TipFollower(course.path, R).joint_angles(x) for x in f], rtol=0, atol=1e-12)
+
+
+def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
+    """DistanceQuery.for_scene bounds a pipe segment's staves and a plate as a whole
+    (axial groups) before their boxes: its candidates below a cutoff are exactly the pairs
+    whose pairwise bound (DistanceQuery.bounds) is below it, with the same bounds, nearest
+    first; the ring of every group holds its boxes; and nearest() is the brute-force
+    mj_geomDistance minimum over all pairs, on random and penetrating poses of all three
+    kinds."""
+    from cdslm_gym.sim.distance import DistanceQuery
+
+    rng = np.random.default_rng(11)
+    n_deep = 0
+    for seed in (1, 2, 3):  # pipe, plates, forest
+        course = courses[seed]
+        sim = CDSLMSim(R, course.scene, water=None)
+        m, d, ix = sim.model, sim.data, sim.index
+        query = DistanceQuery.for_scene(m, ix, course.scene)
+        plain = DistanceQuery(m, ix.robot_geoms, ix.world_geoms)
+        obstacles = course.scene.obstacles
+        n_groups = (len(obstacles[0].centerline) - 1 if course.kind == "pipe" else
+                    len(obstacles) if course.kind == "plates" else 0)
+        assert query._grp.shape[0] == n_groups
+        # every box corner of a group lies inside its ring (z0..z1, r0..r1 about the axis)
+        for g in range(n_groups):
+            o, u, (z0, z1, r0, r1) = query._grp[g, :3], query._grp[g, 3:6], query._grp[g, 6:]
+            for j in query._members[query._grp_start[g]:query._grp_start[g + 1]]:
+                box = query._box[j]
+                axes, h = box[3:12].reshape(3, 3), box[12:]
+                pts = box[:3] + rng.uniform(-1, 1, (200, 3)) * h @ axes
+                z = (pts - o) @ u
+                rho = np.linalg.norm(pts - o - z[:, None] * u, axis=1)
+                assert np.all((z >= z0) & (z <= z1) & (rho >= r0) & (rho <= r1))
+        follower = TipFollower(course.path, R)
+        hint = None
+        for i, f in enumerate(np.linspace(0.03, course.max_feed, 16)):
+            q = follower.joint_angles(f) + rng.normal(size=R.n_joints) * (0.03 * (i % 3))
+            d.qpos[ix.feed_qpos] = f
+            d.qpos[ix.joint_qpos] = np.clip(q, -R.joint_limit, R.joint_limit)
+            mujoco.mj_kinematics(m, d)
+            bound = plain.bounds(d)
+            for cut in (0.05, 0.01, -0.01):
+                b, pairs = query.candidates(d, None, cut)
+                want = np.flatnonzero(bound.reshape(-1) < max(cut, 0.0))
+                got = pairs[:, 0] * bound.shape[1] + pairs[:, 1]
+                assert sorted(got.tolist()) == want.tolist()
+                np.testing.assert_allclose(b, np.sort(bound.reshape(-1)[want]), atol=1e-12)
+            brute = min(mujoco.mj_geomDistance(m, d, int(a), int(c), 0.05, None)
+                        for a in ix.robot_geoms for c in ix.world_geoms)
+            new, hint = query.nearest(d, None, 0.05, hint)
+            assert new == pytest.approx(brute, abs=1e-9), (seed, f)
+            rows = np.arange(0, ix.robot_geoms.size, 2)
+            part = min(mujoco.mj_geomDistance(m, d, int(a), int(c), 0.05, None)
+                       for a in ix.robot_geoms[rows] for c in ix.world_geoms)
+            assert query.nearest(d, rows, 0.05)[0] == pytest.approx(part, abs=1e-9)
+            n_deep += brute < -0.005
+    assert n_deep >= 5  # penetrating poses are covered
+
+
+def test_distance_query_groups_validated():
+    from cdslm_gym.sim import Box, Scene
+    from cdslm_gym.sim.distance import DistanceQuery
+
+    sim = CDSLMSim(R, Scene(obstacles=(Box((0.3, 0.0, 0.0), (0.01, 0.01, 0.01)),)), water=None)
+    m, ix = sim.model, sim.index
+    with pytest.raises(ValueError, match="positions"):
+        DistanceQuery(m, ix.robot_geoms, ix.world_geoms, groups=[((0, 0, 0), (1, 0, 0), [5])])
+    with pytest.raises(ValueError, match="direction"):
+        DistanceQuery(m, ix.robot_geoms, ix.world_geoms, groups=[((0, 0, 0), (0, 0, 0), [0])])
+    with pytest.raises(TypeError, match="groups"):
+        DistanceQuery(m, ix.robot_geoms, ix.world_geoms, groups=[(1, 2)])

@@ -638,8 +638,11 @@ class CDSLMEnv(gym.Env, EzPickle):
         """Tip and body clearance (m, capped at clearance_radius) and collision, from MuJoCo's
         geom distances (``mj_geomDistance`` by :class:`~cdslm_gym.sim.distance.DistanceQuery`,
         the same as ``ModelIndex.min_distance``): the terminal link's geoms first, then the
-        others, which only need searching below the tip's figure. The bounds of all pairs
-        come from one pass; each search first measures its nearest pair of the last step."""
+        others, which only need searching below the tip's figure. Each search first
+        measures its nearest pair of the last step, then the pairs whose lower bound is
+        below the best so far (:meth:`DistanceQuery.nearest
+        <cdslm_gym.sim.distance.DistanceQuery.nearest>`; a pipe segment's staves and a
+        plate are bounded as a whole first)."""
         from cdslm_gym.sim.distance import DistanceQuery
 
         sim = self.sim
@@ -648,14 +651,13 @@ class CDSLMEnv(gym.Env, EzPickle):
             tip_body = f"link_{self.robot.n_sections}"
             is_tip = np.array([b == tip_body for b in ix.robot_geom_link])
             self._tip_rows, self._body_rows = np.flatnonzero(is_tip), np.flatnonzero(~is_tip)
-            self._distance = DistanceQuery(sim.model, ix.robot_geoms, ix.world_geoms)
+            self._distance = DistanceQuery.for_scene(sim.model, ix, self.scene)
             self._hints = [None, None]
             self._geom_split_key = id(ix)
         q, d, cap = self._distance, sim.data, self.clearance_radius
-        bound = q.bounds(d)
-        tip, pair = q.search(d, bound, self._tip_rows, cap, self._hints[0])
+        tip, pair = q.nearest(d, self._tip_rows, cap, self._hints[0])
         self._hints[0] = pair or self._hints[0]
-        rest, pair = q.search(d, bound, self._body_rows, min(tip, cap), self._hints[1])
+        rest, pair = q.nearest(d, self._body_rows, min(tip, cap), self._hints[1])
         self._hints[1] = pair or self._hints[1]
         body = min(tip, rest)
         return min(tip, cap), min(body, cap), body < 0.0

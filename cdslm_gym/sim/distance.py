@@ -15,7 +15,11 @@ at a fraction of the cost:
   box, much tighter than the bounding sphere, so far fewer pairs reach
   ``mj_geomDistance``;
 * a hint pair (the nearest pair of the previous query) is measured first, so the search
-  starts from a small best distance and prunes before sorting.
+  starts from a small best distance and prunes before sorting;
+* static boxes around one axis (a pipe segment's staves, a plate's ring and frame) are
+  bounded as a group first, from the solid of revolution around the axis that holds them,
+  so a robot sphere far from a pipe segment or a plate costs one test instead of 16 or 28
+  (:meth:`DistanceQuery.nearest`, :mod:`cdslm_gym.sim._distance_kernels` in numba).
 
 Why not MuJoCo's collision pipeline with a margin (contacts with ``dist`` up to the
 margin)? For cylinder-box and cylinder-cylinder pairs MuJoCo's convex collider with a
@@ -30,6 +34,8 @@ import math
 
 import mujoco
 import numpy as np
+
+from cdslm_gym.sim import _distance_kernels as _k
 
 __all__ = ["DistanceQuery"]
 
@@ -64,6 +70,43 @@ def _cover(model: mujoco.MjModel, g: int, pieces_per_radius: float):
     return np.zeros((1, 3)), np.array([rb])
 
 
+def _axial_ring(box: np.ndarray, plane: np.ndarray, o: np.ndarray, u: np.ndarray):
+    """``[z0, z1, r0, r1]`` (m): axial and radial ranges about the line ``o + z u`` that
+    hold every box of ``box`` (rows in the kernels' layout), or None where a box is a plane
+    or has no axis along ``u`` (within 1e-6 rad).
+
+    z is linear and rho convex over a box, so their largest values and z's smallest are at
+    corners. rho's smallest, for a box with axis ``e`` at angle t from ``u``: the distance
+    of the line's foot point to the box's cross-section rectangle across ``e`` (exact for
+    t = 0), less ``sin t (|h| + |d|)`` (h: half sizes; d: centre to line), since the two
+    projections across ``u`` and across ``e`` differ by ``sin t`` in norm."""
+    if box.shape[0] == 0 or np.any(plane):
+        return None
+    c, axes, h = box[:, :3], box[:, 3:12].reshape(-1, 3, 3), box[:, 12:]
+    dots = axes @ u  # (b, 3): each box axis along u
+    k = np.argmax(np.abs(dots), axis=1)
+    e = axes[np.arange(len(k)), k]
+    sin_t = np.linalg.norm(np.cross(e, u), axis=1)
+    if np.any(sin_t > 1e-6):
+        return None
+    w = c - o
+    zc = w @ u
+    ext = np.sum(h * np.abs(dots), axis=1)
+    d = w - zc[:, None] * u
+    q = np.abs(np.einsum("bij,bj->bi", axes, d)) - h
+    q[np.arange(len(k)), k] = 0.0
+    flat = np.sqrt(np.sum(np.maximum(q, 0.0) ** 2, axis=1))
+    r0 = flat - sin_t * (np.linalg.norm(h, axis=1) + np.linalg.norm(d, axis=1))
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
+                     dtype=float)
+    corners = w[:, None] + np.einsum("ck,bk,bkj->bcj", signs, h, axes)  # (b, 8, 3)
+    cz = corners @ u
+    rho = np.linalg.norm(corners - cz[..., None] * u, axis=-1)
+    tol = 1e-12
+    return np.array([(zc - ext).min() - tol, (zc + ext).max() + tol,
+                     max(float(r0.min()) - tol, 0.0), float(rho.max()) + tol])
+
+
 class DistanceQuery:
     """Smallest signed distance between any of ``moving`` geoms and any of ``static``
     geoms, by ``mujoco.mj_geomDistance``, for one model and many states.
@@ -75,13 +118,20 @@ class DistanceQuery:
             their poses are computed once (``mj_kinematics`` of a fresh ``MjData``).
         pieces_per_radius: covering spheres per radius of cylinder length (more: tighter
             bound, more pairs to bound); default 1.5.
+        groups: axial groups of static geoms, each ``(origin (3,) m, direction (3,),
+            positions into static)``: boxes around one axis (a pipe segment's staves, a
+            plate around its hole; :meth:`for_scene` finds them). A group is bounded as a
+            whole first (the distance to the solid of revolution ``{z0 <= z <= z1, r0 <=
+            rho <= r1}`` about the axis that holds its boxes, computed here from their
+            poses); a group whose boxes have no axis along its direction is bounded box
+            by box. Default none.
 
     Raises:
         ValueError: a moving plane, a static geom on a moving body, or ids out of range.
     """
 
     def __init__(self, model: mujoco.MjModel, moving, static, *,
-                 pieces_per_radius: float = 1.5):
+                 pieces_per_radius: float = 1.5, groups=None):
         moving = np.asarray(moving, dtype=int).reshape(-1)
         static = np.asarray(static, dtype=int).reshape(-1)
         for name, ids in (("moving", moving), ("static", static)):
@@ -119,6 +169,7 @@ class DistanceQuery:
         self._moving_list = moving.tolist()
         self._static_list = static.tolist()
         self._fromto = np.zeros(6)
+        self._kernel_arrays(data0, [] if groups is None else groups)
 
     def _prepare_static(self, data: mujoco.MjData) -> None:
         m = self.model
@@ -133,6 +184,135 @@ class DistanceQuery:
         self._half = box[:, 3:].T.reshape(-1)  # (3B,)
         self._plane_n = rot[:, :, 2]  # (B, 3) plane normals (z)
         self._plane_p = data.geom_xpos[g].copy()
+
+    @classmethod
+    def for_scene(cls, model: mujoco.MjModel, index, scene, **kwargs) -> DistanceQuery:
+        """The query between a model's robot geoms and its world geoms
+        (``index``: its :class:`~cdslm_gym.sim.model.ModelIndex`), with the axial groups of
+        ``scene``'s obstacles (:meth:`PipeSection.axial_groups
+        <cdslm_gym.sim.scene.PipeSection.axial_groups>`, one per centre-line segment;
+        :meth:`PlateWithHole.axial_groups <cdslm_gym.sim.scene.PlateWithHole.axial_groups>`).
+        ``kwargs`` as the constructor's."""
+        static = np.asarray(index.world_geoms, dtype=int)
+        owner = list(index.world_geom_owner)
+        groups = []
+        if scene is not None:
+            for obs in scene.obstacles:
+                make = getattr(obs, "axial_groups", None)
+                if make is None or obs.name not in owner:
+                    continue
+                first = owner.index(obs.name)
+                count = owner.count(obs.name)
+                for origin, direction, shapes in make():
+                    shapes = np.asarray(shapes, dtype=int)
+                    if shapes.size and shapes.max() >= count:
+                        raise ValueError(f"obstacle {obs.name!r} has {count} geoms, its axial "
+                                         f"group names shape {int(shapes.max())}")
+                    groups.append((origin, direction, first + shapes))
+        return cls(model, index.robot_geoms, static, groups=groups, **kwargs)
+
+    def _kernel_arrays(self, data: mujoco.MjData, groups) -> None:
+        """The flat arrays of :mod:`cdslm_gym.sim._distance_kernels` (layouts there)."""
+        m, g = self.model, self.static
+        nb = g.size
+        self._sph = np.ascontiguousarray(np.column_stack([self._local, self._radius]))
+        counts = np.bincount(self._owner, minlength=self.moving.size) if self._owner.size \
+            else np.zeros(self.moving.size, dtype=int)
+        self._sph_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        rot = data.geom_xmat[g].reshape(-1, 3, 3)
+        half = np.asarray(m.geom_aabb[g, 3:], dtype=float)
+        centre = data.geom_xpos[g] + np.einsum("bij,bj->bi", rot, m.geom_aabb[g, :3])
+        box = np.zeros((nb, 15))
+        box[:, :3] = centre
+        box[:, 3:12] = np.transpose(rot, (0, 2, 1)).reshape(nb, 9)  # rows: box axes
+        box[:, 12:] = half
+        plane = self._is_plane
+        box[plane, :3] = data.geom_xpos[g[plane]]
+        box[plane, 3:6] = rot[plane, :, 2]
+        self._box = box
+        self._plane_flags = plane.astype(np.bool_)
+        grp, starts, members = [], [0], []
+        in_group = np.zeros(nb, dtype=bool)
+        for k, item in enumerate(groups):
+            try:
+                origin, direction, pos = item
+            except (TypeError, ValueError) as exc:
+                raise TypeError(f"groups[{k}] must be (origin (3,), direction (3,), static "
+                                f"positions), got {item!r}") from exc
+            o = np.asarray(origin, dtype=float).reshape(-1)
+            u = np.asarray(direction, dtype=float).reshape(-1)
+            pos = np.asarray(pos, dtype=int).reshape(-1)
+            if o.shape != (3,) or u.shape != (3,) or not np.all(np.isfinite(o)) or \
+                    not np.isfinite(u).all() or np.linalg.norm(u) < 1e-12:
+                raise ValueError(f"groups[{k}] needs a finite origin (3,) and a non-zero "
+                                 f"direction (3,), got {o.tolist()}, {u.tolist()}")
+            if pos.size and (pos.min() < 0 or pos.max() >= nb):
+                raise ValueError(f"groups[{k}] positions must be in [0, {nb}), got "
+                                 f"{pos.tolist()}")
+            if np.any(in_group[pos]) or np.unique(pos).size != pos.size:
+                raise ValueError(f"groups[{k}] repeats a static geom: {pos.tolist()}")
+            u = u / np.linalg.norm(u)
+            ring = _axial_ring(box[pos], plane[pos], o, u)
+            if ring is None:  # a box not along the axis: its pairs are bounded one by one
+                continue
+            in_group[pos] = True
+            grp.append(np.concatenate([o, u, ring]))
+            members.extend(pos.tolist())
+            starts.append(len(members))
+        self._grp = np.array(grp, dtype=float).reshape(-1, 10)
+        self._grp_start = np.array(starts, dtype=np.int64)
+        self._members = np.array(members, dtype=np.int64)
+        self._single = np.flatnonzero(~in_group).astype(np.int64)
+        self._moving64 = self.moving.astype(np.int64)
+        self._all_rows = np.arange(self.moving.size, dtype=np.int64)
+        self._centres = np.zeros((self._radius.size, 3))
+        self._ring_scratch = np.zeros(self._radius.size)
+        self._out_bound = np.zeros(max(1, self.moving.size * nb))
+        self._out_pair = np.zeros((max(1, self.moving.size * nb), 2), dtype=np.int64)
+
+    def candidates(self, data: mujoco.MjData, rows: np.ndarray | None, cutoff: float):
+        """The pairs a search below ``cutoff`` (m) must measure: every (moving, static) pair
+        of the moving geoms ``rows`` (indices into ``moving``, int64; None: all) whose lower
+        bound is below ``max(cutoff, 0)``, nearest bound first, as ``(bounds (n,) m, pairs
+        (n, 2) indices into moving and static)`` (views of buffers reused by the next
+        call). The bounds are :meth:`bounds`'s; an axial group (a pipe segment's staves, a
+        plate) is first bounded as a whole, from the solid of revolution around its axis
+        that holds its boxes, and its boxes only where that bound is below the cutoff."""
+        n = _k.candidates(data.geom_xpos, data.geom_xmat, self._moving64,
+                          self._all_rows if rows is None else rows, self._sph,
+                          self._sph_start, self._box, self._plane_flags, self._grp,
+                          self._grp_start, self._members, self._single, float(cutoff),
+                          self._centres, self._ring_scratch, self._out_bound, self._out_pair)
+        return self._out_bound[:n], self._out_pair[:n]
+
+    def nearest(self, data: mujoco.MjData, rows: np.ndarray | None, distmax: float,
+                hint: tuple[int, int] | None = None):
+        """:meth:`search` without a bounds matrix: ``(distance, (i, j))``, the smallest
+        ``mj_geomDistance`` (m) between the moving geoms ``rows`` (indices into ``moving``,
+        an int64 array; None: all) and the static geoms, or ``(distmax, None)`` if no pair
+        is nearer than ``distmax``. The ``hint`` pair (indices into moving and static) is
+        measured first; then the :meth:`candidates` below the best so far, nearest bound
+        first, until a bound reaches it (or, for negative bounds, all of them)."""
+        m, data_ = self.model, data
+        best, pair = distmax, None
+        ml, sl = self._moving_list, self._static_list
+        if hint is not None:
+            i, j = hint
+            d = mujoco.mj_geomDistance(m, data_, ml[i], sl[j], best, None)
+            if d < best:
+                best, pair = d, (i, j)
+        bounds, pairs = self.candidates(data, rows, best)
+        if bounds.size == 0:
+            return best, pair
+        for b, (i, j) in zip(bounds.tolist(), pairs.tolist(), strict=True):
+            if b >= best and b >= 0.0:
+                break
+            if pair is not None and i == pair[0] and j == pair[1]:
+                continue
+            d = mujoco.mj_geomDistance(m, data_, ml[i], sl[j], best, None)
+            if d < best:
+                best, pair = d, (i, j)
+        return best, pair
 
     def bounds(self, data: mujoco.MjData) -> np.ndarray:
         """Lower bounds ``(A, B)`` (m) on the distance of every (moving, static) pair in

@@ -245,6 +245,15 @@ class PlateWithHole:
         u = np.cross(v, n)
         return np.stack([u, v, n], axis=1)
 
+    def axial_groups(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """``[(origin (3,) m, unit normal (3,), shape indices)]``: every box of the plate
+        (the ring and the frame) lies in the slab about this axis outside the hole, which
+        lets a distance query bound them together
+        (:class:`~cdslm_gym.sim.distance.DistanceQuery`)."""
+        n = np.asarray(self.normal, dtype=float)
+        return [(np.asarray(self.center, dtype=float), n / np.linalg.norm(n),
+                 np.arange(self.n_segments + 4))]
+
     def shapes(self) -> list[GeomShape]:
         """The MuJoCo primitives of this obstacle."""
         frame = self._frame()
@@ -391,6 +400,19 @@ class PipeSection:
             d_end = np.cos(ang) * d + np.sin(ang) * t
             pts.append(arc[-1] + after * d_end)
         return cls(tuple(tuple(p) for p in pts), inner_radius, wall_thickness, **kwargs)
+
+    def axial_groups(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """``[(origin (3,) m, unit direction (3,), shape indices)]``, one per centre-line
+        segment: the segment's start and direction and its ``n_staves`` staves (shapes
+        ``i n_staves .. (i + 1) n_staves - 1`` of :meth:`shapes`), which lie around that
+        axis and let a distance query bound them together
+        (:class:`~cdslm_gym.sim.distance.DistanceQuery`)."""
+        pts = np.asarray(self.centerline)
+        seg = np.diff(pts, axis=0)
+        dirs = seg / np.linalg.norm(seg, axis=1)[:, None]
+        nst = self.n_staves
+        return [(pts[i].copy(), dirs[i].copy(), np.arange(i * nst, (i + 1) * nst))
+                for i in range(len(dirs))]
 
     def shapes(self) -> list[GeomShape]:
         """The MuJoCo primitives of this obstacle."""

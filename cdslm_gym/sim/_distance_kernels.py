@@ -1,0 +1,140 @@
+"""numba kernels of :class:`~cdslm_gym.sim.distance.DistanceQuery`: the lower bounds on
+the distance of (moving geom, static geom) pairs and the pairs that a search must measure.
+
+Array layouts (all float64 unless said; m and unit vectors):
+
+* ``sph`` ``(S, 4)``: covering spheres, centre in its geom's frame and radius;
+  ``sph_start`` ``(A + 1,)`` int: the spheres of moving geom i are
+  ``sph_start[i]:sph_start[i + 1]``; ``moving`` ``(A,)`` int: model geom ids.
+* ``box`` ``(B, 15)``: each static geom's oriented bounding box, centre (3), axes as rows
+  (9, world), half sizes (3); for a plane: its point (3), the normal (3) in columns 3..5.
+  ``is_plane`` ``(B,)`` bool.
+* ``grp`` ``(G, 10)``: axial groups, axis origin (3), unit direction (3), axial range
+  ``z0, z1`` and radial range ``r0, r1`` about the axis that contain every box of the group;
+  ``grp_start`` ``(G + 1,)`` int into ``members`` (box indices); ``single`` (int): boxes in
+  no group.
+
+The bound of a sphere (centre p, radius s) and a group is the distance from p to the
+solid of revolution ``{z0 <= z <= z1, r0 <= rho <= r1}`` minus s: a lower bound on its
+distance to every box of the group (the distance to a solid of revolution is the 2-D
+distance in the meridian half-plane through p).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _sphere_centres(xpos, xmat, moving, rows, sph, sph_start, out):
+    """World centres ``out[s]`` of the spheres of the moving geoms ``rows``."""
+    for r in range(rows.size):
+        i = rows[r]
+        g = moving[i]
+        for s in range(sph_start[i], sph_start[i + 1]):
+            lx, ly, lz = sph[s, 0], sph[s, 1], sph[s, 2]
+            for k in range(3):
+                out[s, k] = xpos[g, k] + xmat[g, 3 * k] * lx + xmat[g, 3 * k + 1] * ly \
+                    + xmat[g, 3 * k + 2] * lz
+
+
+@njit(cache=True)
+def _sphere_box(p, s, radius, box, is_plane, j):
+    """Lower bound (m) on the distance of sphere s (centre p[s]) and static geom j."""
+    if is_plane[j]:
+        return (p[s, 0] - box[j, 0]) * box[j, 3] + (p[s, 1] - box[j, 1]) * box[j, 4] \
+            + (p[s, 2] - box[j, 2]) * box[j, 5] - radius
+    dx, dy, dz = p[s, 0] - box[j, 0], p[s, 1] - box[j, 1], p[s, 2] - box[j, 2]
+    acc = 0.0
+    for k in range(3):
+        v = abs(dx * box[j, 3 + 3 * k] + dy * box[j, 4 + 3 * k] + dz * box[j, 5 + 3 * k]) \
+            - box[j, 12 + k]
+        if v > 0.0:
+            acc += v * v
+    return math.sqrt(acc) - radius
+
+
+@njit(cache=True)
+def candidates(xpos, xmat, moving, rows, sph, sph_start, box, is_plane, grp, grp_start,
+               members, single, cutoff, centres, ring, out_bound, out_pair):
+    """Every (moving, static) pair of the moving geoms ``rows`` whose lower bound is below
+    ``max(cutoff, 0)`` (a negative bound says nothing about the depth of a penetration, so
+    such pairs are always candidates): their bounds ``out_bound[:n]`` (m, ascending) and
+    pairs ``out_pair[:n]`` (index into moving, index into static). Returns n.
+
+    ``centres`` ``(S, 3)`` and ``ring`` ``(S,)`` are scratch; ``out_*`` hold A B entries.
+    """
+    _sphere_centres(xpos, xmat, moving, rows, sph, sph_start, centres)
+    thr = max(cutoff, 0.0)
+    n = 0
+    for r in range(rows.size):
+        i = rows[r]
+        s0, s1 = sph_start[i], sph_start[i + 1]
+        for gi in range(grp.shape[0]):
+            ox, oy, oz = grp[gi, 0], grp[gi, 1], grp[gi, 2]
+            ux, uy, uz = grp[gi, 3], grp[gi, 4], grp[gi, 5]
+            near = False
+            for s in range(s0, s1):
+                wx, wy, wz = centres[s, 0] - ox, centres[s, 1] - oy, centres[s, 2] - oz
+                z = wx * ux + wy * uy + wz * uz
+                px, py, pz = wx - z * ux, wy - z * uy, wz - z * uz
+                rho = math.sqrt(px * px + py * py + pz * pz)
+                dz = max(grp[gi, 6] - z, z - grp[gi, 7], 0.0)
+                dr = max(grp[gi, 8] - rho, rho - grp[gi, 9], 0.0)
+                b = math.sqrt(dz * dz + dr * dr) - sph[s, 3]
+                ring[s] = b
+                if b < thr:
+                    near = True
+            if not near:
+                continue
+            for m in range(grp_start[gi], grp_start[gi + 1]):
+                j = members[m]
+                best = np.inf
+                for s in range(s0, s1):
+                    if ring[s] < thr:  # otherwise every box of the group is beyond thr
+                        b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
+                        if b < best:
+                            best = b
+                if best < thr:
+                    out_bound[n] = best
+                    out_pair[n, 0] = i
+                    out_pair[n, 1] = j
+                    n += 1
+        for m in range(single.size):
+            j = single[m]
+            best = np.inf
+            for s in range(s0, s1):
+                b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
+                if b < best:
+                    best = b
+            if best < thr:
+                out_bound[n] = best
+                out_pair[n, 0] = i
+                out_pair[n, 1] = j
+                n += 1
+    if n > 1:
+        order = np.argsort(out_bound[:n], kind="mergesort")
+        b_sorted = out_bound[:n][order]
+        p_sorted = out_pair[:n][order]
+        out_bound[:n] = b_sorted
+        out_pair[:n] = p_sorted
+    return n
+
+
+@njit(cache=True)
+def all_bounds(xpos, xmat, moving, sph, sph_start, box, is_plane, centres, out):
+    """Lower bounds ``out`` ``(A, B)`` (m) of every pair: the smallest over each moving
+    geom's spheres of the sphere-to-box bound (signed plane distance for a plane)."""
+    rows = np.arange(moving.size)
+    _sphere_centres(xpos, xmat, moving, rows, sph, sph_start, centres)
+    for i in range(moving.size):
+        for j in range(box.shape[0]):
+            best = np.inf
+            for s in range(sph_start[i], sph_start[i + 1]):
+                b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
+                if b < best:
+                    best = b
+            out[i, j] = best
