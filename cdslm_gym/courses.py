@@ -48,8 +48,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from scipy.optimize import minimize
-from scipy.spatial import cKDTree
 
+from cdslm_gym import _course_kernels as _ck
 from cdslm_gym._validation import as_float_array, check_int, check_real
 from cdslm_gym.paths import ParametricPath, Path, SplinePath, _with_recipe
 from cdslm_gym.robot import RobotConfig, as_robot
@@ -484,52 +484,59 @@ def _radial_need(sweeps: tuple[_Sweep, ...], origin: np.ndarray, direction: np.n
     distance ``dz`` in ``(0, gap)``, it needs only ``r - rho >= sqrt(gap^2 - dz^2)`` (taken on
     ``bands`` sub-windows, each with its nearer ``dz``); a piece whose smallest ``rho`` is at
     least ``outer +`` its gap is clear on the outside. All ``2 bands + 1`` windows of a
-    sweep are measured in one :func:`_line_window` call.
+    sweep are measured in one pass (:func:`_course_kernels.radial_need`, which computes
+    :func:`_line_window` segment by segment).
     """
     need = 0.0
     for sw in sweeps:
         gap = sw.radius + extra
-        za, zb = (sw.a - origin) @ direction, (sw.b - origin) @ direction
-        keep = (np.maximum(za, zb) >= lo - gap) & (np.minimum(za, zb) <= hi + gap)
-        if not np.any(keep):
-            continue
-        a, b = sw.a[keep], sw.b[keep]
         windows = [(lo, hi, gap)]
         for k in range(bands):
             dz0, dz1 = gap * k / bands, gap * (k + 1) / bands
             g = math.sqrt(max(gap * gap - dz0 * dz0, 0.0))
             windows += [(hi + dz0, hi + dz1, g), (lo - dz1, lo - dz0, g)]
         w_lo, w_hi, g = (np.array(v) for v in zip(*windows, strict=True))
-        inside, rmax, rmin = _line_window(a, b, origin, direction, w_lo, w_hi)
-        near = inside & (rmin < (outer + g)[:, None])
-        if np.any(near):
-            need = max(need, float((rmax + g[:, None])[near].max()))
+        need = max(need, float(_ck.radial_need(sw.a, sw.b, origin, direction, lo - gap,
+                                               hi + gap, w_lo, w_hi, g, float(outer))))
     return need
+
+
+#: Segments per bounding sphere of a sweep (:func:`_course_kernels.blocks`): one link's
+#: pieces over this many consecutive sweep feeds.
+_BLOCK = 16
 
 
 @dataclass(frozen=True)
 class _Sweep:
     """Part of the reference body as capsules of ``radius`` about segments ``[a, b]``
     (``(M, 3)`` each) over the reference feeds; ``grid_margin`` (m) covers the motion
-    between the grid's feeds."""
+    between the grid's feeds. ``order`` ``(M,)`` lists the segments one link (or piece)
+    at a time over consecutive feeds, in blocks of ``_BLOCK`` with bounding spheres
+    ``block_centre`` ``(K, 3)`` m and ``block_radius`` ``(K,)`` m."""
 
     a: np.ndarray
     b: np.ndarray
     radius: float
     grid_margin: float
     half_length: float
-    tree: cKDTree = field(repr=False)
+    order: np.ndarray = field(repr=False)
+    block_centre: np.ndarray = field(repr=False)
+    block_radius: np.ndarray = field(repr=False)
+
+    @classmethod
+    def make(cls, a, b, radius, grid_margin, half_length, order) -> _Sweep:
+        a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+        order = np.ascontiguousarray(order, dtype=np.int64)
+        centre, rad = _ck.blocks(a, b, order, _BLOCK)
+        return cls(a, b, radius, grid_margin, half_length, order, centre, rad)
 
     def axis_distance(self, p0: np.ndarray, p1: np.ndarray, bound: float) -> float:
         """Smallest distance from the segment ``[p0, p1]`` to the swept segments' axes, or
-        ``bound`` if none is nearer than ``bound``."""
-        mid = 0.5 * (p0 + p1)
-        reach = bound + 0.5 * float(np.linalg.norm(p1 - p0)) + self.half_length
-        idx = self.tree.query_ball_point(mid, reach)
-        if not idx:
-            return bound
-        d = _segment_distance(p0, p1, self.a[idx], self.b[idx]).min()
-        return min(float(d), bound)
+        ``bound`` if none is nearer than ``bound`` (blocks whose bounding sphere is no
+        nearer than the best so far are skipped: exact)."""
+        return float(_ck.axis_distance(np.asarray(p0, dtype=float), np.asarray(p1, dtype=float),
+                                       self.a, self.b, self.order, _BLOCK, self.block_centre,
+                                       self.block_radius, float(bound)))
 
 
 def _sweeps(kp: np.ndarray, robot: RobotConfig) -> tuple[_Sweep, ...]:
@@ -554,10 +561,12 @@ def _sweeps(kp: np.ndarray, robot: RobotConfig) -> tuple[_Sweep, ...]:
     # grid feeds; any feed in between is within about half of that of a grid configuration
     move = np.linalg.norm(np.diff(kp, axis=0), axis=-1).max() if len(kp) > 1 else 0.0
     margin = 0.6 * float(move)
-    discs = _Sweep(disc_a, disc_b, robot.disc_diameter / 2, margin, L / 2,
-                   cKDTree(0.5 * (disc_a + disc_b)))
-    tube = _Sweep(m0, m1, robot.link_diameter / 2, margin, L / 2 - zone,
-                  cKDTree(0.5 * (m0 + m1)))
+    # one link at a time over consecutive feeds: the blocks of _Sweep are compact
+    n_f, n = kp.shape[0], kp.shape[1] - 1
+    by_link = np.arange(n_f * n).reshape(n_f, n).T.reshape(-1)
+    disc_order = np.concatenate([by_link, n_f * n + by_link, 2 * n_f * n + np.arange(n_f)])
+    discs = _Sweep.make(disc_a, disc_b, robot.disc_diameter / 2, margin, L / 2, disc_order)
+    tube = _Sweep.make(m0, m1, robot.link_diameter / 2, margin, L / 2 - zone, by_link)
     return discs, tube
 
 
@@ -1103,7 +1112,7 @@ def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in):
             a0, a1 = c - half, c + half
             if min(a0[0], a1[0]) - r_c <= MIN_OBSTACLE_X:
                 continue
-            if any(float(_segment_distance(a0, a1, b0, b1)) <= r_c + rb + 0.005
+            if any(_ck.segment_distance(a0, a1, b0, b1) <= r_c + rb + 0.005
                    for b0, b1, rb in axes):
                 continue
             axes.append((a0, a1, r_c))

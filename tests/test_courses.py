@@ -434,3 +434,46 @@ def test_distance_query_groups_validated():
         DistanceQuery(m, ix.robot_geoms, ix.world_geoms, groups=[((0, 0, 0), (0, 0, 0), [0])])
     with pytest.raises(TypeError, match="groups"):
         DistanceQuery(m, ix.robot_geoms, ix.world_geoms, groups=[(1, 2)])
+
+
+def test_course_kernels_equal_the_numpy_geometry(courses):
+    """The numba design kernels compute what courses' numpy geometry does: segment
+    distances (random, parallel and degenerate segments), the blocked axis distance
+    against the brute-force minimum over every swept segment, and the radial need of a
+    sweep against _line_window's windows."""
+    from cdslm_gym import _course_kernels as ck
+    from cdslm_gym import courses as cm
+
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=(400, 4, 3)) * 0.1
+    p[:50, 1] = p[:50, 0]  # a point
+    p[50:100, 3] = p[50:100, 2] + (p[50:100, 1] - p[50:100, 0]) * 0.7  # parallel
+    want = cm._segment_distance(p[:, 0], p[:, 1], p[:, 2], p[:, 3])
+    got = [ck.segment_distance(*row) for row in p]
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+    course = courses[3]
+    kp = cm._sweep_key_points(course.reference_table, course.max_feed)
+    for sw in cm._sweeps(kp, R):
+        assert sorted(sw.order.tolist()) == list(range(len(sw.a)))
+        for _ in range(20):
+            c = sw.a[rng.integers(len(sw.a))] + rng.normal(size=3) * 0.05
+            half = rng.normal(size=3) * 0.1
+            brute = float(cm._segment_distance(c - half, c + half, sw.a, sw.b).min())
+            for bound in (0.02, 0.2):
+                assert sw.axis_distance(c - half, c + half, bound) == \
+                    pytest.approx(min(brute, bound), abs=1e-14)
+        for _ in range(10):
+            o = sw.a[rng.integers(len(sw.a))] + rng.normal(size=3) * 0.02
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            lo, hi, gap, outer = -0.01, rng.uniform(0.0, 0.05), 0.02, 0.06
+            w_lo = np.array([lo, hi, lo - gap / 2])
+            w_hi = np.array([hi, hi + gap / 2, lo])
+            g = np.array([gap, 0.8 * gap, 0.8 * gap])
+            za, zb = (sw.a - o) @ u, (sw.b - o) @ u
+            keep = (np.maximum(za, zb) >= lo - gap) & (np.minimum(za, zb) <= hi + gap)
+            inside, rmax, rmin = cm._line_window(sw.a[keep], sw.b[keep], o, u, w_lo, w_hi)
+            near = inside & (rmin < (outer + g)[:, None])
+            ref = float((rmax + g[:, None])[near].max()) if near.any() else 0.0
+            got = ck.radial_need(sw.a, sw.b, o, u, lo - gap, hi + gap, w_lo, w_hi, g, outer)
+            assert got == pytest.approx(ref, abs=1e-14)
