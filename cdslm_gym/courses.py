@@ -846,9 +846,10 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     """MuJoCo's check of a course: replay the exact tip-following
     (``TipFollower(path, robot, method="exact")``) on the built model over feeds
     ``0, step, ..., max_feed`` (qpos = feed, theta_1..theta_2n; ``mujoco.mj_kinematics``
-    and ``mujoco.mj_collision``) and measure the robot-obstacle distances with
-    ``mujoco.mj_geomDistance`` (every pair whose lower bound is below the best distance so
-    far, :class:`~cdslm_gym.sim.distance.DistanceQuery`).
+    and ``mujoco.mj_collision``, the latter only at feeds where a contact is possible: once
+    the smallest distance so far is within the contact margin plus 2 mm) and measure the
+    robot-obstacle distances with ``mujoco.mj_geomDistance`` (every pair whose lower bound
+    is below the best distance so far, :class:`~cdslm_gym.sim.distance.DistanceQuery`).
 
     Args:
         path, scene, robot: the course (``robot`` default ``RobotConfig()``).
@@ -896,19 +897,28 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     is_robot[index.robot_geoms] = True
     is_obstacle = np.zeros(model.ngeom, dtype=bool)
     is_obstacle[index.world_geoms] = True
+    # MuJoCo makes a contact only for a pair nearer than its margin (the collider's
+    # distance is within a fraction of a millimetre of mj_geomDistance's): while the
+    # smallest distance so far (a lower bound on this feed's) stays above the largest
+    # margin plus 2 mm, no robot-obstacle contact can arise and mj_collision is skipped
+    pairs = index.robot_geoms, index.world_geoms
+    no_contact_above = 2e-3 + max((float(model.geom_margin[g].max()) for g in pairs
+                                   if g.size), default=0.0) + float(model.opt.o_margin) * \
+        bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_OVERRIDE)
     best, contacts, hint = distmax, 0, None
     for f in feeds:
         data.qpos[index.feed_qpos] = f
         data.qpos[index.joint_qpos] = follower.joint_angles(f)
         mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        if data.ncon:
-            g = data.contact.geom[:data.ncon]
-            contacts += int(np.count_nonzero((is_robot[g[:, 0]] & is_obstacle[g[:, 1]])
-                                             | (is_robot[g[:, 1]] & is_obstacle[g[:, 0]])))
         d, pair = query.nearest(data, None, best, hint)
         if pair is not None:
             best, hint = d, pair
+        if best < no_contact_above or model.npair:
+            mujoco.mj_collision(model, data)
+            if data.ncon:
+                g = data.contact.geom[:data.ncon]
+                contacts += int(np.count_nonzero((is_robot[g[:, 0]] & is_obstacle[g[:, 1]])
+                                                 | (is_robot[g[:, 1]] & is_obstacle[g[:, 0]])))
     return best, contacts
 
 

@@ -477,3 +477,37 @@ def test_course_kernels_equal_the_numpy_geometry(courses):
             ref = float((rmax + g[:, None])[near].max()) if near.any() else 0.0
             got = ck.radial_need(sw.a, sw.b, o, u, lo - gap, hi + gap, w_lo, w_hi, g, outer)
             assert got == pytest.approx(ref, abs=1e-14)
+
+
+@pytest.mark.parametrize("shrink", [1.0, 0.6])
+def test_course_clearance_counts_every_contact(courses, shrink):
+    """course_clearance skips mj_collision only where no contact is possible: its distance
+    and contact count equal a loop that runs mj_collision at every feed of its grid, on a
+    pipe course as made and with its bore narrowed into the reference body."""
+    import dataclasses
+
+    from cdslm_gym.courses import _grid_feeds, course_clearance
+    from cdslm_gym.sim import ModelIndex, Scene, build_model
+
+    course = courses[1]
+    pipe = course.scene.obstacles[0]
+    scene = Scene(obstacles=(dataclasses.replace(pipe, inner_radius=pipe.inner_radius * shrink),))
+    table = course.reference_table
+    dist, contacts = course_clearance(course.path, scene, R, max_feed=course.max_feed,
+                                      distmax=0.06, reference=table)
+    m = build_model(R, scene)
+    ix = ModelIndex.from_model(m, R, scene)
+    d = mujoco.MjData(m)
+    robot, world = set(ix.robot_geoms.tolist()), set(ix.world_geoms.tolist())
+    best, n = 0.06, 0
+    for f in _grid_feeds(table, course.max_feed, 0.003):
+        d.qpos[ix.feed_qpos] = f
+        d.qpos[ix.joint_qpos] = table.follower.joint_angles(f)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+        n += sum((int(a) in robot and int(b) in world) or (int(b) in robot and int(a) in world)
+                 for a, b in d.contact.geom[:d.ncon])
+        best = min(best, ix.min_distance(m, d, ix.robot_geoms, ix.world_geoms, best)[0])
+    assert dist == pytest.approx(best, abs=1e-9)
+    assert contacts == n
+    assert (n > 0) == (shrink < 1.0)

@@ -70,42 +70,37 @@ def _cover(model: mujoco.MjModel, g: int, pieces_per_radius: float):
     return np.zeros((1, 3)), np.array([rb])
 
 
-def _axial_ring(box: np.ndarray, plane: np.ndarray, o: np.ndarray, u: np.ndarray):
-    """``[z0, z1, r0, r1]`` (m): axial and radial ranges about the line ``o + z u`` that
-    hold every box of ``box`` (rows in the kernels' layout), or None where a box is a plane
-    or has no axis along ``u`` (within 1e-6 rad).
+def _axial_ring(box: np.ndarray, o: np.ndarray, u: np.ndarray):
+    """Per box (rows in the kernels' layout, not planes), about the line ``o + z u`` of its
+    group (``o``, ``u``: ``(b, 3)``, u unit): ``(z0, z1, r0, r1, aligned)``, each ``(b,)``:
+    axial and radial ranges (m) that hold the box, and whether it has an axis along ``u``
+    (within 1e-6 rad; r0 is only a bound for those).
 
     z is linear and rho convex over a box, so their largest values and z's smallest are at
     corners. rho's smallest, for a box with axis ``e`` at angle t from ``u``: the distance
     of the line's foot point to the box's cross-section rectangle across ``e`` (exact for
     t = 0), less ``sin t (|h| + |d|)`` (h: half sizes; d: centre to line), since the two
     projections across ``u`` and across ``e`` differ by ``sin t`` in norm."""
-    if box.shape[0] == 0 or np.any(plane):
-        return None
     c, axes, h = box[:, :3], box[:, 3:12].reshape(-1, 3, 3), box[:, 12:]
-    dots = axes @ u  # (b, 3): each box axis along u
+    rows = np.arange(len(box))
+    dots = np.einsum("bij,bj->bi", axes, u)  # (b, 3): each box axis along u
     k = np.argmax(np.abs(dots), axis=1)
-    e = axes[np.arange(len(k)), k]
+    e = axes[rows, k]
     sin_t = np.linalg.norm(np.cross(e, u), axis=1)
-    if np.any(sin_t > 1e-6):
-        return None
     w = c - o
-    zc = w @ u
+    zc = np.einsum("bi,bi->b", w, u)
     ext = np.sum(h * np.abs(dots), axis=1)
     d = w - zc[:, None] * u
     q = np.abs(np.einsum("bij,bj->bi", axes, d)) - h
-    q[np.arange(len(k)), k] = 0.0
+    q[rows, k] = 0.0
     flat = np.sqrt(np.sum(np.maximum(q, 0.0) ** 2, axis=1))
     r0 = flat - sin_t * (np.linalg.norm(h, axis=1) + np.linalg.norm(d, axis=1))
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
                      dtype=float)
     corners = w[:, None] + np.einsum("ck,bk,bkj->bcj", signs, h, axes)  # (b, 8, 3)
-    cz = corners @ u
-    rho = np.linalg.norm(corners - cz[..., None] * u, axis=-1)
-    tol = 1e-12
-    return np.array([(zc - ext).min() - tol, (zc + ext).max() + tol,
-                     max(float(r0.min()) - tol, 0.0), float(rho.max()) + tol])
-
+    cz = np.einsum("bcj,bj->bc", corners, u)
+    rho = np.linalg.norm(corners - cz[..., None] * u[:, None], axis=-1)
+    return zc - ext, zc + ext, r0, rho.max(axis=1), sin_t <= 1e-6
 
 class DistanceQuery:
     """Smallest signed distance between any of ``moving`` geoms and any of ``static``
@@ -231,8 +226,8 @@ class DistanceQuery:
         box[plane, 3:6] = rot[plane, :, 2]
         self._box = box
         self._plane_flags = plane.astype(np.bool_)
-        grp, starts, members = [], [0], []
         in_group = np.zeros(nb, dtype=bool)
+        axes_o, axes_u, group_pos = [], [], []
         for k, item in enumerate(groups):
             try:
                 origin, direction, pos = item
@@ -251,14 +246,34 @@ class DistanceQuery:
                                  f"{pos.tolist()}")
             if np.any(in_group[pos]) or np.unique(pos).size != pos.size:
                 raise ValueError(f"groups[{k}] repeats a static geom: {pos.tolist()}")
-            u = u / np.linalg.norm(u)
-            ring = _axial_ring(box[pos], plane[pos], o, u)
-            if ring is None:  # a box not along the axis: its pairs are bounded one by one
-                continue
             in_group[pos] = True
-            grp.append(np.concatenate([o, u, ring]))
-            members.extend(pos.tolist())
-            starts.append(len(members))
+            axes_o.append(o)
+            axes_u.append(u / np.linalg.norm(u))
+            group_pos.append(pos)
+        in_group[:] = False
+        grp, starts, members = [], [0], []
+        if group_pos:
+            sizes = np.array([p.size for p in group_pos])
+            allpos = np.concatenate(group_pos)
+            o_b = np.repeat(np.array(axes_o), sizes, axis=0)
+            u_b = np.repeat(np.array(axes_u), sizes, axis=0)
+            z0, z1, r0, r1, aligned = _axial_ring(box[allpos], o_b, u_b)
+            aligned &= ~plane[allpos]
+            tol = 1e-12
+            at = 0
+            for k, pos in enumerate(group_pos):
+                sl = slice(at, at + pos.size)
+                at += pos.size
+                # a plane or a box not along the axis: the group's pairs are bounded one by one
+                if pos.size == 0 or not aligned[sl].all():
+                    continue
+                in_group[pos] = True
+                grp.append(np.concatenate([axes_o[k], axes_u[k],
+                                           [z0[sl].min() - tol, z1[sl].max() + tol,
+                                            max(float(r0[sl].min()) - tol, 0.0),
+                                            float(r1[sl].max()) + tol]]))
+                members.extend(pos.tolist())
+                starts.append(len(members))
         self._grp = np.array(grp, dtype=float).reshape(-1, 10)
         self._grp_start = np.array(starts, dtype=np.int64)
         self._members = np.array(members, dtype=np.int64)
