@@ -48,8 +48,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from scipy.optimize import minimize
-from scipy.spatial import cKDTree
 
+from cdslm_gym import _course_kernels as _ck
 from cdslm_gym._validation import as_float_array, check_int, check_real
 from cdslm_gym.paths import ParametricPath, Path, SplinePath, _with_recipe
 from cdslm_gym.robot import RobotConfig, as_robot
@@ -484,52 +484,59 @@ def _radial_need(sweeps: tuple[_Sweep, ...], origin: np.ndarray, direction: np.n
     distance ``dz`` in ``(0, gap)``, it needs only ``r - rho >= sqrt(gap^2 - dz^2)`` (taken on
     ``bands`` sub-windows, each with its nearer ``dz``); a piece whose smallest ``rho`` is at
     least ``outer +`` its gap is clear on the outside. All ``2 bands + 1`` windows of a
-    sweep are measured in one :func:`_line_window` call.
+    sweep are measured in one pass (:func:`_course_kernels.radial_need`, which computes
+    :func:`_line_window` segment by segment).
     """
     need = 0.0
     for sw in sweeps:
         gap = sw.radius + extra
-        za, zb = (sw.a - origin) @ direction, (sw.b - origin) @ direction
-        keep = (np.maximum(za, zb) >= lo - gap) & (np.minimum(za, zb) <= hi + gap)
-        if not np.any(keep):
-            continue
-        a, b = sw.a[keep], sw.b[keep]
         windows = [(lo, hi, gap)]
         for k in range(bands):
             dz0, dz1 = gap * k / bands, gap * (k + 1) / bands
             g = math.sqrt(max(gap * gap - dz0 * dz0, 0.0))
             windows += [(hi + dz0, hi + dz1, g), (lo - dz1, lo - dz0, g)]
         w_lo, w_hi, g = (np.array(v) for v in zip(*windows, strict=True))
-        inside, rmax, rmin = _line_window(a, b, origin, direction, w_lo, w_hi)
-        near = inside & (rmin < (outer + g)[:, None])
-        if np.any(near):
-            need = max(need, float((rmax + g[:, None])[near].max()))
+        need = max(need, float(_ck.radial_need(sw.a, sw.b, origin, direction, lo - gap,
+                                               hi + gap, w_lo, w_hi, g, float(outer))))
     return need
+
+
+#: Segments per bounding sphere of a sweep (:func:`_course_kernels.blocks`): one link's
+#: pieces over this many consecutive sweep feeds.
+_BLOCK = 16
 
 
 @dataclass(frozen=True)
 class _Sweep:
     """Part of the reference body as capsules of ``radius`` about segments ``[a, b]``
     (``(M, 3)`` each) over the reference feeds; ``grid_margin`` (m) covers the motion
-    between the grid's feeds."""
+    between the grid's feeds. ``order`` ``(M,)`` lists the segments one link (or piece)
+    at a time over consecutive feeds, in blocks of ``_BLOCK`` with bounding spheres
+    ``block_centre`` ``(K, 3)`` m and ``block_radius`` ``(K,)`` m."""
 
     a: np.ndarray
     b: np.ndarray
     radius: float
     grid_margin: float
     half_length: float
-    tree: cKDTree = field(repr=False)
+    order: np.ndarray = field(repr=False)
+    block_centre: np.ndarray = field(repr=False)
+    block_radius: np.ndarray = field(repr=False)
+
+    @classmethod
+    def make(cls, a, b, radius, grid_margin, half_length, order) -> _Sweep:
+        a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+        order = np.ascontiguousarray(order, dtype=np.int64)
+        centre, rad = _ck.blocks(a, b, order, _BLOCK)
+        return cls(a, b, radius, grid_margin, half_length, order, centre, rad)
 
     def axis_distance(self, p0: np.ndarray, p1: np.ndarray, bound: float) -> float:
         """Smallest distance from the segment ``[p0, p1]`` to the swept segments' axes, or
-        ``bound`` if none is nearer than ``bound``."""
-        mid = 0.5 * (p0 + p1)
-        reach = bound + 0.5 * float(np.linalg.norm(p1 - p0)) + self.half_length
-        idx = self.tree.query_ball_point(mid, reach)
-        if not idx:
-            return bound
-        d = _segment_distance(p0, p1, self.a[idx], self.b[idx]).min()
-        return min(float(d), bound)
+        ``bound`` if none is nearer than ``bound`` (blocks whose bounding sphere is no
+        nearer than the best so far are skipped: exact)."""
+        return float(_ck.axis_distance(np.asarray(p0, dtype=float), np.asarray(p1, dtype=float),
+                                       self.a, self.b, self.order, _BLOCK, self.block_centre,
+                                       self.block_radius, float(bound)))
 
 
 def _sweeps(kp: np.ndarray, robot: RobotConfig) -> tuple[_Sweep, ...]:
@@ -554,10 +561,12 @@ def _sweeps(kp: np.ndarray, robot: RobotConfig) -> tuple[_Sweep, ...]:
     # grid feeds; any feed in between is within about half of that of a grid configuration
     move = np.linalg.norm(np.diff(kp, axis=0), axis=-1).max() if len(kp) > 1 else 0.0
     margin = 0.6 * float(move)
-    discs = _Sweep(disc_a, disc_b, robot.disc_diameter / 2, margin, L / 2,
-                   cKDTree(0.5 * (disc_a + disc_b)))
-    tube = _Sweep(m0, m1, robot.link_diameter / 2, margin, L / 2 - zone,
-                  cKDTree(0.5 * (m0 + m1)))
+    # one link at a time over consecutive feeds: the blocks of _Sweep are compact
+    n_f, n = kp.shape[0], kp.shape[1] - 1
+    by_link = np.arange(n_f * n).reshape(n_f, n).T.reshape(-1)
+    disc_order = np.concatenate([by_link, n_f * n + by_link, 2 * n_f * n + np.arange(n_f)])
+    discs = _Sweep.make(disc_a, disc_b, robot.disc_diameter / 2, margin, L / 2, disc_order)
+    tube = _Sweep.make(m0, m1, robot.link_diameter / 2, margin, L / 2 - zone, by_link)
     return discs, tube
 
 
@@ -837,9 +846,10 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     """MuJoCo's check of a course: replay the exact tip-following
     (``TipFollower(path, robot, method="exact")``) on the built model over feeds
     ``0, step, ..., max_feed`` (qpos = feed, theta_1..theta_2n; ``mujoco.mj_kinematics``
-    and ``mujoco.mj_collision``) and measure the robot-obstacle distances with
-    ``mujoco.mj_geomDistance`` (every pair whose lower bound is below the best distance so
-    far, :class:`~cdslm_gym.sim.distance.DistanceQuery`).
+    and ``mujoco.mj_collision``, the latter only at feeds where a contact is possible: once
+    the smallest distance so far is within the contact margin plus 2 mm) and measure the
+    robot-obstacle distances with ``mujoco.mj_geomDistance`` (every pair whose lower bound
+    is below the best distance so far, :class:`~cdslm_gym.sim.distance.DistanceQuery`).
 
     Args:
         path, scene, robot: the course (``robot`` default ``RobotConfig()``).
@@ -882,24 +892,33 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     model = build_model(robot, scene)
     index = ModelIndex.from_model(model, robot, scene)
     data = mujoco.MjData(model)
-    query = DistanceQuery(model, index.robot_geoms, index.world_geoms)
+    query = DistanceQuery.for_scene(model, index, scene)
     is_robot = np.zeros(model.ngeom, dtype=bool)
     is_robot[index.robot_geoms] = True
     is_obstacle = np.zeros(model.ngeom, dtype=bool)
     is_obstacle[index.world_geoms] = True
+    # MuJoCo makes a contact only for a pair nearer than its margin (the collider's
+    # distance is within a fraction of a millimetre of mj_geomDistance's): while the
+    # smallest distance so far (a lower bound on this feed's) stays above the largest
+    # margin plus 2 mm, no robot-obstacle contact can arise and mj_collision is skipped
+    pairs = index.robot_geoms, index.world_geoms
+    no_contact_above = 2e-3 + max((float(model.geom_margin[g].max()) for g in pairs
+                                   if g.size), default=0.0) + float(model.opt.o_margin) * \
+        bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_OVERRIDE)
     best, contacts, hint = distmax, 0, None
     for f in feeds:
         data.qpos[index.feed_qpos] = f
         data.qpos[index.joint_qpos] = follower.joint_angles(f)
         mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        if data.ncon:
-            g = data.contact.geom[:data.ncon]
-            contacts += int(np.count_nonzero((is_robot[g[:, 0]] & is_obstacle[g[:, 1]])
-                                             | (is_robot[g[:, 1]] & is_obstacle[g[:, 0]])))
-        d, pair = query.search(data, query.bounds(data), None, best, hint)
+        d, pair = query.nearest(data, None, best, hint)
         if pair is not None:
             best, hint = d, pair
+        if best < no_contact_above or model.npair:
+            mujoco.mj_collision(model, data)
+            if data.ncon:
+                g = data.contact.geom[:data.ncon]
+                contacts += int(np.count_nonzero((is_robot[g[:, 0]] & is_obstacle[g[:, 1]])
+                                                 | (is_robot[g[:, 1]] & is_obstacle[g[:, 0]])))
     return best, contacts
 
 
@@ -1103,7 +1122,7 @@ def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in):
             a0, a1 = c - half, c + half
             if min(a0[0], a1[0]) - r_c <= MIN_OBSTACLE_X:
                 continue
-            if any(float(_segment_distance(a0, a1, b0, b1)) <= r_c + rb + 0.005
+            if any(_ck.segment_distance(a0, a1, b0, b1) <= r_c + rb + 0.005
                    for b0, b1, rb in axes):
                 continue
             axes.append((a0, a1, r_c))
