@@ -298,6 +298,30 @@ def test_baseline_never_collides_on_obstacle_courses():
     assert kinds == {"pipe", "plates", "forest"}
 
 
+def test_obstacle_course_pool_reuses_its_courses_and_models():
+    """num_courses: every reset is one of course start..start+N-1, course k is
+    make_obstacle_course(default_rng(k)) whatever the env, and a course seen again comes
+    with the model built for it."""
+    from cdslm_gym.courses import make_obstacle_course
+
+    env = make("cdslm_gym/ObstacleCourse-v0", backend="kinematic", num_courses=2,
+               start_course=7).unwrapped
+    seen, sims = set(), {}
+    env.reset(seed=0)
+    for _ in range(8):
+        k = env.course_index
+        assert k in (7, 8)
+        seen.add(k)
+        assert sims.setdefault(k, env.sim) is env.sim
+        env.step(np.array([1.0, 0.0, 0.0]))
+        env.reset()
+    assert seen == {7, 8}
+    fresh = make_obstacle_course(np.random.default_rng(8), robot=env.robot)
+    np.testing.assert_array_equal(env._courses[8].path.vertices, fresh.path.vertices)
+    with pytest.raises(ValueError, match="num_courses"):
+        make("cdslm_gym/ObstacleCourse-v0", num_courses=0)
+
+
 def test_obstacle_course_seeding_gives_the_same_scene():
     a = make("cdslm_gym/ObstacleCourse-v0", backend="kinematic").unwrapped
     b = make("cdslm_gym/ObstacleCourse-v0", backend="kinematic").unwrapped

@@ -16,6 +16,9 @@ CASES = [
     ("cdslm_gym/TipFollow-v0", {"backend": "mujoco"}, "Ant-v5"),
     ("cdslm_gym/ObstacleCourse-v0", {"backend": "kinematic"}, "Reacher-v5"),
     ("cdslm_gym/ObstacleCourse-v0", {"backend": "mujoco"}, "Ant-v5"),
+    # a fixed set of courses (Procgen's num_levels), each generated once: the step alone
+    ("cdslm_gym/ObstacleCourse-v0", {"backend": "kinematic", "num_courses": 4}, "Reacher-v5"),
+    ("cdslm_gym/ObstacleCourse-v0", {"backend": "mujoco", "num_courses": 4}, "Ant-v5"),
 ]
 
 
@@ -36,6 +39,8 @@ def single(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> float:
     env = gym.make(env_id, **kwargs)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
+    for _ in range(4 * kwargs.get("num_courses", 0)):  # generate a course pool first
+        env.reset()
     for _ in range(10):
         env.step(_policy_action(env_id, env.action_space, rng))
     t0 = time.perf_counter()
@@ -158,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{env_id:<30}{kw['backend']:<11} failed: {type(exc).__name__}: {exc}")
             continue
         p1 = peers[peer][0]
-        print(f"{env_id:<30}{kw['backend']:<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}"
+        label = env_id if "num_courses" not in kw else f"  ... num_courses={kw['num_courses']}"
+        print(f"{label:<30}{kw['backend']:<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}"
               f"{peer:>12}{p1:>12.0f}{s1 / p1:>10.2f}")
     actions = baseline_actions()
     print(f"\n{'baseline actions, one process':<30}{'backend':<11}{'1 proc /s':>11}"

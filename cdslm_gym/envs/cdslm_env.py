@@ -4,13 +4,15 @@ reward's reference.
 
 Two backends share everything except the step: ``"mujoco"`` (the physics model of
 :mod:`cdslm_gym.sim`: cables, motors, water) and ``"kinematic"`` (the commanded
-configuration is the configuration; contacts and clearance still come from MuJoCo's
-collision pipeline on the same model, with ``qpos`` set directly).
+configuration is the configuration, placed by MuJoCo's forward kinematics with ``qpos`` set
+directly; clearance and collisions still come from MuJoCo's geom distances,
+``mj_geomDistance``, on the same model).
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from typing import NamedTuple
 
 import gymnasium as gym
@@ -271,7 +273,8 @@ class CDSLMEnv(gym.Env, EzPickle):
 
         self.control_period = 0.02  # s, replaced by the physics model's in mujoco mode
         self._sim = None
-        self._sim_key = None
+        self._sim_cache: list = []  # (scene, sim), most recently used last
+        self._sim_cache_size = 1
         self.path: Path | None = None
         self.scene = None
         self.reference: ReferenceTable | None = None
@@ -290,7 +293,10 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._arc_offsets = self.lookahead_spacing * np.arange(self.n_lookahead + 1)
         self._look_stride = max(1, round(self.lookahead_spacing / 2.5e-4))
         self._obs_dim = self.observation_space.shape[0]
-        self._indexed = None  # the sim whose model indices are cached
+        # derived once per model / reference and kept with it (weakly: freed with it)
+        self._views: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self._ref_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self._look_cache: list = []  # (path, lookahead table)
 
     # ------------------------------------------------------------------ world
     def _make_world(self, rng: np.random.Generator):
@@ -304,20 +310,28 @@ class CDSLMEnv(gym.Env, EzPickle):
         return path, None, self.max_feed_arg
 
     def _sim_for(self, scene):
-        """The MuJoCo model of this scene (rebuilt only when the scene changes)."""
+        """The MuJoCo model of this scene: built once per scene and kept for the last
+        ``_sim_cache_size`` scenes (one, or ObstacleCourse's ``num_courses``). Returns
+        ``(sim, fresh)``, fresh True for a new build."""
         from cdslm_gym.sim import CDSLMSim, RobotPhysics, Scene, WaterOptions
 
-        key = (id(scene), self.backend)
-        if self._sim is not None and self._sim_key == key:
-            return self._sim
-        if self._sim is not None:
-            self._sim.close()
+        cache = self._sim_cache
+        for i, (held, sim) in enumerate(cache):
+            if held is scene:
+                cache.append(cache.pop(i))  # most recently used last
+                self._sim = sim
+                return sim, False
         water = WaterOptions(current=self.current) if (self.water and
                                                         self.backend == "mujoco") else None
-        self._sim = CDSLMSim(self.robot, Scene() if scene is None else scene, water=water,
-                             physics=RobotPhysics(drive=self.drive), chain=self.command_chain)
-        self._sim_key = key
-        return self._sim
+        sim = CDSLMSim(self.robot, Scene() if scene is None else scene, water=water,
+                       physics=RobotPhysics(drive=self.drive), chain=self.command_chain)
+        cache.append((scene, sim))
+        while len(cache) > self._sim_cache_size:
+            _, old = cache.pop(0)
+            if old is not sim:
+                old.close()
+        self._sim = sim
+        return sim, True
 
     @property
     def sim(self):
@@ -363,11 +377,12 @@ class CDSLMEnv(gym.Env, EzPickle):
             self._ref_cache = {key: ref}  # keep one: random paths would pile up
         if getattr(ref, "tip_errors", None) is None:
             ref.tip_errors = path.distance(ref.key_points[:, -1])
-        if ref is not self.reference:  # the per-step interpolation tables of a new reference
-            self._ref_kp = np.ascontiguousarray(ref.key_points)
-            self._ref_dkp = np.diff(ref.key_points, axis=0)
-            self._ref_tip_error_array = np.ascontiguousarray(ref.tip_errors, dtype=np.float64)
-            self._ref_last_feed = float(ref.feeds[-1])
+        tables = self._ref_tables.get(ref)
+        if tables is None:  # the per-step interpolation tables, once per reference
+            tables = self._ref_tables[ref] = (
+                np.ascontiguousarray(ref.key_points), np.diff(ref.key_points, axis=0),
+                np.ascontiguousarray(ref.tip_errors, dtype=np.float64), float(ref.feeds[-1]))
+        self._ref_kp, self._ref_dkp, self._ref_tip_error_array, self._ref_last_feed = tables
         self.reference = ref
         self.max_feed = ref.max_feed
         self.record.reset()
@@ -377,23 +392,31 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._qdot = [0.0, 0.0]  # the terminal section's joint velocities, rad/s
         self._foot_arc = 0.0
         self._diverged = False
-        sim = self._sim_for(scene)
-        sim.reset(0.0, self._q)
+        sim, fresh = self._sim_for(scene)
+        # a kept model's straight reset configuration was checked when it was built
+        sim.reset(0.0, self._q, check_overlap=fresh)
         self._has_obstacles = bool(scene is not None and scene.obstacles)
-        if self._indexed is not sim:  # the model's indices, once per model
-            self._tip_body = sim.model.body(f"link_{self.robot.n_sections}").id
+        view = self._views.get(sim)
+        if view is None:  # the model's indices, once per model
             ix = sim.index
-            self._key_sites = ix.key_sites
-            self._terminal_dof = _as_slice(ix.joint_dof[-2:])
-            # the terminal section's cable actuators and tendons (slack = rest - length)
-            self._terminal_cables = (_as_slice(ix.cable_actuators[-1]),
-                                     _as_slice(ix.cable_tendons[-1]))
-            self._tip_xmat = sim.data.xmat[self._tip_body].reshape(3, 3)  # a view
-            self._feed_qpos = int(ix.feed_qpos)
-            self._joint_qpos = _as_slice(ix.joint_qpos)
-            self._indexed = sim
-        self._kinematics = mujoco.mj_fwdPosition if self._has_obstacles else \
-            mujoco.mj_kinematics
+            tip_body = sim.model.body(f"link_{self.robot.n_sections}").id
+            is_tip = np.array([b == f"link_{self.robot.n_sections}"
+                               for b in ix.robot_geom_link])
+            view = self._views[sim] = {
+                "tip_body": tip_body, "key_sites": ix.key_sites,
+                "terminal_dof": _as_slice(ix.joint_dof[-2:]),
+                # the terminal section's cable actuators and tendons (slack = rest - length)
+                "terminal_cables": (_as_slice(ix.cable_actuators[-1]),
+                                    _as_slice(ix.cable_tendons[-1])),
+                "tip_xmat": sim.data.xmat[tip_body].reshape(3, 3),  # a view
+                "feed_qpos": int(ix.feed_qpos), "joint_qpos": _as_slice(ix.joint_qpos),
+                "tip_rows": np.flatnonzero(is_tip), "body_rows": np.flatnonzero(~is_tip),
+                "distance": None, "hints": [None, None]}
+        self._view = view
+        self._tip_body, self._key_sites = view["tip_body"], view["key_sites"]
+        self._terminal_dof, self._terminal_cables = view["terminal_dof"], view["terminal_cables"]
+        self._tip_xmat, self._feed_qpos = view["tip_xmat"], view["feed_qpos"]
+        self._joint_qpos = view["joint_qpos"]
         if self.backend == "mujoco":
             self.control_period = sim.control_period
         self._metrics = self._measure()
@@ -408,15 +431,17 @@ class CDSLMEnv(gym.Env, EzPickle):
         """The path at equal arc spacing ``ds = lookahead_spacing / stride`` (about
         0.25 mm), so that the foot and lookahead points are rows ``i, i + stride, ..`` of one
         table, linearly interpolated: ``(table (M, 3), 1 / ds, stride, last index below the
-        path's end)``. Cached for the last path."""
-        cached = getattr(self, "_look_cache", None)
-        if cached is not None and cached[0] is path:
-            return cached[1]
+        path's end)``. Kept for as many recent paths as models are kept."""
+        cache = self._look_cache
+        for held, value in cache:
+            if held is path:
+                return value
         stride = self._look_stride
         ds = self.lookahead_spacing / stride
         arcs = np.arange(0.0, path.length, ds)
         value = (path.point_at(arcs), 1.0 / ds, stride, arcs.size - 1)
-        self._look_cache = (path, value)
+        cache.append((path, value))
+        del cache[:-self._sim_cache_size]  # as many as the models kept
         return value
 
     def _world_reference(self, path: Path, max_feed: float | None) -> ReferenceTable | None:
@@ -556,12 +581,13 @@ class CDSLMEnv(gym.Env, EzPickle):
 
     def _set_qpos(self):
         """Kinematic backend: the commanded configuration is the configuration. MuJoCo's
-        forward kinematics places the sites, and its collision pipeline
-        (``mj_fwdPosition``) finds contacts when the scene has obstacles."""
+        forward kinematics places the bodies, geoms and sites; clearance and collisions come
+        from the geom distances (:meth:`_clearance`), so MuJoCo's contact list is not built
+        (``mujoco.mj_collision`` on ``env.unwrapped.data`` builds it on demand)."""
         d = self._sim.data
         d.qpos[self._feed_qpos] = self._feed
         d.qpos[self._joint_qpos] = self._q
-        self._kinematics(self._sim.model, d)
+        mujoco.mj_kinematics(self._sim.model, d)
 
     def _measure(self) -> StepMetrics:
         d = self._sim.data
@@ -624,20 +650,15 @@ class CDSLMEnv(gym.Env, EzPickle):
         plate are bounded as a whole first)."""
         from cdslm_gym.sim.distance import DistanceQuery
 
-        sim = self.sim
-        ix = sim.index
-        if getattr(self, "_geom_split_key", None) != id(ix):
-            tip_body = f"link_{self.robot.n_sections}"
-            is_tip = np.array([b == tip_body for b in ix.robot_geom_link])
-            self._tip_rows, self._body_rows = np.flatnonzero(is_tip), np.flatnonzero(~is_tip)
-            self._distance = DistanceQuery.for_scene(sim.model, ix, self.scene)
-            self._hints = [None, None]
-            self._geom_split_key = id(ix)
-        q, d, cap = self._distance, sim.data, self.clearance_radius
-        tip, pair = q.nearest(d, self._tip_rows, cap, self._hints[0])
-        self._hints[0] = pair or self._hints[0]
-        rest, pair = q.nearest(d, self._body_rows, min(tip, cap), self._hints[1])
-        self._hints[1] = pair or self._hints[1]
+        sim, view = self._sim, self._view
+        q = view["distance"]
+        if q is None:  # once per model
+            q = view["distance"] = DistanceQuery.for_scene(sim.model, sim.index, self.scene)
+        d, cap, hints = sim.data, self.clearance_radius, view["hints"]
+        tip, pair = q.nearest(d, view["tip_rows"], cap, hints[0])
+        hints[0] = pair or hints[0]
+        rest, pair = q.nearest(d, view["body_rows"], min(tip, cap), hints[1])
+        hints[1] = pair or hints[1]
         body = min(tip, rest)
         return min(tip, cap), min(body, cap), body < 0.0
 
@@ -742,8 +763,8 @@ class CDSLMEnv(gym.Env, EzPickle):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
-        if self._sim is not None:
-            self._sim.close()
+        for _, sim in self._sim_cache:
+            sim.close()
 
 
 class TipFollowEnv(CDSLMEnv):
@@ -759,25 +780,48 @@ class ObstacleCourseEnv(CDSLMEnv):
     :class:`CDSLMEnv` for spaces, rewards and arguments.
 
     Extra arguments: course_kind (None: drawn from the seed, or ``"pipe"``, ``"plates"``,
-    ``"forest"``), course_clearance (m).
+    ``"forest"``), course_clearance (m). num_courses: None (default) draws a new course at
+    every reset; an int N trains on a fixed set instead, as Procgen's ``num_levels``: each
+    reset picks course ``k = start_course + j``, j uniform in [0, N) from the env's
+    generator, course k being ``make_obstacle_course(numpy.random.default_rng(k), ...)``
+    (the same k, the same course in any env), generated once and kept with its MuJoCo
+    model; ``start_course`` >= 0. Evaluate on unseen courses with another
+    ``start_course``.
     """
 
     def __init__(self, *, course_kind: str | None = None, course_clearance: float = 0.01,
-                 **kwargs):
+                 num_courses: int | None = None, start_course: int = 0, **kwargs):
         kwargs.setdefault("random_path", True)
         super().__init__(**kwargs)
         EzPickle.__init__(self, course_kind=course_kind, course_clearance=course_clearance,
-                          **kwargs)
+                          num_courses=num_courses, start_course=start_course, **kwargs)
         self.course_kind = course_kind
         self.course_clearance = check_real("course_clearance", course_clearance, low=0.0,
                                            high=0.1, low_open=True)
+        self.num_courses = None if num_courses is None else check_int(
+            "num_courses", num_courses, low=1, high=100_000)
+        self.start_course = check_int("start_course", start_course, low=0)
+        if self.num_courses is not None:
+            self._sim_cache_size = self.num_courses
+        self._courses: dict[int, object] = {}
         self.course = None
+        self.course_index: int | None = None
 
     def _make_world(self, rng: np.random.Generator):
         from cdslm_gym.courses import make_obstacle_course
 
-        self.course = make_obstacle_course(rng, robot=self.robot, kind=self.course_kind,
-                                           clearance=self.course_clearance)
+        if self.num_courses is None:
+            self.course = make_obstacle_course(rng, robot=self.robot, kind=self.course_kind,
+                                               clearance=self.course_clearance)
+            self.course_index = None
+        else:
+            k = self.start_course + int(rng.integers(self.num_courses))
+            course = self._courses.get(k)
+            if course is None:
+                course = self._courses[k] = make_obstacle_course(
+                    np.random.default_rng(k), robot=self.robot, kind=self.course_kind,
+                    clearance=self.course_clearance)
+            self.course, self.course_index = course, k
         return self.course.path, self.course.scene, self.course.max_feed
 
     def _world_reference(self, path, max_feed):

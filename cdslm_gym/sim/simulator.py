@@ -190,7 +190,7 @@ class CDSLMSim:
         r = self.robot
         return feed - r.total_length + r.link_length * self._section_offsets
 
-    def reset(self, feed: float = 0.0, joint_angles=None) -> None:
+    def reset(self, feed: float = 0.0, joint_angles=None, *, check_overlap: bool = True) -> None:
         """Put the arm at rest in a configuration, commanded to hold it.
 
         Resets MuJoCo's data, sets qpos (feed, theta), zero velocities and the controls that
@@ -201,6 +201,8 @@ class CDSLMSim:
             feed: m, within [0, n L].
             joint_angles: ``(2n,)`` rad within +-joint_limit, default straight; sections still
                 in the guide tube (:meth:`free_sections`) must be straight.
+            check_overlap: check that no obstacle overlaps the arm (skip only for a
+                configuration already checked on this model).
 
         Raises:
             ValueError: out-of-range input, a bent section in the guide tube, or an obstacle
@@ -222,8 +224,9 @@ class CDSLMSim:
         d.qpos[self.index.joint_qpos] = th
         ctrl_from_checked_joints(m, self.index, r, th, f, self.chain, d.ctrl)
         mujoco.mj_forward(m, d)
-        self.index.check_no_overlap(m, d, what=f"the reset configuration (feed {f} m)",
-                                    include_guide=False)
+        if check_overlap:
+            self.index.check_no_overlap(m, d, what=f"the reset configuration (feed {f} m)",
+                                        include_guide=False)
         self._diverged = False
         self._warnings = self._warning_counts()
         self._warnings_list = list(self._warnings)
