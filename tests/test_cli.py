@@ -25,6 +25,16 @@ def test_reproduce_prints_both_tables_and_writes_figures(tmp_path, capsys):
     assert len(lines) == 127  # header + feeds 0..125
 
 
+def test_bench_env_prints_every_row(capsys):
+    assert cli.main(["bench", "env", "--steps", "10", "--rounds", "1", "--no-subproc",
+                     "--num-envs", "4"]) == 0
+    out = capsys.readouterr().out
+    for row in ("Reacher-v5", "Ant-v5", "cdslm_gym/TipFollow-v0", "ObstacleCourse-v0",
+                "num_courses=4", "baseline actions", "batched"):
+        assert row in out, row
+    assert "failed" not in out
+
+
 def test_bench_tipfollow_runs(capsys):
     assert cli.main(["bench", "tipfollow", "--repeats", "1"]) == 0
     out = capsys.readouterr().out

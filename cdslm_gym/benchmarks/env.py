@@ -6,6 +6,7 @@ Gymnasium's ``SyncVectorEnv`` of the same size."""
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import gymnasium as gym
@@ -136,52 +137,71 @@ def batched(env_id: str, kwargs: dict, steps: int, num_envs: int, seed: int = 0)
     return num_envs * n / dt
 
 
+def paired(ours, peer, rounds: int) -> tuple[float, float, float]:
+    """``rounds`` alternating measurements of ``peer()`` then ``ours()`` (steps/s each):
+    the medians of ours, of the peer, and of the per-round ratios (each ratio taken from
+    two runs next to each other, which is what survives a noisy shared machine)."""
+    o, p = [], []
+    for _ in range(rounds):
+        p.append(peer())
+        o.append(ours())
+    return (statistics.median(o), statistics.median(p),
+            statistics.median(a / b for a, b in zip(o, p, strict=True)))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="cdslm-gym bench env", description=__doc__)
     ap.add_argument("--steps", type=int, default=2000, help="steps per measurement")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="alternating measurements of ours and the peer per row (medians)")
     ap.add_argument("--no-subproc", action="store_true", help="skip the 2-subprocess runs")
     ap.add_argument("--num-envs", type=int, nargs="+", default=[64, 256],
                     help="batch sizes of the batched runs (0 skips them)")
     args = ap.parse_args(argv)
     if args.steps < 10:
         ap.error(f"--steps must be >= 10, got {args.steps}")
+    if args.rounds < 1:
+        ap.error(f"--rounds must be >= 1, got {args.rounds}")
     if any(n < 0 for n in args.num_envs):
         ap.error(f"--num-envs must be >= 0, got {args.num_envs}")
-    peers = {}
-    for peer in ("Reacher-v5", "Ant-v5"):
-        peers[peer] = (single(peer, {}, args.steps),
-                       None if args.no_subproc else vectorised(peer, {}, args.steps // 2))
+    n, R = args.steps, args.rounds
+    print(f"medians of {R} alternating rounds of {n} steps; ratio = median of the per-round "
+          "ratios\n")
     print(f"{'env':<30}{'backend':<11}{'1 proc /s':>11}{'2 subproc /s':>14}"
           f"{'peer':>12}{'peer 1p /s':>12}{'ratio 1p':>10}")
-    for peer, (s1, s2) in peers.items():
+    for peer in ("Reacher-v5", "Ant-v5"):
+        s1 = statistics.median(single(peer, {}, n) for _ in range(R))
+        s2 = None if args.no_subproc else vectorised(peer, {}, n // 2)
         print(f"{peer:<30}{'-':<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}")
     for env_id, kw, peer in CASES:
         try:
-            s1 = single(env_id, kw, args.steps)
-            s2 = None if args.no_subproc else vectorised(env_id, kw, args.steps // 2)
+            s1, p1, ratio = paired(lambda env_id=env_id, kw=kw: single(env_id, kw, n),
+                                   lambda peer=peer: single(peer, {}, n), R)
+            s2 = None if args.no_subproc else vectorised(env_id, kw, n // 2)
         except Exception as exc:  # a case that cannot run is reported, not hidden
             print(f"{env_id:<30}{kw['backend']:<11} failed: {type(exc).__name__}: {exc}")
             continue
-        p1 = peers[peer][0]
         label = env_id if "num_courses" not in kw else f"  ... num_courses={kw['num_courses']}"
         print(f"{label:<30}{kw['backend']:<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}"
-              f"{peer:>12}{p1:>12.0f}{s1 / p1:>10.2f}")
+              f"{peer:>12}{p1:>12.0f}{ratio:>10.2f}")
     actions = baseline_actions()
     print(f"\n{'baseline actions, one process':<30}{'backend':<11}{'1 proc /s':>11}"
           f"{'peer':>14}{'peer 1p /s':>12}{'ratio 1p':>10}")
     for backend, peer in (("kinematic", "Reacher-v5"), ("mujoco", "Ant-v5")):
-        s1 = replayed("cdslm_gym/TipFollow-v0", {"backend": backend}, args.steps, actions)
-        p1 = peers[peer][0]
+        s1, p1, ratio = paired(
+            lambda backend=backend: replayed("cdslm_gym/TipFollow-v0", {"backend": backend},
+                                             n, actions),
+            lambda peer=peer: single(peer, {}, n), R)
         print(f"{'cdslm_gym/TipFollow-v0':<30}{backend:<11}{s1:>11.0f}{peer:>14}{p1:>12.0f}"
-              f"{s1 / p1:>10.2f}")
-    sizes = [n for n in args.num_envs if n > 0]
+              f"{ratio:>10.2f}")
+    sizes = [k for k in args.num_envs if k > 0]
     if sizes:
         print(f"\n{'batched, one process':<30}{'num_envs':>9}{'steps/s':>11}"
-              f"{'Reacher-v5 sync':>17}{'ratio':>8}{'ratio to 1p':>13}")
-    for n in sizes:
-        ours = batched("cdslm_gym/TipFollow-v0", {"backend": "kinematic"}, 20 * args.steps, n)
-        peer = batched("Reacher-v5", {}, 5 * args.steps, n)
-        print(f"{'cdslm_gym/TipFollow-v0':<30}{n:>9}{ours:>11.0f}{peer:>17.0f}"
-              f"{ours / peer:>8.2f}{ours / peers['Reacher-v5'][0]:>13.2f}")
+              f"{'Reacher-v5 sync':>17}{'ratio':>8}")
+    for k in sizes:
+        ours, peer, ratio = paired(
+            lambda k=k: batched("cdslm_gym/TipFollow-v0", {"backend": "kinematic"}, 20 * n, k),
+            lambda k=k: batched("Reacher-v5", {}, 5 * n, k), R)
+        print(f"{'cdslm_gym/TipFollow-v0':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}")
     print("\ngoals: kinematic >= Reacher-v5, mujoco >= Ant-v5 (ratio 1p >= 1)")
     return 0
