@@ -6,7 +6,15 @@ trust them (shapes, finiteness, ranges).
 * the foot point of a point on a path (:meth:`cdslm_gym.paths.Path.closest_near`): Newton on
   the cubic Hermite interpolant of the dense table, the window and global vertex searches,
   the refinement from a vertex;
-* the record replay of :class:`cdslm_gym.tipfollow.FeedRecord`.
+* the record write and replay of :class:`cdslm_gym.tipfollow.FeedRecord`;
+* the env step's derived quantities (:class:`cdslm_gym.envs.CDSLMEnv`): the reference
+  configuration and the body's deviation from it, the cables' geometric slack, the
+  observation vector;
+* the universal-joint motor chain of the pair drive (:mod:`cdslm_gym.sim.drive`) and the
+  simulator's finiteness check.
+
+Each has a ``*_many`` form looping over rows for the batched env (:mod:`cdslm_gym.vector`).
+Compiled on first use and cached beside this file (numba's ``cache=True``).
 """
 
 from __future__ import annotations
@@ -17,7 +25,9 @@ import numpy as np
 from numba import njit
 
 __all__ = ["foot_near", "foot_near_many", "record_write", "record_replay", "record_write_many",
-           "record_replay_many"]
+           "record_replay_many", "reference_deviation", "reference_deviation_many",
+           "geometric_slack", "geometric_slack_many", "universal_motor", "universal_motor_many",
+           "observation", "observation_many", "finite_state"]
 
 
 # ----------------------------------------------------------------------------- paths

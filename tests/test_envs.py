@@ -120,9 +120,14 @@ def test_observation_slices_against_independent_computations(drive):
     h = env.robot.disc_spacing
     ref = follow_path(env.path, env.robot, step=0.006, n_steps=40).key_points
     for k in range(40):
-        obs, *_ = env.step(np.array([1.0, *rng.uniform(-0.4, 0.4, 2)]))
+        obs, _, _, _, info = env.step(np.array([1.0, *rng.uniform(-0.4, 0.4, 2)]))
         rot = env.data.xmat[env._tip_body].reshape(3, 3)
         tip = env.metrics.key_points[-1]
+        # body deviation from the reference table's own interpolation (ReferenceTable.at)
+        ref_kp, _ = env.reference.at(env._feed)
+        dev = np.linalg.norm(env.metrics.key_points[1:] - ref_kp[1:], axis=1)
+        assert info["body_deviation"] == pytest.approx(dev.max(), abs=1e-12)
+        assert env.metrics.mean_body_deviation == pytest.approx(dev.mean(), abs=1e-12)
         d, foot_arc = env.path.closest(tip)
         assert env.metrics.tip_error == pytest.approx(float(d), abs=1e-12)
         arcs = np.minimum(foot_arc + env.lookahead_spacing * np.arange(1, 6), env.path.length)
