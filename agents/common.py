@@ -221,6 +221,8 @@ def load_hyperparams(algo: str, env_id: str, source=None) -> dict:
 
 
 def _parse_scalar(text: str):
+    if text.strip() == "None":  # Python's spelling, as RL Zoo's users write it (YAML's: null)
+        return None
     for cast in (int, float):
         try:
             return cast(text)

@@ -112,6 +112,14 @@ def test_train_on_the_batched_vector_env(tmp_path):
     assert (run / "model.zip").exists()
 
 
+def test_key_values_parse_python_and_yaml_spellings():
+    from agents.common import parse_key_values
+
+    assert parse_key_values(["num_courses:None", "a:null", "b:3", "c:0.5", "d:True",
+                             "e:pipe"]) == {"num_courses": None, "a": None, "b": 3, "c": 0.5,
+                                            "d": True, "e": "pipe"}
+
+
 def test_same_seed_same_run(tmp_path, ppo_run):
     import torch
 
