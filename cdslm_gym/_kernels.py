@@ -25,7 +25,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["foot_near", "foot_near_many", "record_write", "record_replay", "record_write_many",
-           "record_replay_many", "reference_deviation", "reference_deviation_many",
+           "record_replay_many", "cable_lengths4", "reference_deviation",
+           "reference_deviation_many",
            "geometric_slack", "geometric_slack_many", "universal_motor", "universal_motor_many",
            "observation", "observation_many", "finite_state"]
 
@@ -277,6 +278,25 @@ def reference_deviation(ref_kp, ref_dkp, ref_err, spacing, last_feed, feed, kp, 
 
 
 @njit(cache=True)
+def cable_lengths4(t1, t2, h, r):
+    """The four cable lengths (m) of a section with angles ``t1``, ``t2`` (rad), disc
+    spacing ``h`` and cable radius ``r``, in closed form: with holes ``a = (-h/2, y, z)``,
+    ``b = (h/2, y, z)`` (y, z = +-r) and Q the section's rotation,
+    ``L^2 = |Q b - a|^2 = h^2/2 + 2 r^2 - 2 a.Q b``, i.e.
+
+        L_0,2^2 = h^2/2 (1 + c1 c2) + 2 r^2 (1 - c1) -+ h r s1 (1 + c2),
+        L_1,3^2 = h^2/2 (1 + c1 c2) + 2 r^2 (1 - c2) -+ h r s2 (1 + c1)
+
+    (c_i, s_i the cosine and sine of t1, t2); for one rotation alone the in-plane pair is
+    Eq. 2-4. Returns ``(L0, L1, L2, L3)``."""
+    c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
+    base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
+    u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
+    b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
+    return math.sqrt(b1 - u1), math.sqrt(b2 - u2), math.sqrt(b1 + u1), math.sqrt(b2 + u2)
+
+
+@njit(cache=True)
 def geometric_slack(t1, t2, h, r, ideal, universal, cab_a, cab_b, cab_c, out):
     """Slack (m) of one section's four cables (angles ``t1``, ``t2`` rad) as the drive
     leaves it, into ``out`` (4,): rest length minus hole-to-hole length (the closed form
@@ -288,12 +308,7 @@ def geometric_slack(t1, t2, h, r, ideal, universal, cab_a, cab_b, cab_c, out):
         for c in range(4):
             out[c] = 0.0
         return
-    c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
-    base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
-    u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
-    b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
-    l0, l1, l2, l3 = math.sqrt(b1 - u1), math.sqrt(b2 - u2), math.sqrt(b1 + u1), \
-        math.sqrt(b2 + u2)
+    l0, l1, l2, l3 = cable_lengths4(t1, t2, h, r)
     if universal:
         d1 = h - (l0 if t1 >= 0.0 else l2)
         d2 = h - (l1 if t2 >= 0.0 else l3)
@@ -315,16 +330,12 @@ def universal_motor(theta, h, r, scale, out):
     (the inner cable's closed-form length) times ``scale = 2 I / D`` (Eq. 1 inverted)."""
     for k in range(theta.size // 2):
         t1, t2 = theta[2 * k], theta[2 * k + 1]
-        c1, c2 = math.cos(t1), math.cos(t2)
-        base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
-        for i in range(2):
-            t, c, co = (t1, c1, c2) if i == 0 else (t2, c2, c1)
-            if t == 0.0:
-                out[2 * k + i] = 0.0
-                continue
-            inner = math.sqrt(base - 2.0 * r * r * c - h * r * abs(math.sin(t)) * (1.0 + co))
-            d = h - inner
-            out[2 * k + i] = scale * (d if t > 0.0 else -d)
+        l0, l1, l2, l3 = cable_lengths4(t1, t2, h, r)
+        # the inner (pulling) cable: 0 / 1 for a positive angle, 2 / 3 for a negative one
+        d1 = h - (l0 if t1 >= 0.0 else l2)
+        d2 = h - (l1 if t2 >= 0.0 else l3)
+        out[2 * k] = 0.0 if t1 == 0.0 else scale * (d1 if t1 > 0.0 else -d1)
+        out[2 * k + 1] = 0.0 if t2 == 0.0 else scale * (d2 if t2 > 0.0 else -d2)
 
 
 @njit(cache=True)

@@ -19,10 +19,9 @@ the link direction in the previous link's frame is
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from cdslm_gym import _kernels
 from cdslm_gym._validation import as_float_array
 from cdslm_gym.robot import RobotConfig, as_robot
 
@@ -451,20 +450,9 @@ def motor_to_joint(motor_angle, robot: RobotConfig | None = None) -> np.ndarray:
 def section_cable_lengths(theta_odd: float, theta_even: float,
                           robot: RobotConfig | None = None) -> tuple[float, float, float, float]:
     """The four cable lengths (m) of one section, in floats: the unbatched twin of
-    :func:`cable_lengths` for per-step use, in closed form. With holes ``a = (-h/2, y, z)``
-    and ``b = (h/2, y, z)`` (y, z = +-r) and ``Q = section_rotation``,
-    ``L^2 = |Q b - a|^2 = 2 (h^2/4 + r^2) - 2 a.Q b``, which is
-
-        L_0,2^2 = h^2/2 + 2 r^2 + (h^2/2) c1 c2 -+ h r s1 (1 + c2) - 2 r^2 c1,
-        L_1,3^2 = h^2/2 + 2 r^2 + (h^2/2) c1 c2 -+ h r s2 (1 + c1) - 2 r^2 c2
-
-    (c_i, s_i the cosine and sine of theta_odd, theta_even); for one rotation alone the
-    in-plane pair is Eq. 2-4."""
+    :func:`cable_lengths` (hole positions) for per-step use, in closed form
+    (:func:`cdslm_gym._kernels.cable_lengths4`: ``L^2 = |Q b - a|^2`` for holes ``a``,
+    ``b`` either side of the joint; for one rotation alone the in-plane pair is Eq. 2-4)."""
     robot = _robot(robot)
-    h, r = robot.disc_spacing, robot.cable_radius
-    c1, s1, c2, s2 = (math.cos(theta_odd), math.sin(theta_odd), math.cos(theta_even),
-                      math.sin(theta_even))
-    base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
-    u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
-    b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
-    return (math.sqrt(b1 - u1), math.sqrt(b2 - u2), math.sqrt(b1 + u1), math.sqrt(b2 + u2))
+    return _kernels.cable_lengths4(float(theta_odd), float(theta_even), robot.disc_spacing,
+                          robot.cable_radius)

@@ -931,10 +931,6 @@ class FeedRecord:
                                r.link_length, guide_tolerance, self._out)
         return self._out.copy()
 
-    def replay_list(self, feed: float) -> list[float]:
-        """:meth:`replay` as a list of 2n floats."""
-        return self.replay(feed).tolist()
-
 
 class ReferenceTable:
     """The exact tip-following configuration tabulated on a feed grid, for rewards.

@@ -288,9 +288,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._slack_buf = np.empty(4)
         self._viewer = None
         self._state_ready = False
-        # per-step: arcs of the foot point and the lookahead points from the foot, and the
-        # buffer of points to rotate into the tip frame (those, then the reference tip)
-        self._arc_offsets = self.lookahead_spacing * np.arange(self.n_lookahead + 1)
+        # the lookahead points are every stride-th row of an equal-arc table (~0.25 mm)
         self._look_stride = max(1, round(self.lookahead_spacing / 2.5e-4))
         self._obs_dim = self.observation_space.shape[0]
         # derived once per model / reference and kept with it (weakly: freed with it)
@@ -574,11 +572,6 @@ class CDSLMEnv(gym.Env, EzPickle):
             count += 1
         return count
 
-    def _behind_guide(self, feed: float) -> np.ndarray:
-        """``(n,)`` bool: sections whose joint centre is in the guide tube
-        (:meth:`_sections_in_guide`)."""
-        return np.arange(self.robot.n_sections) < self._sections_in_guide(feed)
-
     def _set_qpos(self):
         """Kinematic backend: the commanded configuration is the configuration. MuJoCo's
         forward kinematics places the bodies, geoms and sites; clearance and collisions come
@@ -699,16 +692,6 @@ class CDSLMEnv(gym.Env, EzPickle):
                              (m.clearance_tip, m.clearance_body, slack[0], slack[1], slack[2],
                               slack[3]), obs)
         return obs
-
-    def _path_points(self, arcs: np.ndarray) -> np.ndarray:
-        """Points on the path's dense polyline at arc lengths ``arcs`` (clamped to the
-        path), for observations: ``(...)`` -> ``(..., 3)`` m."""
-        s, v = self.path.vertex_arcs, self.path.vertices
-        j = np.searchsorted(s, arcs, side="right") - 1  # >= 0: arcs >= 0 = s[0]
-        np.minimum(j, s.size - 2, out=j)
-        w = (arcs - s[j]) / (s[j + 1] - s[j])
-        np.minimum(w, 1.0, out=w)  # arcs beyond the end: the end
-        return v[j] + w[..., None] * (v[j + 1] - v[j])
 
     def _progress(self, m: StepMetrics) -> float:
         goal = self.reference.goal_arc
