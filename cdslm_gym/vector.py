@@ -1,5 +1,6 @@
-"""A batched ``TipFollow`` for the kinematic backend: ``num_envs`` arms stepped in one set
-of numpy operations, the vector entry point of ``cdslm_gym/TipFollow-v0``.
+"""A batched ``TipFollow`` for the kinematic backend: ``num_envs`` arms stepped together (the
+forward kinematics of all of them in one numpy call, the single env's compiled kernels row
+by row), the vector entry point of ``cdslm_gym/TipFollow-v0``.
 
 ``gymnasium.make_vec("cdslm_gym/TipFollow-v0", num_envs=64, backend="kinematic")`` returns a
 :class:`TipFollowVectorEnv`; for the MuJoCo backend (or options it does not batch) the
@@ -8,10 +9,11 @@ vector entry point returns Gymnasium's ``SyncVectorEnv`` of single envs instead.
 
 Every quantity comes from the same home as in :class:`~cdslm_gym.envs.CDSLMEnv` (the
 env's validation, reference table, lookahead table and reward terms; the core's forward
-kinematics, Eq. 6; the path's Newton projection, batched), and each step equals the single
-env's given the same actions (a test checks it to 1e-9): the single env places the arm with
-MuJoCo's forward kinematics, this one with :func:`kinematics.link_frames`, which equal
-MuJoCo's frames to 1e-15 m.
+kinematics, Eq. 6; the kernels of :mod:`cdslm_gym._kernels` for the foot point, the record,
+the reference, the slack and the observation), and each step equals the single env's given
+the same actions (a test checks it to 1e-12): the single env places the arm with MuJoCo's
+forward kinematics, this one with :func:`kinematics.link_frames`, which equal MuJoCo's
+frames to 1e-15 m.
 """
 
 from __future__ import annotations
