@@ -303,6 +303,18 @@ def test_baseline_never_collides_on_obstacle_courses():
     assert kinds == {"pipe", "plates", "forest"}
 
 
+@pytest.mark.parametrize("env_id", cdslm_gym.ENV_IDS)
+def test_reference_tip_errors_are_exact_distances(env_id):
+    """The reference's tip errors (from the local search at each tip's own arc) equal the
+    exact batched Path.distance."""
+    env = make(env_id, backend="kinematic").unwrapped
+    for seed in range(2):
+        env.reset(seed=seed)
+        ref = env.reference
+        np.testing.assert_allclose(ref.tip_errors, env.path.distance(ref.key_points[:, -1]),
+                                   rtol=0, atol=1e-10)
+
+
 def test_obstacle_course_pool_reuses_its_courses_and_models():
     """num_courses: every reset is one of course start..start+N-1, course k is
     make_obstacle_course(default_rng(k)) whatever the env, and a course seen again comes

@@ -374,7 +374,9 @@ class CDSLMEnv(gym.Env, EzPickle):
                                  resolution=self.reference_resolution)
             self._ref_cache = {key: ref}  # keep one: random paths would pile up
         if getattr(ref, "tip_errors", None) is None:
-            ref.tip_errors = path.distance(ref.key_points[:, -1])
+            # each reference tip's foot is at its own arc (to ~1e-10 m): the local search
+            # from there is the global distance, 100x cheaper than Path.distance
+            ref.tip_errors = path.closest_near_many(ref.key_points[:, -1], ref.tip_arcs)[0]
         tables = self._ref_tables.get(ref)
         if tables is None:  # the per-step interpolation tables, once per reference
             tables = self._ref_tables[ref] = (
