@@ -59,6 +59,7 @@ from cdslm_gym.sim import (
     ModelIndex,
     PipeSection,
     PlateWithHole,
+    RobotPhysics,
     Scene,
     Sphere,
     build_model,
@@ -889,7 +890,9 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
         follower = TipFollower(path, robot, method="exact")
         h, n = _feed_grid(max_feed, step)
         feeds = [min(i * h, max_feed) for i in range(n + 1)]
-    model = build_model(robot, scene)
+    # dry and with the default drive: the geometry is all the check needs, and the model is
+    # then the one the kinematic env builds (build_model keeps it for that second call)
+    model = build_model(robot, scene, water=None, physics=RobotPhysics())
     index = ModelIndex.from_model(model, robot, scene)
     data = mujoco.MjData(model)
     query = DistanceQuery.for_scene(model, index, scene)

@@ -229,6 +229,20 @@ def test_command_checked_writes_what_set_joint_targets_writes(drive, chain):
         np.testing.assert_allclose(sim.data.ctrl, expected, rtol=0, atol=1e-15)
 
 
+def test_build_model_keeps_recent_models_and_hands_out_copies():
+    """The same inputs twice: an equal model (compiled once), each caller its own copy;
+    other inputs: another model."""
+    scene = Scene(obstacles=(Sphere(center=(0.3, 0.2, 0.0), radius=0.05),))
+    a = build_model(R, scene, water=None)
+    b = build_model(R, scene, water=None)
+    assert a is not b and a.ngeom == b.ngeom
+    np.testing.assert_array_equal(a.geom_size, b.geom_size)
+    b.geom_size[-1, 0] = 0.5  # a caller's edit stays with its copy
+    assert build_model(R, scene, water=None).geom_size[-1, 0] == a.geom_size[-1, 0]
+    wet = build_model(R, scene)
+    assert wet.opt.density > 0.0 and a.opt.density == 0.0
+
+
 def test_universal_chain_equals_paper_chain_for_single_rotations_and_fits_the_geometry():
     theta = np.zeros(14)
     theta[0::2] = np.linspace(-1.0, 1.0, 7)

@@ -36,6 +36,7 @@ Units: SI, angles in radians (``compiler angle="radian"``).
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -557,6 +558,15 @@ def build_model(robot: RobotConfig | None = None, scene: Scene | None = None, *,
     """
     robot = RobotConfig() if robot is None else robot
     scene = Scene() if scene is None else scene
+    physics = RobotPhysics() if physics is None else physics
+    solver = SolverOptions() if solver is None else solver
+    key = (robot, scene, water, physics, solver)  # frozen dataclasses: equal by value
+    try:
+        for held, model in _BUILT:
+            if held == key:
+                return copy.copy(model)  # compiled and checked before
+    except TypeError:  # an unhashable field somewhere: build afresh
+        key = None
     spec = build_spec(robot, scene, water=water, physics=physics, solver=solver)
     model = spec.compile()
     index = ModelIndex.from_model(model, robot, scene)
@@ -565,7 +575,16 @@ def build_model(robot: RobotConfig | None = None, scene: Scene | None = None, *,
     mujoco.mj_forward(model, data)
     index.check_no_overlap(model, data, what="the start configuration (feed 0, straight arm)",
                            include_guide=True)
+    if key is not None:
+        _BUILT.append((key, copy.copy(model)))
+        del _BUILT[:-_BUILT_SIZE]
     return model
+
+
+#: The last few compiled models, by their inputs (an obstacle course is built for its check
+#: and again for the env): each caller gets its own copy.
+_BUILT: list = []
+_BUILT_SIZE = 4
 
 
 @dataclass(frozen=True)
