@@ -1,4 +1,4 @@
-description: Confined scenes generated from the seed, kinematic backend with MuJoCo collision checks.
+description: Confined scenes generated from the seed, kinematic backend with exact MuJoCo geom distances for clearance and collisions.
 env_id: cdslm_gym/ObstacleCourse-v0
 env_kwargs:
   backend: kinematic
