@@ -33,6 +33,32 @@ __all__ = ["foot_near", "foot_near_many", "record_write", "record_replay", "reco
 
 # ----------------------------------------------------------------------------- paths
 @njit(cache=True)
+def _jet(c, u, px, py, pz):
+    """On the cubic ``c`` (12,) at ``u``: half the first and second derivatives of the
+    squared distance to p, ``g = (P - p).P'`` and ``hess = |P'|^2 + (P - p).P''``, and
+    ``|P'|^2``. Returns ``(g, hess, speed2)``."""
+    rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+    ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+    rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+    dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
+    dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
+    dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
+    speed2 = dx * dx + dy * dy + dz * dz
+    hess = (speed2 + rx * (2.0 * c[6] + 6.0 * u * c[9]) + ry * (2.0 * c[7] + 6.0 * u * c[10])
+            + rz * (2.0 * c[8] + 6.0 * u * c[11]))
+    return rx * dx + ry * dy + rz * dz, hess, speed2
+
+
+@njit(cache=True)
+def _distance(c, u, px, py, pz):
+    """Distance from p to the cubic ``c`` at ``u``."""
+    rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
+    ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
+    rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
+    return math.sqrt(rx * rx + ry * ry + rz * rz)
+
+
+@njit(cache=True)
 def _newton(cubic, s, mean_ds, arc, px, py, pz, reach):
     """Newton from the foot arc ``arc`` of an earlier call, moving across segments; returns
     ``(ok, distance, arc)``, ok False where Newton is not safe (see Path.closest_near)."""
@@ -44,22 +70,9 @@ def _newton(cubic, s, mean_ds, arc, px, py, pz, reach):
     limit = reach / mean_ds
     converged = False
     for _ in range(12):
-        c = cubic[j]
-        rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
-        ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
-        rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
-        dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
-        dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
-        dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
-        ddx = 2.0 * c[6] + 6.0 * u * c[9]
-        ddy = 2.0 * c[7] + 6.0 * u * c[10]
-        ddz = 2.0 * c[8] + 6.0 * u * c[11]
-        g = rx * dx + ry * dy + rz * dz
-        speed2 = dx * dx + dy * dy + dz * dz
-        # half the second derivative of the squared distance, |P'|^2 (1 - d kappa cos):
-        # above |P'|^2 on the convex side; vanishing at the centre of curvature, where
-        # the foot is ambiguous: keep off that half
-        hess = speed2 + rx * ddx + ry * ddy + rz * ddz
+        g, hess, speed2 = _jet(cubic[j], u, px, py, pz)
+        # hess = |P'|^2 (1 - d kappa cos): above |P'|^2 on the convex side; vanishing at
+        # the centre of curvature, where the foot is ambiguous: keep off that half
         if hess < 0.5 * speed2:
             return False, 0.0, 0.0
         step = g / hess
@@ -80,11 +93,7 @@ def _newton(cubic, s, mean_ds, arc, px, py, pz, reach):
             break
     if not converged:
         return False, 0.0, 0.0
-    c = cubic[j]
-    rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
-    ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
-    rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
-    return True, math.sqrt(rx * rx + ry * ry + rz * rz), s[j] + u * (s[j + 1] - s[j])
+    return True, _distance(cubic[j], u, px, py, pz), s[j] + u * (s[j + 1] - s[j])
 
 
 @njit(cache=True)
@@ -139,17 +148,7 @@ def _refine(v, s, cubic, i, px, py, pz):
         if dq < best:
             best, j, u = dq, jj, uu
     for _ in range(16):
-        c = cubic[j]
-        rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
-        ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
-        rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
-        dx = c[3] + u * (2.0 * c[6] + 3.0 * u * c[9])
-        dy = c[4] + u * (2.0 * c[7] + 3.0 * u * c[10])
-        dz = c[5] + u * (2.0 * c[8] + 3.0 * u * c[11])
-        g = rx * dx + ry * dy + rz * dz
-        speed2 = dx * dx + dy * dy + dz * dz
-        hess = (speed2 + rx * (2.0 * c[6] + 6.0 * u * c[9])
-                + ry * (2.0 * c[7] + 6.0 * u * c[10]) + rz * (2.0 * c[8] + 6.0 * u * c[11]))
+        g, hess, speed2 = _jet(cubic[j], u, px, py, pz)
         u_new = u - (g / hess if hess > 0.0 else g / speed2)  # Gauss-Newton if not convex
         if u_new < 0.0 and j > 0 and g > 0.0:
             j, u_new = j - 1, 1.0
@@ -161,11 +160,7 @@ def _refine(v, s, cubic, i, px, py, pz):
         u = u_new
         if moved <= 1e-7:
             break
-    c = cubic[j]
-    rx = c[0] + u * (c[3] + u * (c[6] + u * c[9])) - px
-    ry = c[1] + u * (c[4] + u * (c[7] + u * c[10])) - py
-    rz = c[2] + u * (c[5] + u * (c[8] + u * c[11])) - pz
-    return math.sqrt(rx * rx + ry * ry + rz * rz), s[j] + u * (s[j + 1] - s[j])
+    return _distance(cubic[j], u, px, py, pz), s[j] + u * (s[j + 1] - s[j])
 
 
 @njit(cache=True)
