@@ -136,10 +136,8 @@ def motors_to_ctrl(model: mujoco.MjModel, motor_angles, feed, *,
 def _pair_rest(idx: ModelIndex, motor_angles: np.ndarray) -> np.ndarray:
     """``(n, 4)`` rest lengths of the pair drive (Eq. 1, Eq. 5) from checked motor angles:
     each tuple ``motor_i`` gives its (pulled, released) cables and their rest-length change
-    per motor radian."""
-    rest = np.empty(4 * idx.n_sections)
-    rest[idx.motor_cells] = idx.rest_straight + idx.motor_rest_per_rad * motor_angles[:, None]
-    return rest.reshape(idx.n_sections, 4)
+    per motor radian, as the linear map ``ModelIndex.motor_gain``."""
+    return (idx.motor_gain @ motor_angles + idx.rest_straight).reshape(idx.n_sections, 4)
 
 
 def _exact_rest(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray) -> np.ndarray:
@@ -148,15 +146,21 @@ def _exact_rest(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray) -> np.nd
     return kinematics.cable_lengths(theta, robot) - idx.pretension_offset
 
 
+def _checked_rest(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray,
+                  chain: str) -> np.ndarray:
+    """``(n, 4)`` rest lengths that command checked joint angles ``theta`` (2n,) rad: the
+    ideal drive's exact lengths, or the pair drive's through the ``chain``'s motors."""
+    if idx.drive == "ideal":
+        return _exact_rest(idx, robot, theta)
+    return _pair_rest(idx, kinematics.joint_to_motor(theta, robot) if chain == "paper"
+                      else _universal_motor(theta, robot))
+
+
 def ctrl_from_checked_joints(model: mujoco.MjModel, idx: ModelIndex, robot: RobotConfig,
                              theta: np.ndarray, feed, chain: str, out) -> np.ndarray:
     """:func:`joints_to_ctrl` for ``theta`` already checked (shape, finite, range) and a
     valid ``chain``: the fast path of ``CDSLMSim.set_joint_targets``."""
-    if idx.drive == "ideal":
-        return _write(model, idx, _exact_rest(idx, robot, theta), feed, out)
-    motors = (kinematics.joint_to_motor(theta, robot) if chain == "paper"
-              else universal_joint_to_motor(theta, robot))
-    return _write(model, idx, _pair_rest(idx, motors), feed, out)
+    return _write(model, idx, _checked_rest(idx, robot, theta, chain), feed, out)
 
 
 def write_checked_joints(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray, feed: float,
@@ -164,13 +168,8 @@ def write_checked_joints(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray,
     """Write the controls for checked joint angles ``theta`` (2n,) rad and feed (m) into
     ``ctrl`` without the range guard of :func:`ctrl_from_checked_joints` (which cannot fire
     for checked input): the per-step path of the environments."""
-    if idx.drive == "ideal":
-        rest = _exact_rest(idx, robot, theta)
-    else:
-        rest = _pair_rest(idx, kinematics.joint_to_motor(theta, robot) if chain == "paper"
-                          else _universal_motor(theta, robot))
     ctrl[idx.feed_actuator] = feed
-    ctrl[idx.cable_actuators] = rest
+    ctrl[idx.cable_actuators] = _checked_rest(idx, robot, theta, chain)
 
 
 def universal_joint_to_motor(joint_angles, robot: RobotConfig | None = None) -> np.ndarray:

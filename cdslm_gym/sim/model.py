@@ -606,6 +606,7 @@ class ModelIndex:
     motor_actuators: np.ndarray  # (2n, 2) actuator ids of motor i's (pulled, released) cable
     motor_cells: np.ndarray  # (2n, 2) the same cables as flat indices into an (n, 4) array
     motor_rest_per_rad: np.ndarray  # (2n, 2) m/rad, from the tuples
+    motor_gain: np.ndarray  # (4n, 2n) m/rad: the same as one linear map, motors -> cells
     drive: str  # "pair" or "ideal", the model's text element "drive"
     rest_straight: float  # m, numeric "cable_rest_straight"
     pretension_offset: float  # m, h - rest_straight
@@ -648,6 +649,10 @@ class ModelIndex:
         cables = np.array([[id_(A, cable_name(k, c)) for c in range(4)]
                            for k in range(1, n + 1)])
         cell_of_act = {int(a): j for j, a in enumerate(cables.reshape(-1))}
+        cells = np.vectorize(cell_of_act.__getitem__)(motors_act)
+        gain = np.zeros((4 * n, 2 * n))
+        for i in range(2 * n):
+            gain[cells[i], i] = motors_prm[i]
         drive_id = id_(mujoco.mjtObj.mjOBJ_TEXT, "drive")
         adr, size = model.text_adr[drive_id], model.text_size[drive_id]
         drive = bytes(model.text_data[adr:adr + size - 1]).decode()
@@ -682,8 +687,9 @@ class ModelIndex:
                                     for k in range(1, n + 1)]),
             cable_actuators=cables,
             motor_actuators=motors_act,
-            motor_cells=np.vectorize(cell_of_act.__getitem__)(motors_act),
+            motor_cells=cells,
             motor_rest_per_rad=motors_prm,
+            motor_gain=gain,
             drive=drive,
             rest_straight=rest_straight,
             pretension_offset=robot.disc_spacing - rest_straight,

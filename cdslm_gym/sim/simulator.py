@@ -283,23 +283,19 @@ class CDSLMSim:
                                  self.data.ctrl)
             return
         if self._pair_map is None:
-            # Eq. 1 and Eq. 5 as one linear map, motor angles (2n,) -> rest lengths (4n,)
-            # in the order of the cable actuators (what drive._pair_rest computes)
-            n_j = idx.motor_cells.shape[0]
-            gain = np.zeros((idx.motor_cells.size, n_j))
-            for i in range(n_j):
-                gain[idx.motor_cells[i], i] = idx.motor_rest_per_rad[i]
+            # what drive.write_checked_joints does, without its allocations: the motors
+            # into a buffer, the cables (Eq. 1, Eq. 5: idx.motor_gain) into a slice
             cables = np.asarray(idx.cable_actuators).ravel()
             contiguous = bool(np.all(np.diff(cables) == 1))
             r = self.robot
-            self._pair_map = (gain, slice(int(cables[0]), int(cables[-1]) + 1) if contiguous
-                              else cables, np.empty(n_j),
+            self._pair_map = (slice(int(cables[0]), int(cables[-1]) + 1) if contiguous
+                              else cables, np.empty(idx.motor_gain.shape[1]),
                               (r.disc_spacing, r.cable_radius, 2.0 * r.reduction / r.gear_diameter))
-        gain, cables, motors, consts = self._pair_map
+        cables, motors, consts = self._pair_map
         _kernels.universal_motor(joint_angles, *consts, motors)
         ctrl = self.data.ctrl
         ctrl[idx.feed_actuator] = feed
-        ctrl[cables] = gain @ motors + idx.rest_straight
+        ctrl[cables] = idx.motor_gain @ motors + idx.rest_straight
 
     # ------------------------------------------------------------------ stepping
     def _warning_counts(self) -> tuple[int, ...]:
