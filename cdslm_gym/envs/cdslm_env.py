@@ -487,28 +487,26 @@ class CDSLMEnv(gym.Env, EzPickle):
         df = vals[0] * self.feed_step if self.allow_retraction else \
             0.5 * (vals[0] + 1.0) * self.feed_step
         feed = min(max(self._feed + df, 0.0), self.max_feed)
+        # the commanded joints (the terminal pair, or all 2n) move by the increments, held
+        # at the joint limit
         lim, mjs = self.robot.joint_limit, self.max_joint_step
+        terminal = self.action_mode == "terminal"
         limit_hits = 0
-        if self.action_mode == "terminal":
-            term = []
-            for prev, x in zip(self._q_list[-2:], vals[1:], strict=True):
-                t = prev + x * mjs
-                if t > lim or t < -lim:
-                    t = lim if t > lim else -lim
-                    limit_hits += 1
-                term.append(t)
-            self.record.write(feed, term)
+        moved = []
+        for prev, x in zip(self._q_list[-2:] if terminal else self._q_list, vals[1:],
+                           strict=True):
+            t = prev + x * mjs
+            if t > lim or t < -lim:
+                t = lim if t > lim else -lim
+                limit_hits += 1
+            moved.append(t)
+        if terminal:
+            self.record.write(feed, moved)
             # sections still in the guide tube (their replayed feed <= 1e-12) stay straight
             q_arr = self.record.replay(feed, guide_tolerance=1e-12)
             q = q_arr.tolist()
         else:
-            q = []
-            for prev, x in zip(self._q_list, vals[1:], strict=True):
-                t = prev + x * mjs
-                if t > lim or t < -lim:
-                    t = lim if t > lim else -lim
-                    limit_hits += 1
-                q.append(t)
+            q = moved
             n_in_guide = self._sections_in_guide(feed)
             if n_in_guide:
                 q[:2 * n_in_guide] = [0.0] * (2 * n_in_guide)

@@ -151,7 +151,6 @@ class CDSLMSim:
         self._renderer: mujoco.Renderer | None = None
         self._diverged = False
         self._warnings = self._warning_counts()
-        self._warnings_list = list(self._warnings)
         self._pair_map = None
         self.reset()
 
@@ -229,7 +228,6 @@ class CDSLMSim:
                                         include_guide=False)
         self._diverged = False
         self._warnings = self._warning_counts()
-        self._warnings_list = list(self._warnings)
 
     # ------------------------------------------------------------------ commands
     def set_motors(self, motor_angles, feed: float) -> None:
@@ -298,9 +296,9 @@ class CDSLMSim:
         ctrl[cables] = idx.motor_gain @ motors + idx.rest_straight
 
     # ------------------------------------------------------------------ stepping
-    def _warning_counts(self) -> tuple[int, ...]:
-        number = self.data.warning.number  # all counts, one array
-        return tuple(int(number[i]) for i in _WATCHED_WARNINGS)
+    def _warning_counts(self) -> list[int]:
+        """The counts of the watched MuJoCo warnings (one read of all of them)."""
+        return self.data.warning.number[_WATCHED_INDEX].tolist()
 
     def step(self, n_periods: int = 1) -> None:
         """Advance ``n_periods`` control periods (``n_substeps`` MuJoCo steps each).
@@ -321,9 +319,8 @@ class CDSLMSim:
 
     def _check(self) -> None:
         d = self.data
-        number = d.warning.number
-        if number[_WATCHED_INDEX].tolist() != self._warnings_list:
-            counts = self._warning_counts()
+        counts = self._warning_counts()
+        if counts != self._warnings:
             self._diverged = True
             names = [w.name for w, a, b in zip(_WATCHED_WARNINGS, counts, self._warnings,
                                                strict=True) if a != b]
