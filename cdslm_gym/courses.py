@@ -994,11 +994,19 @@ def _pipe_bore(centre: np.ndarray, sweeps: tuple[_Sweep, ...], clearance: float,
 # --------------------------------------------------------------------------- plates
 
 
-def _plates_course(rng, robot, clearance, max_feed, n_plates, lead_in):
+def _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in):
+    """The start of the plates and forest designs: a random smooth path, its exact
+    tip-following reference, the reference body's swept capsules and the extra room that
+    keeps ``clearance`` to them. Returns ``(path, reference, sweeps, extra)``."""
     path = random_smooth_path(rng, robot=robot, max_feed=max_feed, lead_in=lead_in)
     reference = _reference(path, robot, max_feed)
     sweeps = _sweeps(_sweep_key_points(reference, max_feed), robot)
-    extra = _extra(sweeps, clearance)
+    return path, reference, sweeps, _extra(sweeps, clearance)
+
+
+def _plates_course(rng, robot, clearance, max_feed, n_plates, lead_in):
+    path, reference, sweeps, extra = _smooth_path_sweeps(rng, robot, clearance, max_feed,
+                                                         lead_in)
     thickness = 0.01
     s_lo, s_hi = 0.15, max_feed - 0.05
     if s_hi <= s_lo:
@@ -1085,10 +1093,8 @@ def _enclosing_centre(pts: np.ndarray) -> np.ndarray:
 
 
 def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in):
-    path = random_smooth_path(rng, robot=robot, max_feed=max_feed, lead_in=lead_in)
-    reference = _reference(path, robot, max_feed)
-    sweeps = _sweeps(_sweep_key_points(reference, max_feed), robot)
-    extra = _extra(sweeps, clearance)
+    path, reference, sweeps, extra = _smooth_path_sweeps(rng, robot, clearance, max_feed,
+                                                         lead_in)
     max_offset = 0.3
     posts: list[Cylinder] = []
     axes: list[tuple[np.ndarray, np.ndarray, float]] = []

@@ -570,6 +570,20 @@ def sine_path(amplitude: float = 0.05, wavelength: float = 0.6, length: float = 
                         resolution=resolution)
 
 
+def _distinct_points(name: str, points) -> tuple[np.ndarray, np.ndarray]:
+    """``points`` as an ``(m, 3)`` float array (m >= 2, consecutive points distinct) and the
+    ``(m - 1,)`` distances between consecutive ones; ValueError naming ``name`` otherwise."""
+    p = as_float_array(name, points, last_dim=3)
+    if p.ndim != 2 or p.shape[0] < 2:
+        raise ValueError(f"{name} must have shape (m, 3) with m >= 2, got {p.shape}")
+    gaps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    if np.any(gaps <= 0.0):
+        i = int(np.argmin(gaps))
+        raise ValueError(f"{name} {i} and {i + 1} coincide; consecutive {name} must be "
+                         "distinct")
+    return p, gaps
+
+
 class SplinePath(Path):
     """A C2 cubic spline (scipy ``CubicSpline``) through waypoints, parametrised by
     cumulative chord length.
@@ -581,14 +595,7 @@ class SplinePath(Path):
 
     def __init__(self, waypoints, *, bc_type="natural", resolution: float = 2.5e-4,
                  name: str = "spline"):
-        w = as_float_array("waypoints", waypoints, last_dim=3)
-        if w.ndim != 2 or w.shape[0] < 2:
-            raise ValueError(f"waypoints must have shape (m, 3) with m >= 2, got {w.shape}")
-        chords = np.linalg.norm(np.diff(w, axis=0), axis=1)
-        if np.any(chords <= 0.0):
-            i = int(np.argmin(chords))
-            raise ValueError(f"waypoints {i} and {i + 1} coincide; consecutive waypoints "
-                             "must be distinct")
+        w, chords = _distinct_points("waypoints", waypoints)
         knots = np.concatenate([[0.0], np.cumsum(chords)])
         self.waypoints = w.copy()
         self._spline = CubicSpline(knots, w, axis=0, bc_type=bc_type)
@@ -614,14 +621,7 @@ class PolylinePath(Path):
     """
 
     def __init__(self, vertices, *, resolution: float = 2.5e-4, name: str = "polyline"):
-        v = as_float_array("vertices", vertices, last_dim=3)
-        if v.ndim != 2 or v.shape[0] < 2:
-            raise ValueError(f"vertices must have shape (m, 3) with m >= 2, got {v.shape}")
-        seg = np.linalg.norm(np.diff(v, axis=0), axis=1)
-        if np.any(seg <= 0.0):
-            i = int(np.argmin(seg))
-            raise ValueError(f"vertices {i} and {i + 1} coincide; consecutive vertices "
-                             "must be distinct")
+        v, seg = _distinct_points("vertices", vertices)
         self.corners = v.copy()
         self._knots = np.concatenate([[0.0], np.cumsum(seg)])
         self._dirs = np.diff(v, axis=0) / seg[:, None]
