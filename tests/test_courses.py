@@ -71,6 +71,15 @@ def _near_pair_distance(sim, cap):
     return best
 
 
+def _pose(m, d, ix, follower, feed, noise):
+    """Put the arm at the reference configuration at ``feed`` plus ``noise`` (2n,) rad,
+    within the joint limits, and place it (mj_kinematics)."""
+    d.qpos[ix.feed_qpos] = feed
+    d.qpos[ix.joint_qpos] = np.clip(follower.joint_angles(feed) + noise, -R.joint_limit,
+                                    R.joint_limit)
+    mujoco.mj_kinematics(m, d)
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_exact_baseline_clears_every_obstacle(courses, seed):
     course = courses[seed]
@@ -301,10 +310,7 @@ def test_distance_query_equals_min_distance_and_brute_force(courses):
         follower = TipFollower(course.path, R)
         hint = None
         for i, f in enumerate(np.linspace(0.05, course.max_feed, 12)):
-            q = follower.joint_angles(f) + rng.normal(size=R.n_joints) * (0.01 * (i % 3))
-            d.qpos[ix.feed_qpos] = f
-            d.qpos[ix.joint_qpos] = np.clip(q, -R.joint_limit, R.joint_limit)
-            mujoco.mj_kinematics(m, d)
+            _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * (0.01 * (i % 3)))
             new, hint = query.search(d, query.bounds(d), None, 0.05, hint)
             brute = min(mujoco.mj_geomDistance(m, d, int(a), int(b), 0.05, None)
                         for a in ix.robot_geoms for b in ix.world_geoms)
@@ -328,10 +334,7 @@ def test_min_distance_equals_brute_force_when_penetrating(courses):
         follower = TipFollower(course.path, R)
         for _ in range(20):
             f = rng.uniform(0.1, course.max_feed)
-            q = follower.joint_angles(f) + rng.normal(size=R.n_joints) * 0.05
-            d.qpos[ix.feed_qpos] = f
-            d.qpos[ix.joint_qpos] = np.clip(q, -R.joint_limit, R.joint_limit)
-            mujoco.mj_kinematics(m, d)
+            _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * 0.05)
             for a, b in ((ix.robot_geoms, ix.world_geoms), (ix.world_geoms, ix.robot_geoms)):
                 dists = [(mujoco.mj_geomDistance(m, d, int(ga), int(gb), 0.05, None), ga, gb)
                          for ga in a for gb in b]
@@ -399,10 +402,7 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
         follower = TipFollower(course.path, R)
         hint = None
         for i, f in enumerate(np.linspace(0.03, course.max_feed, 16)):
-            q = follower.joint_angles(f) + rng.normal(size=R.n_joints) * (0.03 * (i % 3))
-            d.qpos[ix.feed_qpos] = f
-            d.qpos[ix.joint_qpos] = np.clip(q, -R.joint_limit, R.joint_limit)
-            mujoco.mj_kinematics(m, d)
+            _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * (0.03 * (i % 3)))
             bound = plain.bounds(d)
             for cut in (0.05, 0.01, -0.01):
                 b, pairs = query.candidates(d, None, cut)
