@@ -418,6 +418,13 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
             part = min(mujoco.mj_geomDistance(m, d, int(a), int(c), 0.05, None)
                        for a in ix.robot_geoms[rows] for c in ix.world_geoms)
             assert query.nearest(d, rows, 0.05)[0] == pytest.approx(part, abs=1e-9)
+            # the env's split search: rows, then the others below what rows found
+            others = np.setdiff1d(np.arange(ix.robot_geoms.size), rows)
+            if i % 4 == 0:
+                hints = [None, None]  # otherwise the nearest pairs of the pose before
+            d_a, d_b = query.nearest_two(d, rows, others, 0.05, hints)
+            assert d_a == pytest.approx(part, abs=1e-9)
+            assert min(d_a, d_b) == pytest.approx(brute, abs=1e-9)
             n_deep += brute < -0.005
     assert n_deep >= 5  # penetrating poses are covered
 

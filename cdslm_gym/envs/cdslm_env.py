@@ -636,10 +636,11 @@ class CDSLMEnv(gym.Env, EzPickle):
         """Tip and body clearance (m, capped at clearance_radius) and collision, from MuJoCo's
         geom distances (``mj_geomDistance`` by :class:`~cdslm_gym.sim.distance.DistanceQuery`,
         the same as ``ModelIndex.min_distance``): the terminal link's geoms first, then the
-        others, which only need searching below the tip's figure. Each search first
-        measures its nearest pair of the last step, then the pairs whose lower bound is
-        below the best so far (:meth:`DistanceQuery.nearest
-        <cdslm_gym.sim.distance.DistanceQuery.nearest>`; a pipe segment's staves and a
+        others, which only need searching below the tip's figure. Both lists of candidate
+        pairs come from one bounding pass; each search first measures its nearest pair of
+        the last step, then the pairs whose lower bound is below the best so far
+        (:meth:`DistanceQuery.nearest_two
+        <cdslm_gym.sim.distance.DistanceQuery.nearest_two>`; a pipe segment's staves and a
         plate are bounded as a whole first)."""
         from cdslm_gym.sim.distance import DistanceQuery
 
@@ -647,11 +648,9 @@ class CDSLMEnv(gym.Env, EzPickle):
         q = view["distance"]
         if q is None:  # once per model
             q = view["distance"] = DistanceQuery.for_scene(sim.model, sim.index, self.scene)
-        d, cap, hints = sim.data, self.clearance_radius, view["hints"]
-        tip, pair = q.nearest(d, view["tip_rows"], cap, hints[0])
-        hints[0] = pair or hints[0]
-        rest, pair = q.nearest(d, view["body_rows"], min(tip, cap), hints[1])
-        hints[1] = pair or hints[1]
+        cap = self.clearance_radius
+        tip, rest = q.nearest_two(sim.data, view["tip_rows"], view["body_rows"], cap,
+                                  view["hints"])
         body = min(tip, rest)
         return min(tip, cap), min(body, cap), body < 0.0
 

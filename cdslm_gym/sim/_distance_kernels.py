@@ -5,7 +5,11 @@ Array layouts (all float64 unless said; m and unit vectors):
 
 * ``sph`` ``(S, 4)``: covering spheres, centre in its geom's frame and radius;
   ``sph_start`` ``(A + 1,)`` int: the spheres of moving geom i are
-  ``sph_start[i]:sph_start[i + 1]``; ``moving`` ``(A,)`` int: model geom ids.
+  ``sph_start[i]:sph_start[i + 1]``; ``moving`` ``(A,)`` int: model geom ids;
+  ``outer`` ``(A, 4)``: each moving geom's bounding sphere (centre in its frame, radius).
+  The bound of a pair is the larger of two lower bounds on its distance: the bounding
+  sphere's and the smallest of the covering spheres'. A geom of several covering spheres
+  (a long cylinder) is tested with its bounding sphere first, so a far pair costs one test.
 * ``box`` ``(B, 15)``: each static geom's oriented bounding box, centre (3), axes as rows
   (9, world), half sizes (3); for a plane: its point (3), the normal (3) in columns 3..5.
   ``is_plane`` ``(B,)`` bool.
@@ -44,10 +48,16 @@ def _sphere_centres(xpos, xmat, moving, rows, sph, sph_start, out):
 @njit(cache=True)
 def _sphere_box(p, s, radius, box, is_plane, j):
     """Lower bound (m) on the distance of sphere s (centre p[s]) and static geom j."""
+    return _point_box(p[s, 0], p[s, 1], p[s, 2], radius, box, is_plane, j)
+
+
+@njit(cache=True)
+def _point_box(px, py, pz, radius, box, is_plane, j):
+    """Lower bound (m) on the distance of the sphere about (px, py, pz) and static geom j."""
     if is_plane[j]:
-        return (p[s, 0] - box[j, 0]) * box[j, 3] + (p[s, 1] - box[j, 1]) * box[j, 4] \
-            + (p[s, 2] - box[j, 2]) * box[j, 5] - radius
-    dx, dy, dz = p[s, 0] - box[j, 0], p[s, 1] - box[j, 1], p[s, 2] - box[j, 2]
+        return (px - box[j, 0]) * box[j, 3] + (py - box[j, 1]) * box[j, 4] \
+            + (pz - box[j, 2]) * box[j, 5] - radius
+    dx, dy, dz = px - box[j, 0], py - box[j, 1], pz - box[j, 2]
     acc = 0.0
     for k in range(3):
         v = abs(dx * box[j, 3 + 3 * k] + dy * box[j, 4 + 3 * k] + dz * box[j, 5 + 3 * k]) \
@@ -58,8 +68,22 @@ def _sphere_box(p, s, radius, box, is_plane, j):
 
 
 @njit(cache=True)
-def candidates(xpos, xmat, moving, rows, sph, sph_start, box, is_plane, grp, grp_start,
-               members, single, cutoff, centres, ring, out_bound, out_pair):
+def _ring_bound(grp, gi, px, py, pz, radius):
+    """Lower bound (m) on the distance of the sphere about (px, py, pz) and every box of
+    group gi: its distance to the group's solid of revolution."""
+    wx, wy, wz = px - grp[gi, 0], py - grp[gi, 1], pz - grp[gi, 2]
+    ux, uy, uz = grp[gi, 3], grp[gi, 4], grp[gi, 5]
+    z = wx * ux + wy * uy + wz * uz
+    qx, qy, qz = wx - z * ux, wy - z * uy, wz - z * uz
+    rho = math.sqrt(qx * qx + qy * qy + qz * qz)
+    dz = max(grp[gi, 6] - z, z - grp[gi, 7], 0.0)
+    dr = max(grp[gi, 8] - rho, rho - grp[gi, 9], 0.0)
+    return math.sqrt(dz * dz + dr * dr) - radius
+
+
+@njit(cache=True)
+def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, grp,
+               grp_start, members, single, cutoff, centres, ring, out_bound, out_pair):
     """Every (moving, static) pair of the moving geoms ``rows`` whose lower bound is below
     ``max(cutoff, 0)`` (a negative bound says nothing about the depth of a penetration, so
     such pairs are always candidates): their bounds ``out_bound[:n]`` (m, ascending) and
@@ -73,18 +97,19 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, box, is_plane, grp, grp
     for r in range(rows.size):
         i = rows[r]
         s0, s1 = sph_start[i], sph_start[i + 1]
+        many = s1 - s0 > 1
+        g = moving[i]
+        lx, ly, lz, rad = outer[i, 0], outer[i, 1], outer[i, 2], outer[i, 3]
+        ox = xpos[g, 0] + xmat[g, 0] * lx + xmat[g, 1] * ly + xmat[g, 2] * lz
+        oy = xpos[g, 1] + xmat[g, 3] * lx + xmat[g, 4] * ly + xmat[g, 5] * lz
+        oz = xpos[g, 2] + xmat[g, 6] * lx + xmat[g, 7] * ly + xmat[g, 8] * lz
         for gi in range(grp.shape[0]):
-            ox, oy, oz = grp[gi, 0], grp[gi, 1], grp[gi, 2]
-            ux, uy, uz = grp[gi, 3], grp[gi, 4], grp[gi, 5]
+            if many and _ring_bound(grp, gi, ox, oy, oz, rad) >= thr:
+                continue  # the bounding sphere is beyond thr of every box of the group
             near = False
             for s in range(s0, s1):
-                wx, wy, wz = centres[s, 0] - ox, centres[s, 1] - oy, centres[s, 2] - oz
-                z = wx * ux + wy * uy + wz * uz
-                px, py, pz = wx - z * ux, wy - z * uy, wz - z * uz
-                rho = math.sqrt(px * px + py * py + pz * pz)
-                dz = max(grp[gi, 6] - z, z - grp[gi, 7], 0.0)
-                dr = max(grp[gi, 8] - rho, rho - grp[gi, 9], 0.0)
-                b = math.sqrt(dz * dz + dr * dr) - sph[s, 3]
+                b = _ring_bound(grp, gi, centres[s, 0], centres[s, 1], centres[s, 2],
+                                sph[s, 3])
                 ring[s] = b
                 if b < thr:
                     near = True
@@ -92,12 +117,17 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, box, is_plane, grp, grp
                 continue
             for m in range(grp_start[gi], grp_start[gi + 1]):
                 j = members[m]
-                best = np.inf
-                for s in range(s0, s1):
-                    if ring[s] < thr:  # otherwise every box of the group is beyond thr
-                        b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
-                        if b < best:
-                            best = b
+                best = _point_box(ox, oy, oz, rad, box, is_plane, j)
+                if best >= thr:
+                    continue
+                if many:
+                    low = np.inf
+                    for s in range(s0, s1):
+                        if ring[s] < thr:  # otherwise every box of the group is beyond thr
+                            b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
+                            if b < low:
+                                low = b
+                    best = max(best, low)
                 if best < thr:
                     out_bound[n] = best
                     out_pair[n, 0] = i
@@ -105,11 +135,16 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, box, is_plane, grp, grp
                     n += 1
         for m in range(single.size):
             j = single[m]
-            best = np.inf
-            for s in range(s0, s1):
-                b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
-                if b < best:
-                    best = b
+            best = _point_box(ox, oy, oz, rad, box, is_plane, j)
+            if best >= thr:
+                continue
+            if many:
+                low = np.inf
+                for s in range(s0, s1):
+                    b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
+                    if b < low:
+                        low = b
+                best = max(best, low)
             if best < thr:
                 out_bound[n] = best
                 out_pair[n, 0] = i
@@ -125,16 +160,13 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, box, is_plane, grp, grp
 
 
 @njit(cache=True)
-def all_bounds(xpos, xmat, moving, sph, sph_start, box, is_plane, centres, out):
-    """Lower bounds ``out`` ``(A, B)`` (m) of every pair: the smallest over each moving
-    geom's spheres of the sphere-to-box bound (signed plane distance for a plane)."""
-    rows = np.arange(moving.size)
-    _sphere_centres(xpos, xmat, moving, rows, sph, sph_start, centres)
-    for i in range(moving.size):
-        for j in range(box.shape[0]):
-            best = np.inf
-            for s in range(sph_start[i], sph_start[i + 1]):
-                b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
-                if b < best:
-                    best = b
-            out[i, j] = best
+def candidates_two(xpos, xmat, moving, rows_a, rows_b, sph, sph_start, outer, box,
+                   is_plane, grp, grp_start, members, single, cutoff, centres, ring,
+                   bound_a, pair_a, bound_b, pair_b):
+    """:func:`candidates` of ``rows_a`` and of ``rows_b`` in one call, into their own
+    buffers: returns ``(n_a, n_b)``."""
+    n_a = candidates(xpos, xmat, moving, rows_a, sph, sph_start, outer, box, is_plane, grp,
+                     grp_start, members, single, cutoff, centres, ring, bound_a, pair_a)
+    n_b = candidates(xpos, xmat, moving, rows_b, sph, sph_start, outer, box, is_plane, grp,
+                     grp_start, members, single, cutoff, centres, ring, bound_b, pair_b)
+    return n_a, n_b

@@ -214,6 +214,18 @@ class DistanceQuery:
         counts = np.bincount(self._owner, minlength=self.moving.size) if self._owner.size \
             else np.zeros(self.moving.size, dtype=int)
         self._sph_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        # each moving geom's bounding sphere: its covering sphere, or for a cylinder cut in
+        # several, the sphere about its centre through its rims
+        outer = np.zeros((self.moving.size, 4))
+        for i, gid in enumerate(self.moving.tolist()):
+            if counts[i] == 1:
+                outer[i] = self._sph[self._sph_start[i]]
+            else:
+                r, h = float(m.geom_size[gid, 0]), float(m.geom_size[gid, 1])
+                outer[i, 3] = math.sqrt(r * r + h * h)
+        self._outer = outer
+        self._outer_local = outer[:, :3].copy()
+        self._outer_radius = outer[:, 3].copy()
         rot = data.geom_xmat[g].reshape(-1, 3, 3)
         half = np.asarray(m.geom_aabb[g, 3:], dtype=float)
         centre = data.geom_xpos[g] + np.einsum("bij,bj->bi", rot, m.geom_aabb[g, :3])
@@ -284,6 +296,8 @@ class DistanceQuery:
         self._ring_scratch = np.zeros(self._radius.size)
         self._out_bound = np.zeros(max(1, self.moving.size * nb))
         self._out_pair = np.zeros((max(1, self.moving.size * nb), 2), dtype=np.int64)
+        self._out_bound_b = np.zeros_like(self._out_bound)  # nearest_two's second list
+        self._out_pair_b = np.zeros_like(self._out_pair)
 
     def candidates(self, data: mujoco.MjData, rows: np.ndarray | None, cutoff: float):
         """The pairs a search below ``cutoff`` (m) must measure: every (moving, static) pair
@@ -295,9 +309,10 @@ class DistanceQuery:
         that holds its boxes, and its boxes only where that bound is below the cutoff."""
         n = _k.candidates(data.geom_xpos, data.geom_xmat, self._moving64,
                           self._all_rows if rows is None else rows, self._sph,
-                          self._sph_start, self._box, self._plane_flags, self._grp,
-                          self._grp_start, self._members, self._single, float(cutoff),
-                          self._centres, self._ring_scratch, self._out_bound, self._out_pair)
+                          self._sph_start, self._outer, self._box, self._plane_flags,
+                          self._grp, self._grp_start, self._members, self._single,
+                          float(cutoff), self._centres, self._ring_scratch, self._out_bound,
+                          self._out_pair)
         return self._out_bound[:n], self._out_pair[:n]
 
     def nearest(self, data: mujoco.MjData, rows: np.ndarray | None, distmax: float,
@@ -305,26 +320,59 @@ class DistanceQuery:
         """:meth:`search` without a bounds matrix: ``(distance, (i, j))``, the smallest
         ``mj_geomDistance`` (m) between the moving geoms ``rows`` (indices into ``moving``,
         an int64 array; None: all) and the static geoms, or ``(distmax, None)`` if no pair
-        is nearer than ``distmax``. The ``hint`` pair (indices into moving and static) is
-        measured first; then the :meth:`candidates` below the best so far, nearest bound
-        first, until a bound reaches it (or, for negative bounds, all of them)."""
-        m, data_ = self.model, data
-        best, pair = distmax, None
-        ml, sl = self._moving_list, self._static_list
-        if hint is not None:
-            i, j = hint
-            d = mujoco.mj_geomDistance(m, data_, ml[i], sl[j], best, None)
-            if d < best:
-                best, pair = d, (i, j)
+        is nearer than ``distmax``. The ``hint`` pair (indices into moving and static; a
+        moving geom of ``rows``) is measured first; then the :meth:`candidates` below the
+        best so far, nearest bound first, until a bound reaches it (or, for negative
+        bounds, all of them)."""
+        best, pair = self._measure_hint(data, distmax, hint)
         bounds, pairs = self.candidates(data, rows, best)
+        return self._best_first(data, bounds, pairs, best, pair)
+
+    def nearest_two(self, data: mujoco.MjData, rows_a: np.ndarray, rows_b: np.ndarray,
+                    distmax: float, hints: list):
+        """:meth:`nearest` of ``rows_a`` below ``distmax``, then of ``rows_b`` below what
+        that found (both int64 arrays of indices into ``moving``), with one bounding pass
+        for both: ``(d_a, d_b)`` (m; ``d_b`` is ``min(d_a, distmax)`` if no pair of
+        ``rows_b`` is nearer). ``hints`` ``[hint_a, hint_b]`` (None, or a pair of ``rows_a``
+        and of ``rows_b``) are measured first and replaced by the nearest pairs found."""
+        n_a, n_b = _k.candidates_two(
+            data.geom_xpos, data.geom_xmat, self._moving64, rows_a, rows_b, self._sph,
+            self._sph_start, self._outer, self._box, self._plane_flags, self._grp,
+            self._grp_start, self._members, self._single, float(distmax), self._centres,
+            self._ring_scratch, self._out_bound, self._out_pair, self._out_bound_b,
+            self._out_pair_b)
+        best, pair = self._measure_hint(data, distmax, hints[0])
+        d_a, found = self._best_first(data, self._out_bound[:n_a], self._out_pair[:n_a], best,
+                                      pair)
+        hints[0] = found or hints[0]
+        best, pair = self._measure_hint(data, min(d_a, distmax), hints[1])
+        d_b, found = self._best_first(data, self._out_bound_b[:n_b], self._out_pair_b[:n_b],
+                                      best, pair)
+        hints[1] = found or hints[1]
+        return d_a, d_b
+
+    def _measure_hint(self, data, best: float, hint):
+        """``(distance, hint)`` if the hint pair is nearer than ``best``, else
+        ``(best, None)``."""
+        if hint is None:
+            return best, None
+        i, j = hint
+        d = mujoco.mj_geomDistance(self.model, data, self._moving_list[i],
+                                   self._static_list[j], best, None)
+        return (d, (i, j)) if d < best else (best, None)
+
+    def _best_first(self, data, bounds: np.ndarray, pairs: np.ndarray, best: float, pair):
+        """Measure the candidate ``pairs`` (bounds ascending) until a bound reaches ``best``
+        (non-negative bounds only): ``(distance, pair)``, the smallest found or the inputs."""
         if bounds.size == 0:
             return best, pair
+        m, ml, sl = self.model, self._moving_list, self._static_list
         for b, (i, j) in zip(bounds.tolist(), pairs.tolist(), strict=True):
             if b >= best and b >= 0.0:
                 break
             if pair is not None and i == pair[0] and j == pair[1]:
                 continue
-            d = mujoco.mj_geomDistance(m, data_, ml[i], sl[j], best, None)
+            d = mujoco.mj_geomDistance(m, data, ml[i], sl[j], best, None)
             if d < best:
                 best, pair = d, (i, j)
         return best, pair
@@ -353,7 +401,24 @@ class DistanceQuery:
                 "bk,bk->b", self._plane_p[j], self._plane_n[j])[None] - self._radius[:, None]
         if len(self._starts) == len(self._owner):
             return bound
-        return np.minimum.reduceat(bound, self._starts, axis=0)
+        # several spheres per geom: the smallest of them, and at least the bounding sphere's
+        bound = np.minimum.reduceat(bound, self._starts, axis=0)
+        rot = data.geom_xmat[self.moving].reshape(-1, 3, 3)
+        c = data.geom_xpos[self.moving] + np.einsum("aij,aj->ai", rot, self._outer_local)
+        out = c @ self._axes - self._offset
+        np.abs(out, out=out)
+        out -= self._half
+        np.maximum(out, 0.0, out=out)
+        out *= out
+        nb = self.static.size
+        whole = np.sqrt(out[:, :nb] + out[:, nb:2 * nb] + out[:, 2 * nb:])
+        whole -= self._outer_radius[:, None]
+        if self._is_plane.any():
+            j = np.flatnonzero(self._is_plane)
+            whole[:, j] = c @ self._plane_n[j].T - np.einsum(
+                "bk,bk->b", self._plane_p[j], self._plane_n[j])[None] - \
+                self._outer_radius[:, None]
+        return np.maximum(bound, whole)
 
     def search(self, data: mujoco.MjData, bound: np.ndarray, rows: np.ndarray | None,
                distmax: float, hint: tuple[int, int] | None = None):
