@@ -576,13 +576,17 @@ def _extra(sweeps: tuple[_Sweep, ...], clearance: float) -> float:
     return clearance + sweeps[0].grid_margin + _TOL
 
 
-def _grid_feeds(table: ReferenceTable, max_feed: float, step: float) -> np.ndarray:
-    """Every k-th feed of ``table``'s grid below ``max_feed`` (k d <= ``step`` at the
-    largest k) and ``max_feed`` itself: ``(F,)`` m, from 0."""
+def _grid_rows(table: ReferenceTable, max_feed: float, step: float) -> np.ndarray:
+    """Every k-th row of ``table``'s grid below ``max_feed`` (k d <= ``step`` at the
+    largest k), from row 0."""
     k = max(1, int(math.floor(step / table.spacing + 1e-9)))
-    grid = table.feeds[::k]
-    grid = grid[grid < max_feed - 1e-12]
-    return np.append(grid, max_feed)
+    rows = np.arange(0, len(table.feeds), k)
+    return rows[table.feeds[rows] < max_feed - 1e-12]
+
+
+def _grid_feeds(table: ReferenceTable, max_feed: float, step: float) -> np.ndarray:
+    """The feeds of :func:`_grid_rows` and ``max_feed`` itself: ``(F,)`` m, from 0."""
+    return np.append(table.feeds[_grid_rows(table, max_feed, step)], max_feed)
 
 
 def _reference(path: Path, robot: RobotConfig, max_feed: float) -> ReferenceTable:
@@ -597,9 +601,7 @@ def _sweep_key_points(table: ReferenceTable, max_feed: float) -> np.ndarray:
     (``_grid_feeds(table, max_feed, _SWEEP_STEP)``), read off ``table`` (the same records
     :func:`~cdslm_gym.tipfollow.follow_feeds` replays): the body the obstacles are
     designed against, without the metrics of a :class:`TipFollowResult`."""
-    k = max(1, int(math.floor(_SWEEP_STEP / table.spacing + 1e-9)))
-    rows = np.arange(0, len(table.feeds), k)
-    rows = rows[table.feeds[rows] < max_feed - 1e-12]
+    rows = _grid_rows(table, max_feed, _SWEEP_STEP)
     if table.feeds[-1] == max_feed:
         last = table.key_points[-1]
     else:
@@ -885,11 +887,15 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
                              f"max_feed = {max_feed} m, got method "
                              f"{reference.follower.method!r} up to {reference.max_feed} m")
         follower = reference.follower
-        feeds = _grid_feeds(reference, max_feed, step).tolist()
+        # the grid rows' angles are the table's (the same records); max_feed's replayed
+        rows = _grid_rows(reference, max_feed, step)
+        feeds = reference.feeds[rows].tolist() + [max_feed]
+        angles = list(reference.joint_angles[rows]) + [follower.joint_angles(max_feed)]
     else:
         follower = TipFollower(path, robot, method="exact")
         h, n = _feed_grid(max_feed, step)
         feeds = [min(i * h, max_feed) for i in range(n + 1)]
+        angles = [follower.joint_angles(f) for f in feeds]
     # dry and with the default drive: the geometry is all the check needs, and the model is
     # then the one the kinematic env builds (build_model keeps it for that second call)
     model = build_model(robot, scene, water=None, physics=RobotPhysics())
@@ -909,9 +915,9 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
                                    if g.size), default=0.0) + float(model.opt.o_margin) * \
         bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_OVERRIDE)
     best, contacts, hint = distmax, 0, None
-    for f in feeds:
+    for f, q in zip(feeds, angles, strict=True):
         data.qpos[index.feed_qpos] = f
-        data.qpos[index.joint_qpos] = follower.joint_angles(f)
+        data.qpos[index.joint_qpos] = q
         mujoco.mj_kinematics(model, data)
         d, pair = query.nearest(data, None, best, hint)
         if pair is not None:

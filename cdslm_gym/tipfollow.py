@@ -994,10 +994,21 @@ class ReferenceTable:
         same = np.where(on_grid, keys[np.maximum(rows, 0)] == want, want <= 0)
         q = np.where((on_grid & (want > 0))[..., None], term[np.maximum(rows, 0)], 0.0)
         q = q.reshape(len(feeds), 2 * n)
-        for i in np.flatnonzero(~same.all(axis=1)).tolist():  # keys off the grid's
+        off = np.flatnonzero(~same.all(axis=1))
+        for i in off.tolist():  # keys off the grid's
             q[i] = self.follower._replay(feeds[i])
         self.joint_angles = q
-        self.key_points = key_points(q, self.robot, feed=self.feeds)
+        # the body follows the tip: K_j at feed f is the record's tip (n + 1 - j) L before
+        # (on the feed line before feed 0), the same chain of records forward kinematics
+        # of the replayed angles walks (equal to it to ~1e-15 m)
+        tips = np.array([r.tip for r in recs])  # (N+1, 3)
+        lag = n - np.arange(n + 1)  # K_1 .. K_(n+1): link lengths behind the tip
+        rows_k = np.arange(len(feeds))[:, None] - lag[None] * m
+        kp = np.where((rows_k >= 0)[..., None], tips[np.maximum(rows_k, 0)], 0.0)
+        kp[..., 0] = np.where(rows_k >= 0, kp[..., 0], self.feeds[:, None] - lag[None] * L)
+        if off.size:
+            kp[off] = key_points(q[off], self.robot, feed=self.feeds[off])
+        self.key_points = kp
         self.tip_arcs = np.array([max(r.arc, 0.0) for r in recs])
         self.tip_arcs[0] = 0.0
 

@@ -231,3 +231,21 @@ def test_batched_exact_solver_raises_as_the_scalar_one():
     short = line_path(length=0.3)
     with pytest.raises(PathTooShortError):
         TipFollower(short, R)._solve_many(np.arange(1, 1000) * 5e-4)
+
+
+@pytest.mark.parametrize("resolution, max_feed", [(5e-4, 0.7875), (7e-4, 0.5),
+                                                  (1e-3, R.total_length)])
+def test_reference_table_key_points_are_the_forward_kinematics(resolution, max_feed):
+    """ReferenceTable reads its key points off the records (K_j at feed f is the tip of the
+    record (n + 1 - j) L before, on the feed line before feed 0): they equal the D-H
+    forward kinematics of its joint angles at its feeds (Eq. 6), on a grid whose feeds are
+    not multiples of the feed quantum and up to the full length n L."""
+    from cdslm_gym.tipfollow import ReferenceTable
+
+    table = ReferenceTable(helix_path(), R, max_feed=max_feed, resolution=resolution)
+    assert table.feeds[-1] == pytest.approx(max_feed, abs=table.spacing)
+    fk = key_points(table.joint_angles, R, feed=table.feeds)
+    np.testing.assert_allclose(table.key_points, fk, rtol=0, atol=1e-12)
+    # the feed line behind the port: K_1 is always on it, at x = f - n L
+    np.testing.assert_allclose(table.key_points[:, 0, 0], table.feeds - R.total_length,
+                               atol=1e-12)
