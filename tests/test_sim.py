@@ -243,6 +243,29 @@ def test_build_model_keeps_recent_models_and_hands_out_copies():
     assert wet.opt.density > 0.0 and a.opt.density == 0.0
 
 
+def test_build_spec_from_a_kept_robot_spec_is_the_fresh_build():
+    """build_spec keeps recent robot specs and copies them: the same MJCF as the robot built
+    afresh plus the scene, for two scenes on one arm and for another arm; editing a spec
+    it returned leaves the next one alone."""
+    from cdslm_gym.sim.model import add_scene, build_robot_spec, build_spec
+
+    scenes = (Scene(obstacles=(Sphere(center=(0.3, 0.2, 0.0), radius=0.05),)), Scene())
+    for robot in (R, RobotConfig(n_sections=3)):
+        for scene in scenes:
+            got = build_spec(robot, scene, water=None)
+            want = build_robot_spec(robot, water=None)
+            add_scene(want, scene, robot)
+            want.add_key(name="home", qpos=[0.0] * (1 + robot.n_joints),
+                         ctrl=[0.0] + [robot.disc_spacing - RobotPhysics().pretension_offset]
+                         * (4 * robot.n_sections))
+            got.compile()
+            want.compile()
+            assert got.to_xml() == want.to_xml()
+    edited = build_spec(R, scenes[1], water=None)
+    edited.worldbody.add_geom(name="edit", size=[0.01, 0, 0])
+    assert build_spec(R, scenes[1], water=None).geom("edit") is None
+
+
 def test_universal_chain_equals_paper_chain_for_single_rotations_and_fits_the_geometry():
     theta = np.zeros(14)
     theta[0::2] = np.linspace(-1.0, 1.0, 7)

@@ -519,7 +519,20 @@ def build_spec(robot: RobotConfig | None = None, scene: Scene | None = None, *,
     """Robot (:func:`build_robot_spec`) plus world (:func:`add_scene`) and the ``home``
     keyframe, uncompiled. Arguments as :func:`build_model`."""
     robot = RobotConfig() if robot is None else robot
-    spec = build_robot_spec(robot, water=water, physics=physics, solver=solver)
+    key = (robot, water, physics, solver)  # frozen dataclasses: equal by value
+    spec = None
+    try:
+        for held, robot_spec in _ROBOT_SPECS:
+            if held == key:
+                spec = robot_spec.copy()  # MjSpec.copy: the same model, 10x cheaper
+                break
+    except TypeError:  # an unhashable field somewhere: build afresh
+        key = None
+    if spec is None:
+        spec = build_robot_spec(robot, water=water, physics=physics, solver=solver)
+        if key is not None:
+            _ROBOT_SPECS.append((key, spec.copy()))
+            del _ROBOT_SPECS[:-_BUILT_SIZE]
     add_scene(spec, scene, robot)
     physics = RobotPhysics() if physics is None else physics
     rest0 = robot.disc_spacing - physics.pretension_offset
@@ -585,6 +598,9 @@ def build_model(robot: RobotConfig | None = None, scene: Scene | None = None, *,
 #: and again for the env): each caller gets its own copy.
 _BUILT: list = []
 _BUILT_SIZE = 4
+#: The last few robot specs (before the scene), by their inputs: scenes change far more
+#: often than the arm, its water, physics and solver.
+_ROBOT_SPECS: list = []
 
 
 @dataclass(frozen=True)
