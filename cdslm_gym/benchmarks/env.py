@@ -137,6 +137,76 @@ def batched(env_id: str, kwargs: dict, steps: int, num_envs: int, seed: int = 0)
     return num_envs * n / dt
 
 
+def physics_share(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> tuple[float, float]:
+    """Where one env step's time goes, for a MuJoCo env with a fixed model: ``(physics,
+    total)`` in microseconds per step. A rollout of :func:`_policy_action` records the
+    physics state before each step and the controls the step applied; ``physics`` is the
+    time of MuJoCo's ``mj_step`` over that step's substeps (``frame_skip`` for the peer,
+    ``n_substeps`` for ours) replayed from those states (less the time to set them), and
+    ``total`` the rollout's time per step (resets included). ``total - physics`` is the
+    env's own code."""
+    import mujoco
+
+    import cdslm_gym  # noqa: F401
+
+    env = gym.make(env_id, **kwargs)
+    u = env.unwrapped
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    m, d = u.model, u.data
+    n_sub = int(u.frame_skip) if hasattr(u, "frame_skip") else u.sim.solver.n_substeps
+    what = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(m, what))
+    starts, ctrls, after_reset = [], [], []
+    t_env = 0.0
+    for _ in range(steps):
+        mujoco.mj_getState(m, d, state, what)
+        a = _policy_action(env_id, env.action_space, rng)
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = env.step(a)
+        t_env += time.perf_counter() - t0
+        starts.append(state.copy())
+        ctrls.append(d.ctrl.copy())
+        after_reset.append(bool(term or trunc))
+        if term or trunc:
+            t0 = time.perf_counter()
+            env.reset()
+            t_env += time.perf_counter() - t0
+            if u.model is not m:
+                raise ValueError(f"{env_id} changed its model at reset: physics_share needs "
+                                 "a fixed model")
+    env.close()
+    d2 = mujoco.MjData(m)
+
+    def replay(step: bool) -> float:
+        t0 = time.perf_counter()
+        for st, c in zip(starts, ctrls, strict=True):
+            mujoco.mj_setState(m, d2, st, what)
+            d2.ctrl[:] = c
+            if step:
+                mujoco.mj_step(m, d2, n_sub)
+        return time.perf_counter() - t0
+
+    physics = min(replay(True) for _ in range(2)) - min(replay(False) for _ in range(2))
+    # what was timed is the rollout's physics: each replayed step lands on the next state
+    # (in order, from a fresh MjData at each episode start: a used MjData set to a state
+    # can step differently, MuJoCo keeps a little state outside mjSTATE_FULLPHYSICS)
+    got = np.empty_like(state)
+    d2 = mujoco.MjData(m)
+    for k in range(len(starts) - 1):
+        if after_reset[k]:
+            d2 = mujoco.MjData(m)
+            continue
+        mujoco.mj_setState(m, d2, starts[k], what)
+        d2.ctrl[:] = ctrls[k]
+        mujoco.mj_step(m, d2, n_sub)
+        mujoco.mj_getState(m, d2, got, what)
+        if not np.array_equal(got, starts[k + 1]):
+            raise RuntimeError(f"{env_id}: the replayed physics of step {k} differs from the "
+                               "rollout's; the env does more than mj_step per step")
+    return 1e6 * physics / steps, 1e6 * t_env / steps
+
+
 def paired(ours, peer, rounds: int) -> tuple[float, float, float]:
     """``rounds`` alternating measurements of ``peer()`` then ``ours()`` (steps/s each):
     the medians of ours, of the peer, and of the per-round ratios (each ratio taken from
@@ -194,6 +264,12 @@ def main(argv: list[str] | None = None) -> int:
             lambda peer=peer: single(peer, {}, n), R)
         print(f"{'cdslm_gym/TipFollow-v0':<30}{backend:<11}{s1:>11.0f}{peer:>14}{p1:>12.0f}"
               f"{ratio:>10.2f}")
+    print(f"\n{'time per step (us), one process':<41}{'physics':>9}{'env code':>10}"
+          f"{'total':>8}")
+    for env_id, kw in (("Ant-v5", {}), ("cdslm_gym/TipFollow-v0", {"backend": "mujoco"})):
+        physics, total = physics_share(env_id, kw, n)
+        label = env_id + (" (mujoco)" if kw else "")
+        print(f"{label:<41}{physics:>9.0f}{total - physics:>10.0f}{total:>8.0f}")
     sizes = [k for k in args.num_envs if k > 0]
     if sizes:
         print(f"\n{'batched, one process':<30}{'num_envs':>9}{'steps/s':>11}"
