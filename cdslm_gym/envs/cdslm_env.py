@@ -309,8 +309,7 @@ class CDSLMEnv(gym.Env, EzPickle):
 
     def _sim_for(self, scene):
         """The MuJoCo model of this scene: built once per scene and kept for the last
-        ``_sim_cache_size`` scenes (one, or ObstacleCourse's ``num_courses``). Returns
-        ``(sim, fresh)``, fresh True for a new build."""
+        ``_sim_cache_size`` scenes (one, or ObstacleCourse's ``num_courses``)."""
         from cdslm_gym.sim import CDSLMSim, RobotPhysics, Scene, WaterOptions
 
         cache = self._sim_cache
@@ -318,7 +317,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             if held is scene:
                 cache.append(cache.pop(i))  # most recently used last
                 self._sim = sim
-                return sim, False
+                return sim
         water = WaterOptions(current=self.current) if (self.water and
                                                         self.backend == "mujoco") else None
         sim = CDSLMSim(self.robot, Scene() if scene is None else scene, water=water,
@@ -329,7 +328,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             if old is not sim:
                 old.close()
         self._sim = sim
-        return sim, True
+        return sim
 
     @property
     def sim(self):
@@ -392,9 +391,10 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._qdot = [0.0, 0.0]  # the terminal section's joint velocities, rad/s
         self._foot_arc = 0.0
         self._diverged = False
-        sim, fresh = self._sim_for(scene)
-        # a kept model's straight reset configuration was checked when it was built
-        sim.reset(0.0, self._q, check_overlap=fresh)
+        sim = self._sim_for(scene)
+        # every episode starts at feed 0, straight: the configuration build_model checked
+        # against the scene (and the guide tube) when it built this model
+        sim.reset(0.0, self._q, check_overlap=False)
         self._has_obstacles = bool(scene is not None and scene.obstacles)
         view = self._views.get(sim)
         if view is None:  # the model's indices, once per model
