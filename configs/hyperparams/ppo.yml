@@ -24,6 +24,12 @@ cdslm_gym/TipFollow-v0: &tipfollow
   max_grad_norm: 0.5
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
+# ObstacleCourse: less action noise and a smaller step. At log_std_init -1 the noise walks
+# the body into the 10 mm clearance (in training nearly every episode ends in a collision)
+# and 20 new courses are cleared 7-14 times; at -2 with learning rate 1e-4 (two seeds, 400 k
+# steps on num_courses=200, checked every 100 k) 20 and 19 times at 300 k steps, fewer later.
 cdslm_gym/ObstacleCourse-v0:
   <<: *tipfollow
-  n_timesteps: !!float 5e5
+  n_timesteps: !!float 3e5
+  learning_rate: !!float 1e-4
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
