@@ -2,9 +2,12 @@
 # are env ids). Read by `python -m agents.train --algo ppo` and by
 #   python -m rl_zoo3.train --gym-packages cdslm_gym --algo ppo --env cdslm_gym/TipFollow-v0 \
 #       --conf-file configs/hyperparams/ppo.yml [--env-kwargs backend:"'kinematic'"]
-# Starting points, not tuned by a search: 4 envs x 512 steps per rollout, observations and
-# rewards normalised (the observation mixes rad, m and rad/s; tip errors are mm).
-# log_std_init -1: an initial action noise of 0.37 keeps the random feed moving forward.
+# Starting points, not tuned by a search beyond the few runs noted below: 4 envs x 512
+# steps per rollout, observations and rewards normalised (the observation mixes rad, m and
+# rad/s; tip errors are mm).
+# log_std_init -2: an initial action noise of 0.14. At -1 (0.37) the noise on the terminal
+# commands walks the tip off the path: 200 k steps on the spiral (kinematic) left PPO at
+# 11-13 mm tip RMSE, at -2 at 2.9-4.4 mm (seeds 0 and 1).
 # env_kwargs is left out: the env's own defaults (or --config / --env-kwargs) apply.
 
 cdslm_gym/TipFollow-v0: &tipfollow
@@ -22,9 +25,9 @@ cdslm_gym/TipFollow-v0: &tipfollow
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-# ObstacleCourse: less action noise and a smaller step. At log_std_init -1 the noise walks
+# ObstacleCourse: a smaller step as well. At log_std_init -1 the noise walks
 # the body into the 10 mm clearance (in training nearly every episode ends in a collision)
 # and 20 new courses are cleared 7-14 times; at -2 with learning rate 1e-4 (two seeds, 400 k
 # steps on num_courses=200, checked every 100 k) 20 and 19 times at 300 k steps, fewer later.
@@ -32,4 +35,3 @@ cdslm_gym/ObstacleCourse-v0:
   <<: *tipfollow
   n_timesteps: !!float 3e5
   learning_rate: !!float 1e-4
-  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
