@@ -192,10 +192,12 @@ def make_env(env_id: str, **kwargs) -> gym.Env:
 
 
 # ----------------------------------------------------------------------------- hyperparams
-def load_hyperparams(algo: str, env_id: str, source=None) -> dict:
+def load_hyperparams(algo: str, env_id: str, source=None, backend: str | None = None) -> dict:
     """The raw RL Zoo hyperparameters of ``env_id`` (a copy): from ``source`` (a YAML file
     or an already parsed ``{env_id: {...}}`` mapping; default
-    ``configs/hyperparams/<algo>.yml``), falling back to its ``default`` entry."""
+    ``configs/hyperparams/<algo>.yml``), falling back to its ``default`` entry. With a
+    ``backend``, an entry ``<env_id>@<backend>`` comes first (the kinematic backend learns
+    best with other settings than the physics; RL Zoo itself reads the plain entries)."""
     if source is None:
         algo_class(algo)
         source = HYPERPARAMS_DIR / f"{algo}.yml"
@@ -208,7 +210,10 @@ def load_hyperparams(algo: str, env_id: str, source=None) -> dict:
         with open(name) as fh:
             table = yaml.safe_load(fh) or {}
     key = bare_env_id(env_id)
-    if key in table:
+    if backend is not None and f"{key}@{backend}" in table:
+        key = f"{key}@{backend}"
+        hp = table[key]
+    elif key in table:
         hp = table[key]
     elif "default" in table:
         hp = table["default"]

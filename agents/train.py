@@ -12,6 +12,9 @@ timesteps), ``monitor/`` (SB3 ``Monitor`` CSVs), ``eval/evaluations.npz`` and
 ``best/`` (``EvalCallback`` on a separate eval env), ``checkpoints/`` and ``tb/``
 (TensorBoard).
 
+Hyperparameters: the env id's entry of ``configs/hyperparams/<algo>.yml`` (RL Zoo format),
+or its ``<env id>@<backend>`` entry where the file has one for the run's backend.
+
 Normalisation (``normalize`` in ``configs/hyperparams/<algo>.yml``): the observation
 mixes radians, metres of very different sizes (feed up to 1 m, tip error of mm) and
 rad/s, so every algorithm normalises observations (``VecNormalize``); PPO also normalises
@@ -261,7 +264,8 @@ def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None
     if env_id is None and config is None:
         raise ValueError("give env_id or a config naming one")
     setup = resolve_env(env_id, config=config, env_kwargs=env_kwargs, backend=backend)
-    raw = load_hyperparams(algo, setup.env_id, hyperparams)
+    raw = load_hyperparams(algo, setup.env_id, hyperparams,
+                           backend=setup.env_kwargs.get("backend", "mujoco"))
     raw.update(dict(overrides or {}))
     prep = prepare_hyperparams(raw)
     if prep.env_kwargs:  # the hyperparameter file's env_kwargs rank below everything else

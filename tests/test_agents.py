@@ -224,6 +224,33 @@ def test_hyperparameter_files_are_rl_zoo_format(algo):
     assert prep.model_kwargs["learning_rate"](0.5) == pytest.approx(5e-4)
 
 
+def test_backend_entries_come_first_for_their_backend(tmp_path):
+    """``<env id>@<backend>`` entries override the plain one for that backend only, and
+    agents.train records the entry it used."""
+    table = {"cdslm_gym/TipFollow-v0": {"n_steps": 64},
+             "cdslm_gym/TipFollow-v0@kinematic": {"n_steps": 32}, "default": {"n_steps": 16}}
+    env = "cdslm_gym/TipFollow-v0"
+    assert load_hyperparams("ppo", env, table, backend="kinematic") == {"n_steps": 32}
+    assert load_hyperparams("ppo", env, table, backend="mujoco") == {"n_steps": 64}
+    assert load_hyperparams("ppo", env, table) == {"n_steps": 64}
+    assert load_hyperparams("ppo", "cdslm_gym/ObstacleCourse-v0", table,
+                            backend="kinematic") == {"n_steps": 16}
+    ppo = yaml.safe_load((HYPERPARAMS_DIR / "ppo.yml").read_text())
+    for env_id in cdslm_gym.ENV_IDS:
+        kin = prepare_hyperparams(load_hyperparams("ppo", env_id, backend="kinematic"))
+        phys = prepare_hyperparams(load_hyperparams("ppo", env_id, backend="mujoco"))
+        assert f"{env_id}@kinematic" in ppo
+        assert kin.model_kwargs["policy_kwargs"]["log_std_init"] < \
+            phys.model_kwargs["policy_kwargs"]["log_std_init"]
+    small = {"n_steps": 32, "batch_size": 32, "n_epochs": 1}
+    table = {env: {**small, "gamma": 0.99}, f"{env}@kinematic": {**small, "gamma": 0.9}}
+    for backend, gamma in (("kinematic", 0.9), ("mujoco", 0.99)):
+        run = tr.train("ppo", env, hyperparams=table, backend=backend, timesteps=32,
+                       env_kwargs={"max_feed": 0.05}, out=tmp_path / backend, eval_freq=0,
+                       save_freq=0, progress_bar=False, tensorboard=False)
+        assert tr.load_run_config(run)["hyperparams"]["gamma"] == gamma
+
+
 def test_rl_zoo3_trains_from_our_hyperparameter_file(tmp_path):
     pytest.importorskip("rl_zoo3")
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--gym-packages", "cdslm_gym",

@@ -5,10 +5,13 @@
 # Starting points, not tuned by a search beyond the few runs noted below: 4 envs x 512
 # steps per rollout, observations and rewards normalised (the observation mixes rad, m and
 # rad/s; tip errors are mm).
-# log_std_init -2: an initial action noise of 0.14. At -1 (0.37) the noise on the terminal
-# commands walks the tip off the path: 200 k steps on the spiral (kinematic) left PPO at
-# 11-13 mm tip RMSE, at -2 at 2.9-4.4 mm (seeds 0 and 1).
 # env_kwargs is left out: the env's own defaults (or --config / --env-kwargs) apply.
+# An entry <env id>@kinematic is used by agents/train.py for the kinematic backend instead
+# of the plain one (python -m rl_zoo3.train reads the plain entries only).
+#
+# The physics: log_std_init -1, an initial action noise of 0.37 (in the normalised action).
+# At -2, 300 k steps of PPO in the physics reached 87 mm (seed 0, 67% of the spiral) and
+# 17 mm tip RMSE (seed 1), against 15 mm at -1 (seed 0).
 
 cdslm_gym/TipFollow-v0: &tipfollow
   n_timesteps: !!float 2e5
@@ -25,13 +28,24 @@ cdslm_gym/TipFollow-v0: &tipfollow
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-# ObstacleCourse: a smaller step as well. At log_std_init -1 the noise walks
-# the body into the 10 mm clearance (in training nearly every episode ends in a collision)
-# and 20 new courses are cleared 7-14 times; at -2 with learning rate 1e-4 (two seeds, 400 k
-# steps on num_courses=200, checked every 100 k) 20 and 19 times at 300 k steps, fewer later.
 cdslm_gym/ObstacleCourse-v0:
   <<: *tipfollow
+  n_timesteps: !!float 5e5
+
+# The kinematic backend: log_std_init -2 (noise 0.14). At -1 the noise on the terminal
+# commands walks the tip off the path (every follower replays it): 200 k steps on the
+# spiral left PPO at 13.2 and 11.0 mm tip RMSE (seeds 0 and 1), at -2 at 2.9 and 4.4 mm.
+cdslm_gym/TipFollow-v0@kinematic: &kinematic
+  <<: *tipfollow
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+# ObstacleCourse, kinematic: a smaller step as well. At log_std_init -1 the noise walks the
+# body into the 10 mm clearance (in training nearly every episode ends in a collision) and
+# 20 new courses are cleared 7-14 times; at -2 with learning rate 1e-4 (two seeds, 400 k
+# steps on num_courses=200, checked every 100 k) 20 and 19 times at 300 k steps, fewer later.
+cdslm_gym/ObstacleCourse-v0@kinematic:
+  <<: *kinematic
   n_timesteps: !!float 3e5
   learning_rate: !!float 1e-4
