@@ -27,7 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from cdslm_gym import _kernels
 from cdslm_gym._validation import check_int
-from cdslm_gym.envs.cdslm_env import CDSLMEnv
+from cdslm_gym.envs.cdslm_env import CDSLMEnv, total_reward
 from cdslm_gym.kinematics import link_frames
 from cdslm_gym.tipfollow import _FEED_QUANTUM
 
@@ -161,8 +161,7 @@ class TipFollowVectorEnv(VectorEnv):
         terms = env.reward_terms(self._tip_error, self._mean_dev, self._foot_arc - prev_arc,
                                  np.zeros(N), limit_hits, np.zeros(N),
                                  np.einsum("ij,ij->i", a, a))
-        reward = (terms["reward_tip"] + terms["reward_body"] + terms["reward_progress"]
-                  + terms["reward_collision"] + terms["reward_limit"] + terms["reward_ctrl"])
+        reward = total_reward(terms)
         at_end = feed >= self.max_feed - 1e-12
         success = at_end & (self._tip_error <= env.success_tolerance)
         terminated = at_end.copy()

@@ -105,6 +105,34 @@ def test_reward_is_the_sum_of_its_terms_and_obs_in_space(backend):
         assert np.ptp(seen[:, s[name]], axis=0).max() > 0, name
 
 
+def test_a_diverged_physics_terminates_with_the_last_finite_state():
+    """NaN in the physics: the step terminates with info["diverged"], the last finite
+    observation and metrics, the reward still the sum of its terms; so does every step
+    until reset, which recovers. With terminate_on_divergence=False it raises."""
+    from cdslm_gym.sim import SimulationDiverged
+
+    env = make(backend="mujoco")
+    env.reset(seed=0)
+    a = np.array([1.0, 0.1, -0.1], dtype=np.float32)
+    for _ in range(3):
+        last, *_ = env.step(a)
+    env.unwrapped.sim.data.qvel[5] = np.nan
+    obs, r, term, trunc, info = env.step(a)
+    assert term and not trunc and info["diverged"] and not info["is_success"]
+    assert np.all(np.isfinite(obs)) and np.array_equal(obs, last)
+    assert np.isfinite(r) and r == pytest.approx(sum(info[t] for t in TERMS), abs=1e-12)
+    assert info["reward_progress"] == 0.0
+    again = env.step(a)  # the simulator refuses to go on: diverged again, until reset
+    assert again[2] and again[4]["diverged"] and np.array_equal(again[0], last)
+    obs, info = env.reset(seed=0)
+    assert np.all(np.isfinite(obs)) and not env.step(a)[4]["diverged"]
+    strict = make(backend="mujoco", terminate_on_divergence=False)
+    strict.reset(seed=0)
+    strict.unwrapped.sim.data.qvel[5] = np.nan
+    with pytest.raises(SimulationDiverged):
+        strict.step(a)
+
+
 @pytest.mark.parametrize("drive", ["pair", "ideal"])
 def test_observation_slices_against_independent_computations(drive):
     """Kinematic backend: each vector slice is its world quantity rotated into the tip frame

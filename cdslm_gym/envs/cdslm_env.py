@@ -29,7 +29,13 @@ from cdslm_gym.robot import RobotConfig
 from cdslm_gym.sim import SimulationDiverged
 from cdslm_gym.tipfollow import FeedRecord, ReferenceTable
 
-__all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics"]
+__all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "total_reward"]
+
+
+def total_reward(terms: dict):
+    """The reward: the sum of the ``reward_*`` terms (floats or arrays), in their order."""
+    return terms["reward_tip"] + terms["reward_body"] + terms["reward_progress"] + \
+        terms["reward_collision"] + terms["reward_limit"] + terms["reward_ctrl"]
 
 
 def _robot_from(robot) -> RobotConfig:
@@ -143,7 +149,8 @@ class CDSLMEnv(gym.Env, EzPickle):
     Terminated when the feed reaches ``max_feed`` (``is_success`` if then the tip is within
     ``success_tolerance`` of the path and nothing collided), on collision
     (``terminate_on_collision``) or on a physics divergence (``terminate_on_divergence``;
-    otherwise it raises). Truncated by ``max_episode_steps``.
+    otherwise it raises; the diverged step returns the last finite state's observation and
+    metrics, ``info["diverged"]`` True). Truncated by ``max_episode_steps``.
 
     ## Arguments
     path: a :class:`~cdslm_gym.paths.Path` or ``(m, 3)`` waypoints starting at the origin;
@@ -513,7 +520,6 @@ class CDSLMEnv(gym.Env, EzPickle):
             q_arr = np.array(q)
         prev_arc = self._metrics.foot_arc
         q_prev = self._q_list
-        diverged = False
         if self.backend == "mujoco":
             sim = self._sim
             sim.command_checked(q_arr, feed)
@@ -522,7 +528,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             except SimulationDiverged:
                 if not self.terminate_on_divergence:
                     raise
-                diverged = True
+                return self._diverged_step(vals, clipped, limit_hits)
             self._qdot = sim.data.qvel[self._terminal_dof].tolist()
         else:
             dt = self.control_period
@@ -530,20 +536,31 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._feed, self._q, self._q_list = feed, q_arr, q
         if self.backend == "kinematic":
             self._set_qpos()
-        self._diverged = diverged
         m = self._metrics = self._measure()
         terms = self._rewards(m, prev_arc, vals, limit_hits)
-        reward = terms["reward_tip"] + terms["reward_body"] + terms["reward_progress"] + \
-            terms["reward_collision"] + terms["reward_limit"] + terms["reward_ctrl"]
+        reward = total_reward(terms)
         at_end = feed >= self.max_feed - 1e-12
         success = bool(at_end and not m.collision and m.tip_error <= self.success_tolerance)
-        terminated = bool(at_end or diverged or (m.collision and self.terminate_on_collision))
+        terminated = bool(at_end or (m.collision and self.terminate_on_collision))
         obs = self._observation(m)
         info = self._info(m, terms, clipped, limit_hits)
         info["is_success"] = success
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, False, info
+
+    def _diverged_step(self, vals: list[float], clipped: int, limit_hits: int):
+        """The step's return when the physics diverged (``terminate_on_divergence``):
+        terminated, ``info["diverged"]`` True, and the observation, metrics and reward
+        terms of the last finite state (the physics' new one may hold NaN), with no
+        progress; every step after it returns the same until reset (the simulator refuses
+        to go on)."""
+        self._diverged = True
+        m = self._metrics
+        terms = self._rewards(m, m.foot_arc, vals, limit_hits)
+        reward = total_reward(terms)
+        info = self._info(m, terms, clipped, limit_hits)
+        return self._observation(m), reward, True, False, info
 
     # ------------------------------------------------------------------ internals
     def _action_values(self, action) -> list[float]:
