@@ -392,6 +392,16 @@ def geometric_slack_many(t1, t2, h, r, ideal, universal, cab_a, cab_b, cab_c, ou
 
 
 @njit(cache=True)
+def step_ok(qpos, qvel, qacc, warnings, watched, before):
+    """Whether a MuJoCo step went well: none of the ``watched`` warnings' counts
+    (``warnings[watched]``) moved from ``before`` and :func:`finite_state`."""
+    for k in range(watched.size):
+        if warnings[watched[k]] != before[k]:
+            return False
+    return finite_state(qpos, qvel, qacc)
+
+
+@njit(cache=True)
 def finite_state(qpos, qvel, qacc):
     """Whether every entry of qpos, qvel and qacc is finite."""
     total = 0.0

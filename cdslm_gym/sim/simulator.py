@@ -151,6 +151,7 @@ class CDSLMSim:
         self._renderer: mujoco.Renderer | None = None
         self._diverged = False
         self._warnings = self._warning_counts()
+        self._state_views = None
         self._pair_map = None
         self.reset()
 
@@ -296,9 +297,9 @@ class CDSLMSim:
         ctrl[cables] = idx.motor_gain @ motors + idx.rest_straight
 
     # ------------------------------------------------------------------ stepping
-    def _warning_counts(self) -> list[int]:
-        """The counts of the watched MuJoCo warnings (one read of all of them)."""
-        return self.data.warning.number[_WATCHED_INDEX].tolist()
+    def _warning_counts(self) -> np.ndarray:
+        """The counts of the watched MuJoCo warnings, ``(k,)`` int64 (a copy)."""
+        return self.data.warning.number[_WATCHED_INDEX].astype(np.int64)
 
     def step(self, n_periods: int = 1) -> None:
         """Advance ``n_periods`` control periods (``n_substeps`` MuJoCo steps each).
@@ -318,16 +319,20 @@ class CDSLMSim:
             self._check()
 
     def _check(self) -> None:
-        d = self.data
+        views = self._state_views
+        if views is None or views[0] is not self.data:  # views of the data's arrays
+            d = self.data
+            views = self._state_views = (d, (d.qpos, d.qvel, d.qacc, d.warning.number,
+                                             _WATCHED_INDEX))
+        if _kernels.step_ok(*views[1], self._warnings):
+            return
+        self._diverged = True
         counts = self._warning_counts()
-        if counts != self._warnings:
-            self._diverged = True
-            names = [w.name for w, a, b in zip(_WATCHED_WARNINGS, counts, self._warnings,
-                                               strict=True) if a != b]
+        names = [w.name for w, a, b in zip(_WATCHED_WARNINGS, counts.tolist(),
+                                           self._warnings.tolist(), strict=True) if a != b]
+        if names:
             raise SimulationDiverged(f"MuJoCo warning {', '.join(names)}", time=self.time)
-        if not _kernels.finite_state(d.qpos, d.qvel, d.qacc):
-            self._diverged = True
-            raise SimulationDiverged("non-finite qpos, qvel or qacc", time=self.time)
+        raise SimulationDiverged("non-finite qpos, qvel or qacc", time=self.time)
 
     # ------------------------------------------------------------------ read-out
     def feed(self) -> float:
