@@ -288,8 +288,14 @@ class Path:
             raise ValueError(f"window must be > 0 m, got {window!r}")
         if not math.isfinite(arc_hint):
             raise ValueError(f"arc_hint must be finite, got {arc_hint!r}")
-        return _kernels.foot_near(self._v, self._s, self._hermite(), self._mean_ds,
-                                  self._smooth, px, py, pz, float(arc_hint), float(window))
+        return _kernels.foot_near(*self.near_tables(), px, py, pz, float(arc_hint),
+                                  float(window))
+
+    def near_tables(self) -> tuple:
+        """The leading arguments of :func:`cdslm_gym._kernels.foot_near` for this path (dense
+        vertices, their arcs, the Hermite cubics, the mean spacing, smoothness), for a
+        caller that runs the compiled search itself on points it knows to be finite."""
+        return self._v, self._s, self._hermite(), self._mean_ds, self._smooth
 
     def closest_near_many(self, points, arc_hints, *, window: float = 0.02
                           ) -> tuple[np.ndarray, np.ndarray]:
@@ -312,7 +318,7 @@ class Path:
         if not window > 0.0:
             raise ValueError(f"window must be > 0 m, got {window!r}")
         dist, arc = np.empty(p.shape[0]), np.empty(p.shape[0])
-        _kernels.foot_near_many(self._v, self._s, self._hermite(), self._mean_ds, self._smooth,
+        _kernels.foot_near_many(*self.near_tables(),
                                 np.ascontiguousarray(p), np.ascontiguousarray(hints),
                                 float(window), dist, arc)
         return dist, arc

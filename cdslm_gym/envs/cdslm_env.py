@@ -369,6 +369,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         self.path, self.scene = path, scene
         self._look_table = self._lookahead_table(path)
         self._path_arcs, self._path_vertices = path.vertex_arcs, path.vertices
+        self._near_tables = path.near_tables()
         key = (id(path), max_feed)
         ref = self._ref_cache.get(key)
         if ref is None:
@@ -410,17 +411,20 @@ class CDSLMEnv(gym.Env, EzPickle):
             is_tip = np.array([b == f"link_{self.robot.n_sections}"
                                for b in ix.robot_geom_link])
             view = self._views[sim] = {
-                "tip_body": tip_body, "key_sites": ix.key_sites,
+                "tip_body": tip_body,
                 "terminal_dof": _as_slice(ix.joint_dof[-2:]),
                 # the terminal section's cable actuators and tendons (slack = rest - length)
                 "terminal_cables": (_as_slice(ix.cable_actuators[-1]),
                                     _as_slice(ix.cable_tendons[-1])),
                 "tip_xmat": sim.data.xmat[tip_body].reshape(3, 3),  # a view
+                # views of the data's arrays the step reads (they live as long as the data)
+                "arrays": (sim.data.site_xpos, sim.data.ctrl, sim.data.ten_length),
+                "key_rows": _as_slice(ix.key_sites),
                 "feed_qpos": int(ix.feed_qpos), "joint_qpos": _as_slice(ix.joint_qpos),
                 "tip_rows": np.flatnonzero(is_tip), "body_rows": np.flatnonzero(~is_tip),
                 "distance": None, "hints": [None, None]}
         self._view = view
-        self._tip_body, self._key_sites = view["tip_body"], view["key_sites"]
+        self._tip_body = view["tip_body"]
         self._terminal_dof, self._terminal_cables = view["terminal_dof"], view["terminal_cables"]
         self._tip_xmat, self._feed_qpos = view["tip_xmat"], view["feed_qpos"]
         self._joint_qpos = view["joint_qpos"]
@@ -600,10 +604,14 @@ class CDSLMEnv(gym.Env, EzPickle):
         mujoco.mj_kinematics(self._sim.model, d)
 
     def _measure(self) -> StepMetrics:
-        d = self._sim.data
-        kp = d.site_xpos[self._key_sites]
+        site_xpos, ctrl, ten_length = self._view["arrays"]
+        kp = site_xpos[self._view["key_rows"]].copy()
         rot = self._tip_xmat.copy()
-        tip_err, arc = self.path.closest_near(kp[-1], self._foot_arc)
+        # Path.closest_near's compiled search; the tip is finite (a diverged physics step
+        # never gets here)
+        px, py, pz = kp[-1].tolist()
+        tip_err, arc = _kernels.foot_near(*self._near_tables, px, py, pz, self._foot_arc,
+                                          0.02)
         self._foot_arc = arc
         ref_kp = np.empty_like(kp)
         ref_err, max_dev, mean_dev = _kernels.reference_deviation(
@@ -617,7 +625,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         geo = self._geometric_slack(q1, q2)
         if self.backend == "mujoco":
             act, ten = self._terminal_cables
-            slack = [max(x, 0.0) for x in (d.ctrl[act] - d.ten_length[ten]).tolist()]
+            slack = [max(x, 0.0) for x in (ctrl[act] - ten_length[ten]).tolist()]
             # Pulling-cable slack beyond what the geometry of the commanded configuration
             # leaves (the decoupled drive cannot take all of it up, kinematics.pair_slack):
             # in the physics, lost tension; zero in the kinematic backend by definition.
