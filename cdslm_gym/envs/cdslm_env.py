@@ -786,6 +786,10 @@ class ObstacleCourseEnv(CDSLMEnv):
     around the reference body kept free of obstacles (``clearance`` m). See
     :class:`CDSLMEnv` for spaces, rewards and arguments.
 
+    The tube is around the kinematic reference. In the physics with the paper's pair drive
+    the body sags off it (joint backlash), and the exact baseline collides on most new
+    courses at the default 10 mm (19 of 20 measured; none with ``drive="ideal"``).
+
     Extra arguments: course_kind (None: drawn from the seed, or ``"pipe"``, ``"plates"``,
     ``"forest"``), course_clearance (m). num_courses: None (default) draws a new course at
     every reset; an int N trains on a fixed set instead, as Procgen's ``num_levels``: each
