@@ -80,6 +80,15 @@ def _pose(m, d, ix, follower, feed, noise):
     mujoco.mj_kinematics(m, d)
 
 
+def _each_kind(courses):
+    """A pipe, a plates and a forest course (seeds 1, 2, 3), each on a fresh dry model:
+    yields (course, model, data, index, follower)."""
+    for seed in (1, 2, 3):
+        course = courses[seed]
+        sim = CDSLMSim(R, course.scene, water=None)
+        yield course, sim.model, sim.data, sim.index, TipFollower(course.path, R)
+
+
 @pytest.mark.parametrize("seed", SEEDS)
 def test_exact_baseline_clears_every_obstacle(courses, seed):
     course = courses[seed]
@@ -302,21 +311,17 @@ def test_distance_query_equals_min_distance_and_brute_force(courses):
     from cdslm_gym.sim.distance import DistanceQuery
 
     rng = np.random.default_rng(1)
-    for seed in (1, 2, 3):  # pipe, plates, forest
-        course = courses[seed]
-        sim = CDSLMSim(R, course.scene, water=None)
-        m, d, ix = sim.model, sim.data, sim.index
+    for course, m, d, ix, follower in _each_kind(courses):
         query = DistanceQuery(m, ix.robot_geoms, ix.world_geoms)
-        follower = TipFollower(course.path, R)
         hint = None
         for i, f in enumerate(np.linspace(0.05, course.max_feed, 12)):
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * (0.01 * (i % 3)))
             new, hint = query.search(d, query.bounds(d), None, 0.05, hint)
             brute = min(mujoco.mj_geomDistance(m, d, int(a), int(b), 0.05, None)
                         for a in ix.robot_geoms for b in ix.world_geoms)
-            assert new == pytest.approx(brute, abs=1e-9), (seed, f)
+            assert new == pytest.approx(brute, abs=1e-9), (course.kind, f)
             old = ix.min_distance(m, d, ix.robot_geoms, ix.world_geoms, 0.05)[0]
-            assert old == pytest.approx(brute, abs=1e-9), (seed, f)
+            assert old == pytest.approx(brute, abs=1e-9), (course.kind, f)
             assert query.min_distance(d, 0.05)[0] == pytest.approx(brute, abs=1e-9)
 
 
@@ -327,11 +332,7 @@ def test_min_distance_equals_brute_force_when_penetrating(courses):
     the floor plane among the geoms."""
     rng = np.random.default_rng(7)
     n_deep = 0
-    for seed in (1, 2, 3):  # pipe, plates, forest
-        course = courses[seed]
-        sim = CDSLMSim(R, course.scene, water=None)
-        m, d, ix = sim.model, sim.data, sim.index
-        follower = TipFollower(course.path, R)
+    for course, m, d, ix, follower in _each_kind(courses):
         for _ in range(20):
             f = rng.uniform(0.1, course.max_feed)
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * 0.05)
@@ -340,7 +341,7 @@ def test_min_distance_equals_brute_force_when_penetrating(courses):
                          for ga in a for gb in b]
                 brute = min(x[0] for x in dists)
                 got, ga, gb, ft = ix.min_distance(m, d, a, b, 0.05)
-                assert got == pytest.approx(brute, abs=1e-9), seed
+                assert got == pytest.approx(brute, abs=1e-9), course.kind
                 if brute < 0.05:
                     assert mujoco.mj_geomDistance(m, d, ga, gb, 0.05, None) == \
                         pytest.approx(got, abs=1e-9)
@@ -379,10 +380,7 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
 
     rng = np.random.default_rng(11)
     n_deep = 0
-    for seed in (1, 2, 3):  # pipe, plates, forest
-        course = courses[seed]
-        sim = CDSLMSim(R, course.scene, water=None)
-        m, d, ix = sim.model, sim.data, sim.index
+    for course, m, d, ix, follower in _each_kind(courses):
         query = DistanceQuery.for_scene(m, ix, course.scene)
         plain = DistanceQuery(m, ix.robot_geoms, ix.world_geoms)
         obstacles = course.scene.obstacles
@@ -399,7 +397,6 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
                 z = (pts - o) @ u
                 rho = np.linalg.norm(pts - o - z[:, None] * u, axis=1)
                 assert np.all((z >= z0) & (z <= z1) & (rho >= r0) & (rho <= r1))
-        follower = TipFollower(course.path, R)
         hint = None
         for i, f in enumerate(np.linspace(0.03, course.max_feed, 16)):
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * (0.03 * (i % 3)))
@@ -413,7 +410,7 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
             brute = min(mujoco.mj_geomDistance(m, d, int(a), int(c), 0.05, None)
                         for a in ix.robot_geoms for c in ix.world_geoms)
             new, hint = query.nearest(d, None, 0.05, hint)
-            assert new == pytest.approx(brute, abs=1e-9), (seed, f)
+            assert new == pytest.approx(brute, abs=1e-9), (course.kind, f)
             rows = np.arange(0, ix.robot_geoms.size, 2)
             part = min(mujoco.mj_geomDistance(m, d, int(a), int(c), 0.05, None)
                        for a in ix.robot_geoms[rows] for c in ix.world_geoms)
