@@ -115,6 +115,9 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, g
                     near = True
             if not near:
                 continue
+            # this loop and the singles' below differ only in the ring filter; one helper
+            # for both ran 3x slower in numba (forest clearance 10 -> 27-33 us a step,
+            # inline="always" too), so they stay written out
             for m in range(grp_start[gi], grp_start[gi + 1]):
                 j = members[m]
                 best = _point_box(ox, oy, oz, rad, box, is_plane, j)
