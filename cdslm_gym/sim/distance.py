@@ -224,8 +224,6 @@ class DistanceQuery:
                 r, h = float(m.geom_size[gid, 0]), float(m.geom_size[gid, 1])
                 outer[i, 3] = math.sqrt(r * r + h * h)
         self._outer = outer
-        self._outer_local = outer[:, :3].copy()
-        self._outer_radius = outer[:, 3].copy()
         rot = data.geom_xmat[g].reshape(-1, 3, 3)
         half = np.asarray(m.geom_aabb[g, 3:], dtype=float)
         centre = data.geom_xpos[g] + np.einsum("bij,bj->bi", rot, m.geom_aabb[g, :3])
@@ -380,12 +378,25 @@ class DistanceQuery:
     def bounds(self, data: mujoco.MjData) -> np.ndarray:
         """Lower bounds ``(A, B)`` (m) on the distance of every (moving, static) pair in
         ``data`` (after ``mj_kinematics``): each moving geom's covering spheres to each
-        static geom's oriented bounding box (signed distance for a plane)."""
-        rot = data.geom_xmat[self.moving].reshape(-1, 3, 3)[self._owner]  # (S, 3, 3)
-        p = data.geom_xpos[self.moving][self._owner] + np.einsum("sij,sj->si", rot,
-                                                                 self._local)
+        static geom's oriented bounding box (signed distance for a plane), and at least its
+        bounding sphere's (the kernels' bound)."""
+        rot = data.geom_xmat[self.moving].reshape(-1, 3, 3)  # (A, 3, 3)
+        pos = data.geom_xpos[self.moving]
+        p = pos[self._owner] + np.einsum("sij,sj->si", rot[self._owner], self._local)
+        bound = self._sphere_bounds(p, self._radius)
+        if len(self._starts) == len(self._owner):
+            return bound
+        # several spheres per geom: the smallest of them, and at least the bounding sphere's
+        bound = np.minimum.reduceat(bound, self._starts, axis=0)
+        c = pos + np.einsum("aij,aj->ai", rot, self._outer[:, :3])
+        return np.maximum(bound, self._sphere_bounds(c, self._outer[:, 3]))
+
+    def _sphere_bounds(self, p: np.ndarray, radius: np.ndarray) -> np.ndarray:
+        """``(k, B)`` lower bounds (m) of the spheres about ``p`` ``(k, 3)`` with ``radius``
+        ``(k,)`` to each static geom: distance to its oriented bounding box, signed
+        distance for a plane, less the radius."""
         nb = self.static.size
-        out = p @ self._axes  # (S, 3B): each sphere centre in each box's frame, by axis
+        out = p @ self._axes  # (k, 3B): each centre in each box's frame, by axis
         out -= self._offset
         np.abs(out, out=out)
         out -= self._half
@@ -394,31 +405,12 @@ class DistanceQuery:
         bound = out[:, :nb] + out[:, nb:2 * nb]
         bound += out[:, 2 * nb:]
         np.sqrt(bound, out=bound)
-        bound -= self._radius[:, None]
+        bound -= radius[:, None]
         if self._is_plane.any():
             j = np.flatnonzero(self._is_plane)
             bound[:, j] = np.einsum("sk,bk->sb", p, self._plane_n[j]) - np.einsum(
-                "bk,bk->b", self._plane_p[j], self._plane_n[j])[None] - self._radius[:, None]
-        if len(self._starts) == len(self._owner):
-            return bound
-        # several spheres per geom: the smallest of them, and at least the bounding sphere's
-        bound = np.minimum.reduceat(bound, self._starts, axis=0)
-        rot = data.geom_xmat[self.moving].reshape(-1, 3, 3)
-        c = data.geom_xpos[self.moving] + np.einsum("aij,aj->ai", rot, self._outer_local)
-        out = c @ self._axes - self._offset
-        np.abs(out, out=out)
-        out -= self._half
-        np.maximum(out, 0.0, out=out)
-        out *= out
-        nb = self.static.size
-        whole = np.sqrt(out[:, :nb] + out[:, nb:2 * nb] + out[:, 2 * nb:])
-        whole -= self._outer_radius[:, None]
-        if self._is_plane.any():
-            j = np.flatnonzero(self._is_plane)
-            whole[:, j] = c @ self._plane_n[j].T - np.einsum(
-                "bk,bk->b", self._plane_p[j], self._plane_n[j])[None] - \
-                self._outer_radius[:, None]
-        return np.maximum(bound, whole)
+                "bk,bk->b", self._plane_p[j], self._plane_n[j])[None] - radius[:, None]
+        return bound
 
     def search(self, data: mujoco.MjData, bound: np.ndarray, rows: np.ndarray | None,
                distmax: float, hint: tuple[int, int] | None = None):
