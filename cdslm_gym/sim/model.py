@@ -519,20 +519,12 @@ def build_spec(robot: RobotConfig | None = None, scene: Scene | None = None, *,
     """Robot (:func:`build_robot_spec`) plus world (:func:`add_scene`) and the ``home``
     keyframe, uncompiled. Arguments as :func:`build_model`."""
     robot = RobotConfig() if robot is None else robot
-    key = (robot, water, physics, solver)  # frozen dataclasses: equal by value
-    spec = None
-    try:
-        for held, robot_spec in _ROBOT_SPECS:
-            if held == key:
-                spec = robot_spec.copy()  # MjSpec.copy: the same model, 10x cheaper
-                break
-    except TypeError:  # an unhashable field somewhere: build afresh
-        key = None
+    key = (robot, water, physics, solver)
+    spec, keepable = _ROBOT_SPECS.find(key)  # MjSpec.copy: the same model, 10x cheaper
     if spec is None:
         spec = build_robot_spec(robot, water=water, physics=physics, solver=solver)
-        if key is not None:
-            _ROBOT_SPECS.append((key, spec.copy()))
-            del _ROBOT_SPECS[:-_BUILT_SIZE]
+        if keepable:
+            _ROBOT_SPECS.keep(key, spec)
     add_scene(spec, scene, robot)
     physics = RobotPhysics() if physics is None else physics
     rest0 = robot.disc_spacing - physics.pretension_offset
@@ -573,13 +565,10 @@ def build_model(robot: RobotConfig | None = None, scene: Scene | None = None, *,
     scene = Scene() if scene is None else scene
     physics = RobotPhysics() if physics is None else physics
     solver = SolverOptions() if solver is None else solver
-    key = (robot, scene, water, physics, solver)  # frozen dataclasses: equal by value
-    try:
-        for held, model in _BUILT:
-            if held == key:
-                return copy.copy(model)  # compiled and checked before
-    except TypeError:  # an unhashable field somewhere: build afresh
-        key = None
+    key = (robot, scene, water, physics, solver)
+    model, keepable = _BUILT.find(key)
+    if model is not None:
+        return model  # compiled and checked before
     spec = build_spec(robot, scene, water=water, physics=physics, solver=solver)
     model = spec.compile()
     index = ModelIndex.from_model(model, robot, scene)
@@ -588,19 +577,40 @@ def build_model(robot: RobotConfig | None = None, scene: Scene | None = None, *,
     mujoco.mj_forward(model, data)
     index.check_no_overlap(model, data, what="the start configuration (feed 0, straight arm)",
                            include_guide=True)
-    if key is not None:
-        _BUILT.append((key, copy.copy(model)))
-        del _BUILT[:-_BUILT_SIZE]
+    if keepable:
+        _BUILT.keep(key, model)
     return model
 
 
-#: The last few compiled models, by their inputs (an obstacle course is built for its check
-#: and again for the env): each caller gets its own copy.
-_BUILT: list = []
-_BUILT_SIZE = 4
-#: The last few robot specs (before the scene), by their inputs: scenes change far more
-#: often than the arm, its water, physics and solver.
-_ROBOT_SPECS: list = []
+class _Recent:
+    """The last ``size`` values built from inputs (tuples of frozen dataclasses, equal by
+    value), each kept and handed out as a copy (``copy_``), so that no caller sees
+    another's edits."""
+
+    def __init__(self, size: int, copy_):
+        self.size, self.copy, self.items = size, copy_, []
+
+    def find(self, key) -> tuple:
+        """``(a copy of the value built from inputs equal to key, or None; whether key can
+        be kept)``: inputs whose comparison raises TypeError are never kept."""
+        try:
+            for held, value in self.items:
+                if held == key:
+                    return self.copy(value), True
+        except TypeError:
+            return None, False
+        return None, True
+
+    def keep(self, key, value) -> None:
+        self.items.append((key, self.copy(value)))
+        del self.items[:-self.size]
+
+
+#: The last few compiled models (an obstacle course is built for its check and again for
+#: the env), and the last few robot specs before the scene (scenes change far more often
+#: than the arm, its water, physics and solver).
+_BUILT = _Recent(4, copy.copy)
+_ROBOT_SPECS = _Recent(4, mujoco.MjSpec.copy)
 
 
 @dataclass(frozen=True)
