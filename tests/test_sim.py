@@ -417,6 +417,30 @@ def test_divergence_is_detected_and_reported():
         sim.step(20)
 
 
+def test_trajectory_records_every_mujoco_step_and_changes_none():
+    """With a trajectory list the sim takes the same MuJoCo steps one at a time (the same
+    states, to the bit) and appends a copy of qpos after each."""
+    plain, logged = CDSLMSim(), CDSLMSim()
+    theta = np.tile([0.3, -0.2], 7)
+    logged.trajectory = []
+    after_first = None
+    for sim in (plain, logged):
+        sim.reset(feed=1.0)
+        sim.set_joint_targets(theta, 1.01)
+        sim.step()
+        if sim is plain:
+            after_first = sim.data.qpos.copy()
+        sim.step(2)
+    n = logged.n_substeps
+    assert len(logged.trajectory) == 3 * n
+    np.testing.assert_array_equal(logged.data.qpos, plain.data.qpos)
+    np.testing.assert_array_equal(logged.data.qvel, plain.data.qvel)
+    np.testing.assert_array_equal(logged.trajectory[n - 1], after_first)
+    np.testing.assert_array_equal(logged.trajectory[-1], logged.data.qpos)
+    assert logged.trajectory[-1] is not logged.data.qpos
+    assert len({row.tobytes() for row in logged.trajectory}) == 3 * n  # the arm moves
+
+
 def test_bad_commands_raise_before_mujoco():
     sim = CDSLMSim()
     with pytest.raises(ValueError, match="finite"):

@@ -121,6 +121,8 @@ class CDSLMSim:
         model, data: the ``mujoco.MjModel`` and ``mujoco.MjData``.
         index: the :class:`ModelIndex` used for every read.
         motor_limit: largest motor angle magnitude, rad (sets the joint limit).
+        trajectory: None (default), or a list to which :meth:`step` appends a copy of
+            ``data.qpos`` after every MuJoCo step (the same steps, taken one at a time).
 
     Example::
 
@@ -153,6 +155,7 @@ class CDSLMSim:
         self._warnings = self._warning_counts()
         self._state_views = None
         self._pair_map = None
+        self.trajectory: list | None = None
         self.reset()
 
     # ------------------------------------------------------------------ timing
@@ -315,7 +318,12 @@ class CDSLMSim:
             raise SimulationDiverged("an earlier step diverged", time=self.time)
         m, d = self.model, self.data
         for _ in range(n_periods):
-            mujoco.mj_step(m, d, self.solver.n_substeps)
+            if self.trajectory is None:
+                mujoco.mj_step(m, d, self.solver.n_substeps)
+            else:
+                for _ in range(self.solver.n_substeps):
+                    mujoco.mj_step(m, d)
+                    self.trajectory.append(d.qpos.copy())
             self._check()
 
     def _check(self) -> None:
