@@ -56,25 +56,11 @@ class YardstickPolicy:
         return cached[1]
 
     def action(self, env) -> np.ndarray:
-        """The action (float64) for one unwrapped env in its current state."""
+        """The action (float64) for one unwrapped env in its current state
+        (:meth:`CDSLMEnv.baseline_action <cdslm_gym.envs.CDSLMEnv.baseline_action>` with
+        this policy's follower of the env's path)."""
         tf = self._follower(self._envs.index(env) if env in self._envs else 0, env)
-        step, max_dq = env.feed_step, env.max_joint_step
-        feed = env._feed
-        target_feed = min(feed + step, env.max_feed)
-        q_now = env._q
-        frac = 1.0
-        for _ in range(30):  # slow the feed down where one step cannot reach the angles
-            f = feed + frac * (target_feed - feed)
-            if env.action_mode == "terminal":
-                dq = tf.solve(f).angles - q_now[-2:]
-            else:
-                dq = tf.joint_angles(f) - q_now
-            if np.all(np.abs(dq) <= max_dq + 1e-12) or frac < 1e-6:
-                break
-            frac *= 0.5
-        df = f - feed
-        a_feed = df / step if env.allow_retraction else 2.0 * df / step - 1.0
-        return np.concatenate([[a_feed], np.clip(dq / max_dq, -1.0, 1.0)])
+        return env.baseline_action(tf)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3's ``predict``: actions for the env(s) this policy drives; ``(action, state)``.

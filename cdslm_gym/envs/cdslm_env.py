@@ -566,6 +566,32 @@ class CDSLMEnv(gym.Env, EzPickle):
         info = self._info(m, terms, clipped, limit_hits)
         return self._observation(m), reward, True, False, info
 
+    def baseline_action(self, follower) -> np.ndarray:
+        """The action (float64) that makes this env follow ``follower``'s tip-following
+        (a :class:`~cdslm_gym.tipfollow.TipFollower` of this env's path) from the current
+        state: the feed advances by ``feed_step`` (halved, up to 30 times, where the
+        commanded joints cannot reach the follower's angles at the new feed within
+        ``max_joint_step``), and the commanded joints (the terminal pair, or all 2n) move
+        to those angles (clipped to the step). What
+        :class:`~cdslm_gym.baselines.YardstickPolicy` returns."""
+        step, max_dq = self.feed_step, self.max_joint_step
+        feed = self._feed
+        target_feed = min(feed + step, self.max_feed)
+        q_now = self._q
+        frac = 1.0
+        for _ in range(30):  # slow the feed down where one step cannot reach the angles
+            f = feed + frac * (target_feed - feed)
+            if self.action_mode == "terminal":
+                dq = follower.solve(f).angles - q_now[-2:]
+            else:
+                dq = follower.joint_angles(f) - q_now
+            if np.all(np.abs(dq) <= max_dq + 1e-12) or frac < 1e-6:
+                break
+            frac *= 0.5
+        df = f - feed
+        a_feed = df / step if self.allow_retraction else 2.0 * df / step - 1.0
+        return np.concatenate([[a_feed], np.clip(dq / max_dq, -1.0, 1.0)])
+
     # ------------------------------------------------------------------ internals
     def _action_values(self, action) -> list[float]:
         """The action as a list of floats, after checking its shape and finiteness."""
