@@ -51,6 +51,7 @@ from scipy.optimize import minimize
 
 from cdslm_gym import _course_kernels as _ck
 from cdslm_gym._validation import as_float_array, check_int, check_real
+from cdslm_gym.kinematics import key_points
 from cdslm_gym.paths import ParametricPath, Path, SplinePath, _with_recipe
 from cdslm_gym.robot import RobotConfig, as_robot
 from cdslm_gym.sim import (
@@ -490,7 +491,7 @@ def _radial_need(sweeps: tuple[_Sweep, ...], origin: np.ndarray, direction: np.n
     """
     need = 0.0
     for sw in sweeps:
-        gap = sw.radius + extra
+        gap = sw.reach + extra
         windows = [(lo, hi, gap)]
         for k in range(bands):
             dz0, dz1 = gap * k / bands, gap * (k + 1) / bands
@@ -513,7 +514,10 @@ class _Sweep:
     (``(M, 3)`` each) over the reference feeds; ``grid_margin`` (m) covers the motion
     between the grid's feeds. ``order`` ``(M,)`` lists the segments one link (or piece)
     at a time over consecutive feeds, in blocks of ``_BLOCK`` with bounding spheres
-    ``block_centre`` ``(K, 3)`` m and ``block_radius`` ``(K,)`` m."""
+    ``block_centre`` ``(K, 3)`` m and ``block_radius`` ``(K,)`` m. ``reach`` (m) is how
+    far from the axes the design keeps its common distance (:func:`_extra`, which holds the
+    first sweep's ``grid_margin``): ``radius``, plus what this sweep's ``grid_margin``
+    exceeds the first one's by."""
 
     a: np.ndarray
     b: np.ndarray
@@ -523,13 +527,17 @@ class _Sweep:
     order: np.ndarray = field(repr=False)
     block_centre: np.ndarray = field(repr=False)
     block_radius: np.ndarray = field(repr=False)
+    reach: float = 0.0
 
     @classmethod
-    def make(cls, a, b, radius, grid_margin, half_length, order) -> _Sweep:
+    def make(cls, a, b, radius, grid_margin, half_length, order, *,
+             base_margin: float | None = None) -> _Sweep:
         a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
         order = np.ascontiguousarray(order, dtype=np.int64)
         centre, rad = _ck.blocks(a, b, order, _BLOCK)
-        return cls(a, b, radius, grid_margin, half_length, order, centre, rad)
+        excess = 0.0 if base_margin is None else max(grid_margin - base_margin, 0.0)
+        return cls(a, b, radius, grid_margin, half_length, order, centre, rad,
+                   radius + excess)
 
     def axis_distance(self, p0: np.ndarray, p1: np.ndarray, bound: float) -> float:
         """Smallest distance from the segment ``[p0, p1]`` to the swept segments' axes, or
@@ -540,14 +548,17 @@ class _Sweep:
                                        self.block_radius, float(bound)))
 
 
-def _sweeps(kp: np.ndarray, robot: RobotConfig) -> tuple[_Sweep, ...]:
+def _sweeps(kp: np.ndarray, robot: RobotConfig, *,
+            base_margin: float | None = None) -> tuple[_Sweep, ...]:
     """The reference body, key points ``kp`` ``(F, n+1, 3)`` m over the sweep's feeds
-    (:func:`_sweep_key_points`), as two families of capsules, as the simulator builds each
-    link:
+    (:func:`_sweep_key_points`; or any sequence of configurations, each near the one
+    before), as two families of capsules, as the simulator builds each link:
     the disc zones (``[0, h/2 + t/2]`` and ``[L - h/2 - t/2, L]`` along the link: the
     universal joint's cross, a joint disc, the end effector) of radius ``disc_diameter / 2``,
     with the carriage behind K1; and the link tube between them, of radius
-    ``link_diameter / 2``. The MuJoCo check of every course confirms the geometry."""
+    ``link_diameter / 2``. The MuJoCo check of every course confirms the geometry.
+    ``base_margin``: the ``grid_margin`` of the sweeps these join (their ``reach`` then
+    covers their own margin beyond it); None for the first sweeps of a design."""
     k0 = kp[:, :-1].reshape(-1, 3)
     k1 = kp[:, 1:].reshape(-1, 3)
     L = robot.link_length
@@ -566,13 +577,16 @@ def _sweeps(kp: np.ndarray, robot: RobotConfig) -> tuple[_Sweep, ...]:
     n_f, n = kp.shape[0], kp.shape[1] - 1
     by_link = np.arange(n_f * n).reshape(n_f, n).T.reshape(-1)
     disc_order = np.concatenate([by_link, n_f * n + by_link, 2 * n_f * n + np.arange(n_f)])
-    discs = _Sweep.make(disc_a, disc_b, robot.disc_diameter / 2, margin, L / 2, disc_order)
-    tube = _Sweep.make(m0, m1, robot.link_diameter / 2, margin, L / 2 - zone, by_link)
+    discs = _Sweep.make(disc_a, disc_b, robot.disc_diameter / 2, margin, L / 2, disc_order,
+                        base_margin=base_margin)
+    tube = _Sweep.make(m0, m1, robot.link_diameter / 2, margin, L / 2 - zone, by_link,
+                       base_margin=base_margin)
     return discs, tube
 
 
 def _extra(sweeps: tuple[_Sweep, ...], clearance: float) -> float:
-    """The distance (m) to keep between the capsules and an obstacle."""
+    """The distance (m) to keep between the capsules (out to each sweep's ``reach``) and an
+    obstacle."""
     return clearance + sweeps[0].grid_margin + _TOL
 
 
@@ -648,8 +662,8 @@ class Course:
         path: the reference path, from the origin (:class:`~cdslm_gym.paths.Path`).
         scene: the obstacles (:class:`~cdslm_gym.sim.Scene`, no floor).
         max_feed: the feed (m) up to which the guarantee holds.
-        clearance: the designed smallest distance (m) between the reference body and
-            any obstacle.
+        clearance: the designed smallest distance (m) between the reference body (and the
+            ``extra_configurations``) and any obstacle.
         robot: the arm it was designed for.
         reference: exact tip-following (:func:`~cdslm_gym.tipfollow.follow_feeds`) over
             feeds ``0..max_feed`` at the sweep step the obstacles were designed on: every
@@ -664,6 +678,10 @@ class Course:
         reference_table: the same exact tip-following tabulated every 0.5 mm of feed up to
             ``max_feed`` (:class:`~cdslm_gym.tipfollow.ReferenceTable`, from the follower
             that made ``reference``): the environment's reward reference, not recomputed.
+        extra_configurations: ``(feeds (M,) m, joint angles (M, 2n) rad)`` that the course
+            was also designed around and checked on (:func:`make_obstacle_course`'s
+            ``also_clear``: in the environments, the exact baseline's states in the
+            physics), or None.
     """
 
     kind: str
@@ -676,6 +694,8 @@ class Course:
     path_spec: dict = field(repr=False)
     min_clearance: float
     reference_table: ReferenceTable | None = field(default=None, repr=False)
+    extra_configurations: tuple[np.ndarray, np.ndarray] | None = field(default=None,
+                                                                       repr=False)
 
     def __post_init__(self):
         if self.__dict__.get("reference") is None:
@@ -687,10 +707,15 @@ class Course:
     def swept_capsules(self) -> list[tuple[np.ndarray, float]]:
         """The reference body over the reference feeds as capsules: a list of
         ``(segments (M, 2, 3) m, radius m)``, the joint-disc zones of every link (and the
-        carriage) with ``disc_diameter / 2`` and the link tubes with ``link_diameter / 2``."""
+        carriage) with ``disc_diameter / 2`` and the link tubes with ``link_diameter / 2``;
+        then the same two for the ``extra_configurations``, where there are any."""
         kp = self.reference.key_points if self.reference_table is None else \
             _sweep_key_points(self.reference_table, self.max_feed)
-        return [(np.stack([sw.a, sw.b], axis=1), sw.radius) for sw in _sweeps(kp, self.robot)]
+        sweeps = _sweeps(kp, self.robot)
+        if self.extra_configurations is not None:
+            feeds, angles = self.extra_configurations
+            sweeps += _sweeps(key_points(angles, self.robot, feed=feeds), self.robot)
+        return [(np.stack([sw.a, sw.b], axis=1), sw.radius) for sw in sweeps]
 
     def to_dict(self) -> dict:
         """Plain, YAML-friendly description (SI units): kind, max_feed, clearance,
@@ -746,7 +771,7 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
                          kind: str | None = None, clearance: float = 0.01,
                          max_feed: float | None = None, n_obstacles: int | None = None,
                          lead_in: float = 0.0, verify: bool = True,
-                         max_tries: int = 5) -> Course:
+                         max_tries: int = 5, also_clear=None) -> Course:
     """A random obstacle course that the exact tip-following clears by ``clearance``.
 
     Kinds (the path, then the obstacles):
@@ -787,6 +812,16 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
             :func:`random_smooth_path` (ignored for ``"pipe"``).
         verify: run the MuJoCo check (default True).
         max_tries: courses drawn before giving up, 1..100.
+        also_clear: None, or a callable ``(path, reference_table, max_feed) -> (feeds (M,),
+            joint angles (M, 2n))`` giving more configurations of the arm (feed, theta) that
+            the course must also keep ``clearance`` from, each near the one before: the
+            obstacles are designed around both swept bodies and the check covers both. The
+            environments pass the exact baseline's states in their physics without
+            obstacles, at every MuJoCo step (:meth:`ObstacleCourseEnv.baseline_states
+            <cdslm_gym.envs.ObstacleCourseEnv.baseline_states>`), which the body's sag
+            takes off the reference. A ValueError it raises fails that draw. It is called
+            after the path is drawn, and takes nothing from ``rng``: the same ``rng`` gives
+            the same path with or without it.
 
     Returns:
         :class:`Course`.
@@ -813,30 +848,33 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
     failures = []
     for _ in range(max_tries):
         if kind == "pipe":
-            made = _pipe_course(rng, robot, clearance, max_feed)
+            made = _pipe_course(rng, robot, clearance, max_feed, also_clear)
         elif kind == "plates":
             made = _plates_course(rng, robot, clearance, max_feed,
-                                  3 if n_obstacles is None else n_obstacles, lead_in)
+                                  3 if n_obstacles is None else n_obstacles, lead_in,
+                                  also_clear)
         else:
             made = _forest_course(rng, robot, clearance, max_feed,
-                                  10 if n_obstacles is None else n_obstacles, lead_in)
+                                  10 if n_obstacles is None else n_obstacles, lead_in,
+                                  also_clear)
         if isinstance(made, str):
             failures.append(made)
             continue
-        path, spec, obstacles, table = made
+        path, spec, obstacles, table, extra = made
         scene = Scene(obstacles=tuple(obstacles))
         if not verify:
             return Course(kind, path, scene, max_feed, clearance, robot, None, spec,
-                          math.nan, table)
+                          math.nan, table, extra)
         try:
             dist, contacts = course_clearance(path, scene, robot, max_feed=max_feed,
-                                              distmax=clearance + _PROBE, reference=table)
+                                              distmax=clearance + _PROBE, reference=table,
+                                              extra=extra)
         except ValueError as exc:  # build_model: overlap with the start configuration
             failures.append(f"build_model: {exc}")
             continue
         if contacts == 0 and dist >= clearance:
             return Course(kind, path, scene, max_feed, clearance, robot, None, spec, dist,
-                          table)
+                          table, extra)
         failures.append(f"MuJoCo clearance {dist:.6f} m with {contacts} contacts")
     raise RuntimeError(f"make_obstacle_course(kind={kind!r}) found no valid course in "
                        f"max_tries={max_tries} draws: {failures}")
@@ -844,8 +882,8 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
 
 def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None, *,
                      max_feed: float | None = None, step: float = _VERIFY_STEP,
-                     distmax: float = 0.1,
-                     reference: ReferenceTable | None = None) -> tuple[float, int]:
+                     distmax: float = 0.1, reference: ReferenceTable | None = None,
+                     extra=None) -> tuple[float, int]:
     """MuJoCo's check of a course: replay the exact tip-following
     (``TipFollower(path, robot, method="exact")``) on the built model over feeds
     ``0, step, ..., max_feed`` (qpos = feed, theta_1..theta_2n; ``mujoco.mj_kinematics``
@@ -863,11 +901,13 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
             (a :class:`~cdslm_gym.tipfollow.ReferenceTable`), whose records to reuse: the
             grid is then every k-th feed of its grid (the largest k with k d <= ``step``)
             and ``max_feed``. Default: a fresh follower on the uniform grid.
+        extra: None, or more configurations to check, ``(feeds (M,), joint angles
+            (M, 2n))`` (feed m, theta rad; :func:`make_obstacle_course`'s ``also_clear``).
 
     Returns:
         ``(min_distance, n_contacts)``: the smallest robot-obstacle distance (m) over the
-        grid, and the number of robot-obstacle contacts MuJoCo's collision detection made
-        along it (the guide tube is not an obstacle).
+        grid (and ``extra``), and the number of robot-obstacle contacts MuJoCo's collision
+        detection made along it (the guide tube is not an obstacle).
 
     Raises:
         ValueError: bad input, or an obstacle overlapping the arm's start configuration
@@ -877,6 +917,8 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     max_feed = _max_feed(max_feed, robot)
     step = check_real("step", step, low=0.0, high=robot.link_length, low_open=True)
     distmax = check_real("distmax", distmax, low=0.0, high=1e3, low_open=True)
+    if extra is not None:
+        extra = _configurations("extra", extra, robot)
     if reference is not None:
         if not isinstance(reference, ReferenceTable):
             raise TypeError(f"reference must be a ReferenceTable or None, got "
@@ -896,6 +938,9 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
         h, n = _feed_grid(max_feed, step)
         feeds = [min(i * h, max_feed) for i in range(n + 1)]
         angles = [follower.joint_angles(f) for f in feeds]
+    if extra is not None:
+        feeds = list(feeds) + extra[0].tolist()
+        angles = list(angles) + list(extra[1])
     # dry and with the default drive: the geometry is all the check needs, and the model is
     # then the one the kinematic env builds (build_model keeps it for that second call)
     model = build_model(robot, scene, water=None, physics=RobotPhysics())
@@ -934,7 +979,7 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
 # --------------------------------------------------------------------------- pipe
 
 
-def _pipe_course(rng, robot: RobotConfig, clearance: float, max_feed: float):
+def _pipe_course(rng, robot: RobotConfig, clearance: float, max_feed: float, also_clear):
     L = robot.link_length
     lead_in = float(rng.uniform(L, 2 * L))
     radius = float(rng.uniform(0.25, 0.6))
@@ -950,7 +995,10 @@ def _pipe_course(rng, robot: RobotConfig, clearance: float, max_feed: float):
         reference = _reference(path, robot, max_feed)
     except ValueError as exc:
         return f"pipe reference: {exc}"
-    sweeps = _sweeps(_sweep_key_points(reference, max_feed), robot)
+    made = _design_sweeps(path, reference, robot, max_feed, also_clear)
+    if isinstance(made, str):
+        return made
+    sweeps, extra_configs = made
     wall, n_staves = 0.005, 16
     n_seg = max(2, math.ceil(angle / math.radians(5.0)))
     kwargs = dict(bend_radius=radius, bend_angle=angle, wall_thickness=wall,
@@ -962,7 +1010,7 @@ def _pipe_course(rng, robot: RobotConfig, clearance: float, max_feed: float):
     if bore + wall >= radius:
         return f"pipe bore {bore:.4f} m too wide for bend radius {radius:.4f} m"
     pipe = PipeSection.bend(start, direction, toward, inner_radius=bore, name="pipe", **kwargs)
-    return path, spec, [pipe], reference
+    return path, spec, [pipe], reference, extra_configs
 
 
 def _pipe_bore(centre: np.ndarray, sweeps: tuple[_Sweep, ...], clearance: float,
@@ -981,7 +1029,7 @@ def _pipe_bore(centre: np.ndarray, sweeps: tuple[_Sweep, ...], clearance: float,
     dirs = seg / lengths[:, None]
     cos_turn = np.clip(np.sum(dirs[1:] * dirs[:-1], axis=1), -1.0, 1.0)
     half_turn = np.arccos(cos_turn) / 2
-    r = max(sw.radius for sw in sweeps) + extra
+    r = max(sw.reach for sw in sweeps) + extra
     for _ in range(20):
         ext_at = (r + wall) * np.tan(half_turn)
         r_out = (r + wall) / math.cos(math.pi / n_staves)
@@ -1000,19 +1048,62 @@ def _pipe_bore(centre: np.ndarray, sweeps: tuple[_Sweep, ...], clearance: float,
 # --------------------------------------------------------------------------- plates
 
 
-def _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in):
+def _design_sweeps(path, reference, robot, max_feed, also_clear):
+    """The swept capsules a course is designed against: the reference body's
+    (:func:`_sweep_key_points`) and, with ``also_clear``, those of the configurations it
+    returns (:func:`make_obstacle_course`). Returns ``(sweeps, (feeds, angles) or None)``,
+    or a string saying why ``also_clear`` gave none."""
+    sweeps = _sweeps(_sweep_key_points(reference, max_feed), robot)
+    if also_clear is None:
+        return sweeps, None
+    try:  # a ValueError from also_clear fails this draw; a bad return value raises
+        value = also_clear(path, reference, max_feed)
+    except ValueError as exc:
+        return f"also_clear: {exc}"
+    feeds, angles = _configurations("also_clear's return value", value, robot)
+    kp = key_points(angles, robot, feed=feeds)
+    return sweeps + _sweeps(kp, robot, base_margin=sweeps[0].grid_margin), (feeds, angles)
+
+
+def _configurations(name: str, value, robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``value`` as ``(feeds (M,), angles (M, 2n))`` float arrays, finite, M >= 1, the
+    feeds within [0, n L]: else ValueError (TypeError for what is not numbers) naming
+    ``name``."""
+    try:
+        feeds, angles = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (feeds (M,), joint angles (M, "
+                         f"{robot.n_joints})), got {type(value).__name__}") from None
+    feeds = as_float_array(f"{name}[0] (feeds)", feeds)
+    angles = as_float_array(f"{name}[1] (joint angles)", angles)
+    if feeds.ndim != 1 or feeds.size == 0 or angles.shape != (feeds.size, robot.n_joints):
+        raise ValueError(f"{name} must be feeds (M,) with M >= 1 and joint angles (M, "
+                         f"{robot.n_joints}), got shapes {feeds.shape} and {angles.shape}")
+    if feeds.min() < 0.0 or feeds.max() > robot.total_length:
+        raise ValueError(f"{name}: feeds must be within [0, {robot.total_length}] m, got "
+                         f"[{feeds.min()}, {feeds.max()}]")
+    return feeds, angles
+
+
+def _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in, also_clear):
     """The start of the plates and forest designs: a random smooth path, its exact
-    tip-following reference, the reference body's swept capsules and the extra room that
-    keeps ``clearance`` to them. Returns ``(path, reference, sweeps, extra)``."""
+    tip-following reference, the swept capsules (:func:`_design_sweeps`) and the extra
+    room that keeps ``clearance`` to them. Returns ``(path, reference, sweeps, extra,
+    extra_configs)``, or a string saying why ``also_clear`` gave no configurations."""
     path = random_smooth_path(rng, robot=robot, max_feed=max_feed, lead_in=lead_in)
     reference = _reference(path, robot, max_feed)
-    sweeps = _sweeps(_sweep_key_points(reference, max_feed), robot)
-    return path, reference, sweeps, _extra(sweeps, clearance)
+    made = _design_sweeps(path, reference, robot, max_feed, also_clear)
+    if isinstance(made, str):
+        return made
+    sweeps, extra_configs = made
+    return path, reference, sweeps, _extra(sweeps, clearance), extra_configs
 
 
-def _plates_course(rng, robot, clearance, max_feed, n_plates, lead_in):
-    path, reference, sweeps, extra = _smooth_path_sweeps(rng, robot, clearance, max_feed,
-                                                         lead_in)
+def _plates_course(rng, robot, clearance, max_feed, n_plates, lead_in, also_clear):
+    made = _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in, also_clear)
+    if isinstance(made, str):
+        return made
+    path, reference, sweeps, extra, extra_configs = made
     thickness = 0.01
     s_lo, s_hi = 0.15, max_feed - 0.05
     if s_hi <= s_lo:
@@ -1028,7 +1119,7 @@ def _plates_course(rng, robot, clearance, max_feed, n_plates, lead_in):
                 break
         else:
             return f"no room for plate {k}"
-    return path, _spline_spec(path), plates, reference
+    return path, _spline_spec(path), plates, reference, extra_configs
 
 
 def _plate_frame(normal: np.ndarray) -> np.ndarray:
@@ -1049,7 +1140,7 @@ def _plate_at(path: Path, sweeps: tuple[_Sweep, ...], s: float, extra: float,
     # crossing of the path: the hole goes round them
     ends = []
     for sw in sweeps:
-        gap = sw.radius + extra
+        gap = sw.reach + extra
         lo, hi = -thickness / 2 - gap, thickness / 2 + gap
         za, zb = (sw.a - c0) @ n, (sw.b - c0) @ n
         keep = (np.maximum(za, zb) >= lo) & (np.minimum(za, zb) <= hi)
@@ -1098,9 +1189,11 @@ def _enclosing_centre(pts: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- forest
 
 
-def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in):
-    path, reference, sweeps, extra = _smooth_path_sweeps(rng, robot, clearance, max_feed,
-                                                         lead_in)
+def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in, also_clear):
+    made = _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in, also_clear)
+    if isinstance(made, str):
+        return made
+    path, reference, sweeps, extra, extra_configs = made
     max_offset = 0.3
     posts: list[Cylinder] = []
     axes: list[tuple[np.ndarray, np.ndarray, float]] = []
@@ -1123,7 +1216,7 @@ def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in):
                 c = p + d * u
                 short = 0.0
                 for sw in sweeps:
-                    need = r_c + sw.radius + extra + slack
+                    need = r_c + sw.reach + extra + slack
                     short = max(short, need - sw.axis_distance(c - half, c + half, need))
                 if short <= 0.0:
                     break
@@ -1145,4 +1238,4 @@ def _forest_course(rng, robot, clearance, max_feed, n_posts, lead_in):
             break
     if len(posts) < max(1, n_posts // 2):
         return f"only {len(posts)} of {n_posts} posts fit"
-    return path, _spline_spec(path), posts, reference
+    return path, _spline_spec(path), posts, reference, extra_configs

@@ -24,7 +24,7 @@ from cdslm_gym.courses import (
     random_smooth_path,
 )
 from cdslm_gym.robot import RobotConfig
-from cdslm_gym.sim import CDSLMSim, Cylinder, PipeSection, PlateWithHole
+from cdslm_gym.sim import CDSLMSim, Cylinder, PipeSection, PlateWithHole, Scene
 from cdslm_gym.tipfollow import TipFollower, follow_path
 
 R = RobotConfig()
@@ -515,3 +515,83 @@ def test_course_clearance_counts_every_contact(courses, shrink):
     assert dist == pytest.approx(best, abs=1e-9)
     assert contacts == n
     assert (n > 0) == (shrink < 1.0)
+
+
+def _sagged(table, max_feed, sag=0.06):
+    """The reference configurations at the table's grid feeds with every even joint
+    (theta_2, theta_4, ..) turned by ``sag`` rad where its section has left the guide tube:
+    another body, near the reference, standing in for the physics' sag."""
+    rows = np.flatnonzero(table.feeds <= max_feed)
+    feeds = table.feeds[rows]
+    angles = table.joint_angles[rows].copy()
+    free = np.abs(angles).reshape(len(rows), -1, 2).max(axis=2) > 0  # bent sections only
+    angles[:, 1::2] += sag * free
+    return feeds, np.clip(angles, -R.joint_limit, R.joint_limit)
+
+
+@pytest.mark.parametrize("kind", COURSE_KINDS)
+def test_also_clear_configurations_are_designed_around_and_checked(kind):
+    """also_clear: the same rng draws the same path; the obstacles then also keep
+    ``clearance`` from the extra configurations (MuJoCo's distance on a fresh model), which
+    the plain course does not; the course keeps them and its capsules cover them."""
+    from cdslm_gym.courses import course_clearance
+
+    seed = {"pipe": 5, "plates": 6, "forest": 7}[kind]
+    calls = []
+
+    def also_clear(path, table, max_feed):
+        calls.append(max_feed)
+        return _sagged(table, max_feed)
+
+    plain = make_obstacle_course(np.random.default_rng(seed), kind=kind)
+    both = make_obstacle_course(np.random.default_rng(seed), kind=kind, also_clear=also_clear)
+    assert calls and plain.extra_configurations is None
+    np.testing.assert_array_equal(both.path.vertices, plain.path.vertices)
+    assert both.to_dict()["obstacles"] != plain.to_dict()["obstacles"]
+    feeds, angles = both.extra_configurations
+    extra = _sagged(both.reference_table, both.max_feed)
+    np.testing.assert_array_equal(feeds, extra[0])
+    np.testing.assert_array_equal(angles, extra[1])
+    assert both.min_clearance >= both.clearance
+    # MuJoCo on a fresh model, the extra configurations alone (a reference grid of one
+    # feed, so that only they count), and the plain course: it would not clear them
+    for course, clears in ((both, True), (plain, False)):
+        sim = CDSLMSim(R, course.scene, water=None)
+        m, d, ix = sim.model, sim.data, sim.index
+        worst = 1.0
+        for f, q in zip(feeds, angles, strict=True):
+            d.qpos[ix.feed_qpos] = f
+            d.qpos[ix.joint_qpos] = q
+            mujoco.mj_kinematics(m, d)
+            worst = min(worst, ix.min_distance(m, d, ix.robot_geoms, ix.world_geoms, 0.05)[0])
+        assert (worst >= course.clearance) == clears, (kind, worst)
+    dist, contacts = course_clearance(both.path, both.scene, R, max_feed=both.max_feed,
+                                      reference=both.reference_table, extra=(feeds, angles))
+    assert contacts == 0 and dist >= both.clearance
+    caps = both.swept_capsules()
+    assert [r for _, r in caps] == [R.disc_diameter / 2, R.link_diameter / 2] * 2
+    assert caps[3][0].shape == (len(feeds) * R.n_sections, 2, 3)
+
+
+def test_also_clear_failures_and_bad_values():
+    """A ValueError from also_clear fails the draw (and is reported); a return value that
+    is not (feeds (M,), angles (M, 2n)) within range raises at once, naming it."""
+    def fails(path, table, max_feed):
+        raise ValueError("no physics today")
+
+    with pytest.raises(RuntimeError, match="no physics today"):
+        make_obstacle_course(np.random.default_rng(0), kind="plates", also_clear=fails,
+                             max_tries=2)
+    good = np.zeros(3), np.zeros((3, R.n_joints))
+    for bad, match in (((np.zeros(3), np.zeros((3, 5))), "shapes"),
+                       (np.zeros(3), "must be a pair"),
+                       ((np.array([0.0, -0.1, 0.2]), good[1]), "within"),
+                       ((good[0], np.full((3, R.n_joints), np.nan)), "finite")):
+        with pytest.raises(ValueError, match=match) as info:
+            make_obstacle_course(np.random.default_rng(0), kind="forest",
+                                 also_clear=lambda *a, v=bad: v)
+        assert "also_clear" in str(info.value)
+    from cdslm_gym.courses import course_clearance
+
+    with pytest.raises(ValueError, match="extra"):
+        course_clearance(bend_path(0.2, 0.4, 1.0, 0.5), Scene(), R, extra=(good[0], good[0]))
