@@ -311,9 +311,11 @@ def test_configs_load_and_make():
     env.close()
 
 
-def test_baseline_never_collides_on_obstacle_courses():
-    """The exact baseline completes 20 generated courses (all kinds) without a contact."""
-    env = make("cdslm_gym/ObstacleCourse-v0", backend="kinematic")
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_baseline_never_collides_on_obstacle_courses(backend):
+    """The exact baseline completes 20 generated courses (all kinds) without a contact, in
+    both backends: the courses are designed around the physics' body too."""
+    env = make("cdslm_gym/ObstacleCourse-v0", backend=backend)
     pol = YardstickPolicy(env)
     kinds = set()
     for seed in range(20):
@@ -326,9 +328,47 @@ def test_baseline_never_collides_on_obstacle_courses():
             assert not info["collision"], (seed, info["feed"])
             if term or trunc:
                 break
-        assert info["is_success"], seed
+        assert term and info["feed"] == env.unwrapped.max_feed, seed
+        if backend == "kinematic":  # in the physics the sag leaves the tip off the path
+            assert info["is_success"], seed
         assert min_clear >= 0.0099, (seed, min_clear)
     assert kinds == {"pipe", "plates", "forest"}
+
+
+def test_obstacle_course_physics_design():
+    """course_physics: the course keeps the baseline's physics states, the baseline on the
+    course with its obstacles passes through exactly those states (no obstacle comes near
+    enough for a contact), and both backends get the same course; course_physics=False
+    gives the course of the kinematic reference alone, on the same path."""
+    from cdslm_gym.courses import make_obstacle_course
+
+    env = make("cdslm_gym/ObstacleCourse-v0", backend="mujoco").unwrapped
+    kin = make("cdslm_gym/ObstacleCourse-v0", backend="kinematic").unwrapped
+    plain = make("cdslm_gym/ObstacleCourse-v0", backend="mujoco", course_physics=False).unwrapped
+    pol = YardstickPolicy(env)
+    for seed in (3, 4):
+        env.reset(seed=seed)
+        kin.reset(seed=seed)
+        plain.reset(seed=seed)
+        assert kin.course.to_dict() == env.course.to_dict()
+        assert plain.course.extra_configurations is None
+        assert plain.course.to_dict() == make_obstacle_course(
+            np.random.default_rng(seed), robot=env.robot).to_dict()
+        np.testing.assert_array_equal(plain.path.vertices, env.path.vertices)
+        assert plain.course.to_dict()["obstacles"] != env.course.to_dict()["obstacles"]
+        sim = env.sim
+        states = [sim.data.qpos.copy()]
+        sim.trajectory = states
+        while not env.step(pol.action(env))[2]:
+            pass
+        sim.trajectory = None
+        feeds, angles = env.course.extra_configurations
+        q = np.array(states)
+        np.testing.assert_array_equal(q[:, sim.index.feed_qpos], feeds)
+        np.testing.assert_array_equal(q[:, sim.index.joint_qpos], angles)
+        assert feeds[-1] == pytest.approx(env.max_feed, abs=5e-3)  # the slide lags a little
+    with pytest.raises(TypeError, match="course_physics"):
+        make("cdslm_gym/ObstacleCourse-v0", course_physics="yes")
 
 
 @pytest.mark.parametrize("env_id", cdslm_gym.ENV_IDS)
@@ -361,8 +401,9 @@ def test_obstacle_course_pool_reuses_its_courses_and_models():
         env.step(np.array([1.0, 0.0, 0.0]))
         env.reset()
     assert seen == {7, 8}
-    fresh = make_obstacle_course(np.random.default_rng(8), robot=env.robot)
-    np.testing.assert_array_equal(env._courses[8].path.vertices, fresh.path.vertices)
+    fresh = make_obstacle_course(np.random.default_rng(8), robot=env.robot,
+                                 also_clear=env.baseline_states)
+    assert env._courses[8].to_dict() == fresh.to_dict()
     with pytest.raises(ValueError, match="num_courses"):
         make("cdslm_gym/ObstacleCourse-v0", num_courses=0)
 

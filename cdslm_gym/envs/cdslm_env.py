@@ -27,7 +27,7 @@ from cdslm_gym.kinematics import cable_coefficients
 from cdslm_gym.paths import Path, as_path, spiral_path
 from cdslm_gym.robot import RobotConfig
 from cdslm_gym.sim import SimulationDiverged
-from cdslm_gym.tipfollow import FeedRecord, ReferenceTable
+from cdslm_gym.tipfollow import FeedRecord, ReferenceTable, TipFollower
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "total_reward"]
 
@@ -812,26 +812,40 @@ class ObstacleCourseEnv(CDSLMEnv):
     around the reference body kept free of obstacles (``clearance`` m). See
     :class:`CDSLMEnv` for spaces, rewards and arguments.
 
-    The tube is around the kinematic reference. In the physics with the paper's pair drive
-    the body sags off it (joint backlash), and the exact baseline collides on most new
-    courses at the default 10 mm (19 of 20 measured; none with ``drive="ideal"``).
+    The tube is around two bodies: the kinematic reference, and the exact baseline's body
+    in this env's physics (``course_physics=True``, the default), which the paper's pair
+    drive lets sag off the reference through joint backlash (up to about 50 mm). Each
+    course is designed around both (:meth:`baseline_states`), and MuJoCo checks both, so
+    the exact baseline clears every course in both backends, and both backends see the
+    same course for the same seed and arguments. The physics settings it uses are this
+    env's (water, current, drive, command_chain, feed_step, max_joint_step), in either
+    backend. With ``course_physics=False`` the tube is around the kinematic reference only
+    (a fresh course is then about 30 ms faster to make), and in the physics with the pair
+    drive the baseline collides on most new courses (19 of 20 measured).
 
     Extra arguments: course_kind (None: drawn from the seed, or ``"pipe"``, ``"plates"``,
-    ``"forest"``), course_clearance (m). num_courses: None (default) draws a new course at
-    every reset; an int N trains on a fixed set instead, as Procgen's ``num_levels``: each
-    reset picks course ``k = start_course + j``, j uniform in [0, N) from the env's
-    generator, course k being ``make_obstacle_course(numpy.random.default_rng(k), ...)``
-    (the same k, the same course in any env), generated once and kept with its MuJoCo
-    model; ``start_course`` >= 0. Evaluate on unseen courses with another
-    ``start_course``.
+    ``"forest"``), course_clearance (m), course_physics (bool). num_courses: None (default)
+    draws a new course at every reset; an int N trains on a fixed set instead, as
+    Procgen's ``num_levels``: each reset picks course ``k = start_course + j``, j uniform in
+    [0, N) from the env's generator, course k being
+    ``make_obstacle_course(numpy.random.default_rng(k), ...)`` (the same k, the same course
+    in any env with the same arguments), generated once and kept with its MuJoCo model;
+    ``start_course`` >= 0. Evaluate on unseen courses with another ``start_course``.
     """
 
     def __init__(self, *, course_kind: str | None = None, course_clearance: float = 0.01,
-                 num_courses: int | None = None, start_course: int = 0, **kwargs):
+                 course_physics: bool = True, num_courses: int | None = None,
+                 start_course: int = 0, **kwargs):
         kwargs.setdefault("random_path", True)
         super().__init__(**kwargs)
         EzPickle.__init__(self, course_kind=course_kind, course_clearance=course_clearance,
-                          num_courses=num_courses, start_course=start_course, **kwargs)
+                          course_physics=course_physics, num_courses=num_courses,
+                          start_course=start_course, **kwargs)
+        if not isinstance(course_physics, bool):
+            raise TypeError(f"course_physics must be a bool, got {course_physics!r}")
+        self.course_physics = course_physics
+        self._kwargs = kwargs
+        self._baseline_run: _BaselineRun | None = None
         self.course_kind = course_kind
         self.course_clearance = check_real("course_clearance", course_clearance, low=0.0,
                                            high=0.1, low_open=True)
@@ -847,9 +861,11 @@ class ObstacleCourseEnv(CDSLMEnv):
     def _make_world(self, rng: np.random.Generator):
         from cdslm_gym.courses import make_obstacle_course
 
+        also = self.baseline_states if self.course_physics else None
         if self.num_courses is None:
             self.course = make_obstacle_course(rng, robot=self.robot, kind=self.course_kind,
-                                               clearance=self.course_clearance)
+                                               clearance=self.course_clearance,
+                                               also_clear=also)
             self.course_index = None
         else:
             k = self.start_course + int(rng.integers(self.num_courses))
@@ -857,9 +873,46 @@ class ObstacleCourseEnv(CDSLMEnv):
             if course is None:
                 course = self._courses[k] = make_obstacle_course(
                     np.random.default_rng(k), robot=self.robot, kind=self.course_kind,
-                    clearance=self.course_clearance)
+                    clearance=self.course_clearance, also_clear=also)
             self.course, self.course_index = course, k
         return self.course.path, self.course.scene, self.course.max_feed
+
+    def baseline_states(self, path: Path, reference: ReferenceTable,
+                        max_feed: float) -> tuple[np.ndarray, np.ndarray]:
+        """The exact baseline's states in this env's physics, along ``path`` to
+        ``max_feed`` (m) with no obstacles: ``(feeds (M,) m, joint angles (M, 2n) rad)``,
+        the start and then every MuJoCo step (``CDSLMSim.trajectory``).
+
+        The baseline is :class:`~cdslm_gym.baselines.YardstickPolicy`'s exact one
+        (:meth:`baseline_action`, a fresh exact follower), stepped by this env's own step
+        on a second, obstacle-free env of the ``"mujoco"`` backend with this env's
+        arguments (kept). ``reference`` is the reward reference of that run. Where no
+        robot geom comes near an obstacle MuJoCo makes no contact with it, so the same
+        baseline with the course's obstacles passes through the same states: this is what
+        :func:`~cdslm_gym.courses.make_obstacle_course` designs the course around
+        (``also_clear``).
+
+        Raises:
+            ValueError: the physics diverged, or the baseline did not reach ``max_feed``.
+        """
+        run = self._baseline_run
+        if run is None:
+            run = self._baseline_run = _BaselineRun(**self._baseline_kwargs())
+        return run.states(path, reference, max_feed)
+
+    def _baseline_kwargs(self) -> dict:
+        """This env's arguments for the baseline's physics run: all but the rendering and
+        the path source, which the run replaces."""
+        drop = ("render_mode", "width", "height", "camera", "random_path", "path",
+                "backend", "max_feed", "terminate_on_divergence")
+        kwargs = {k: v for k, v in self._kwargs.items() if k not in drop}
+        kwargs["robot"] = self.robot
+        return kwargs
+
+    def close(self):
+        super().close()
+        if self._baseline_run is not None:
+            self._baseline_run.close()
 
     def _world_reference(self, path, max_feed):
         """The course's own table (the follower that designed and checked it), where it is
@@ -874,3 +927,51 @@ class ObstacleCourseEnv(CDSLMEnv):
                 table.max_feed != max_feed:
             return None
         return table
+
+
+class _BaselineRun(CDSLMEnv):
+    """The exact baseline in the physics on a given path, reference and max feed, with no
+    obstacles (:meth:`ObstacleCourseEnv.baseline_states`): one env, reused for every
+    course."""
+
+    def __init__(self, **kwargs):
+        super().__init__(backend="mujoco", **kwargs)
+        self._world = None
+
+    def _make_world(self, rng: np.random.Generator):
+        path, _, max_feed = self._world
+        return path, None, max_feed
+
+    def _world_reference(self, path: Path, max_feed: float | None) -> ReferenceTable:
+        return self._world[1]
+
+    def states(self, path: Path, reference: ReferenceTable,
+               max_feed: float) -> tuple[np.ndarray, np.ndarray]:
+        self._world = (path, reference, max_feed)
+        try:
+            self.reset()
+        finally:
+            self._world = None
+        sim = self._sim
+        # YardstickPolicy(env, method="exact")'s follower: the same solves, the same angles
+        follower = TipFollower(path, self.robot, method="exact", spacing=1e-3,
+                               check_limits=False)
+        states = [sim.data.qpos.copy()]
+        sim.trajectory = states
+        limit = 100 * math.ceil(self.max_feed / self.feed_step) + 10
+        try:
+            for _ in range(limit):
+                *_, terminated, _, info = self.step(self.baseline_action(follower))
+                if info["diverged"]:
+                    raise ValueError(f"the baseline's physics diverged at feed "
+                                     f"{info['feed']:.4f} m")
+                if terminated:
+                    break
+            else:
+                raise ValueError(f"the baseline did not reach max_feed = {self.max_feed} m "
+                                 f"in {limit} steps (feed {self._feed:.4f} m)")
+        finally:
+            sim.trajectory = None
+        q = np.array(states)
+        ix = sim.index
+        return q[:, ix.feed_qpos], q[:, ix.joint_qpos]
