@@ -22,7 +22,11 @@ feed grid: radius ``disc_diameter / 2`` over the joint-disc zones, ``link_diamet
 over the link tubes, with a margin for the motion between grid feeds), then the built
 MuJoCo model is checked: the replayed body on a feed grid, ``mujoco.mj_forward`` and
 ``mujoco.mj_geomDistance`` between every near robot-obstacle pair (:func:`course_clearance`).
-A course that fails is generated anew (bounded, then ``RuntimeError``).
+A course that fails is generated anew (bounded, then ``RuntimeError``). With
+``also_clear`` the same guarantee covers more configurations of the arm as well (the
+environments pass the exact baseline's states in their physics, where the pair drive's
+backlash sags the body off the reference): the obstacles are designed around both swept
+bodies and the check replays both.
 
 Frames and units as everywhere (DESIGN.md): SI, world = D-H base axes, the entry port at the
 origin, which is every path's start; feed along +x; the arm starts straight along -x. Every

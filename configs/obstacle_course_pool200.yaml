@@ -3,5 +3,6 @@ env_id: cdslm_gym/ObstacleCourse-v0
 env_kwargs:
   backend: kinematic
   course_clearance: 0.01
+  course_physics: true   # the tube also around the exact baseline's body in the physics
   num_courses: 200
   start_course: 0

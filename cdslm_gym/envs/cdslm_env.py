@@ -814,14 +814,15 @@ class ObstacleCourseEnv(CDSLMEnv):
 
     The tube is around two bodies: the kinematic reference, and the exact baseline's body
     in this env's physics (``course_physics=True``, the default), which the paper's pair
-    drive lets sag off the reference through joint backlash (up to about 50 mm). Each
-    course is designed around both (:meth:`baseline_states`), and MuJoCo checks both, so
-    the exact baseline clears every course in both backends, and both backends see the
-    same course for the same seed and arguments. The physics settings it uses are this
-    env's (water, current, drive, command_chain, feed_step, max_joint_step), in either
-    backend. With ``course_physics=False`` the tube is around the kinematic reference only
-    (a fresh course is then about 30 ms faster to make), and in the physics with the pair
-    drive the baseline collides on most new courses (19 of 20 measured).
+    drive lets sag off the reference through joint backlash (a key point up to 136 mm off
+    it, over 20 new courses). Each course is designed around both
+    (:meth:`baseline_states`), and MuJoCo checks both, so the exact baseline clears every
+    course in both backends, and both backends see the same course for the same seed and
+    arguments. The physics settings it uses are this env's (water, current, drive,
+    command_chain, feed_step, max_joint_step), in either backend. With
+    ``course_physics=False`` the tube is around the kinematic reference only (a fresh
+    course is then made in about half the time), and in the physics with the pair drive
+    the baseline collides on most new courses (19 of 20 measured).
 
     Extra arguments: course_kind (None: drawn from the seed, or ``"pipe"``, ``"plates"``,
     ``"forest"``), course_clearance (m), course_physics (bool). num_courses: None (default)
