@@ -441,6 +441,35 @@ def test_trajectory_records_every_mujoco_step_and_changes_none():
     assert len({row.tobytes() for row in logged.trajectory}) == 3 * n  # the arm moves
 
 
+def _data_arrays(d):
+    return {k: np.copy(getattr(d, k)) for k in ("time", "qpos", "qvel", "qacc", "act", "ctrl",
+                                               "qacc_warmstart", "xpos", "xmat", "site_xpos",
+                                               "geom_xpos", "ten_length", "actuator_force",
+                                               "qfrc_actuator")}
+
+
+def test_restore_gives_the_data_of_the_reset_it_saved():
+    """save_state right after reset, then steps (and a divergence), then restore: the data
+    equal the reset's, to the bit, and the sim steps again; a state of another size is
+    refused."""
+    sim = CDSLMSim()
+    theta = np.tile([0.2, -0.1], 7)
+    sim.reset(1.0, theta)
+    want = _data_arrays(sim.data)
+    start = sim.save_state()
+    sim.set_joint_targets(-theta, 1.05)
+    sim.step(5)
+    sim.data.qvel[3] = np.nan
+    with pytest.raises(SimulationDiverged):
+        sim.step()
+    sim.restore(start)
+    for k, v in _data_arrays(sim.data).items():
+        np.testing.assert_array_equal(v, want[k], err_msg=k)
+    sim.step()
+    with pytest.raises(ValueError, match="save_state"):
+        sim.restore(start[:-1])
+
+
 def test_bad_commands_raise_before_mujoco():
     sim = CDSLMSim()
     with pytest.raises(ValueError, match="finite"):

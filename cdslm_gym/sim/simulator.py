@@ -42,6 +42,8 @@ PORT_TOLERANCE = 1.0e-3
 _WATCHED_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                      mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADCTRL)
 _WATCHED_INDEX = np.array([int(w) for w in _WATCHED_WARNINGS])
+#: What :meth:`CDSLMSim.save_state` keeps.
+_SAVED_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 class SimulationDiverged(RuntimeError):
@@ -230,6 +232,33 @@ class CDSLMSim:
         if check_overlap:
             self.index.check_no_overlap(m, d, what=f"the reset configuration (feed {f} m)",
                                         include_guide=False)
+        self._diverged = False
+        self._warnings = self._warning_counts()
+
+    def save_state(self) -> np.ndarray:
+        """The state to come back to with :meth:`restore`: MuJoCo's integration state
+        (``mjSTATE_INTEGRATION``: time, qpos, qvel, actuator activations, warm start,
+        controls, applied forces), ``(k,)`` float64."""
+        state = np.empty(mujoco.mj_stateSize(self.model, _SAVED_STATE))
+        mujoco.mj_getState(self.model, self.data, state, _SAVED_STATE)
+        return state
+
+    def restore(self, state: np.ndarray) -> None:
+        """Go back to a state of :meth:`save_state` of this model: ``mj_resetData``,
+        ``mj_setState``, ``mj_forward``, and the divergence flag and warnings cleared as
+        :meth:`reset` clears them. A state saved right after :meth:`reset` gives the same
+        data as that reset, to the bit, without its checks (for a configuration already
+        checked: the environments' start)."""
+        m, d = self.model, self.data
+        size = mujoco.mj_stateSize(m, _SAVED_STATE)
+        if not (isinstance(state, np.ndarray) and state.dtype == np.float64 and
+                state.shape == (size,)):
+            raise ValueError(f"state must be a float64 ({size},) array from save_state() of "
+                             f"this model, got {type(state).__name__} "
+                             f"{getattr(state, 'shape', '')}")
+        mujoco.mj_resetData(m, d)
+        mujoco.mj_setState(m, d, state, _SAVED_STATE)
+        mujoco.mj_forward(m, d)
         self._diverged = False
         self._warnings = self._warning_counts()
 
