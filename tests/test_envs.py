@@ -312,6 +312,25 @@ def test_configs_load_and_make():
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+def test_reset_after_an_episode_gives_a_fresh_envs_data(backend):
+    """An env reset after steps (its model's saved start state restored) holds the same
+    MuJoCo data as a fresh env's first reset, and the same observation."""
+    used = make(backend=backend).unwrapped
+    used.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        used.step(rng.uniform(-1, 1, 3))
+    obs_used, _ = used.reset(seed=0)
+    fresh = make(backend=backend).unwrapped
+    obs_fresh, _ = fresh.reset(seed=0)
+    np.testing.assert_array_equal(obs_used, obs_fresh)
+    for k in ("time", "qpos", "qvel", "qacc", "act", "ctrl", "qacc_warmstart", "xpos",
+              "site_xpos", "geom_xpos", "ten_length", "actuator_force"):
+        np.testing.assert_array_equal(getattr(used.data, k), getattr(fresh.data, k),
+                                      err_msg=k)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_baseline_never_collides_on_obstacle_courses(backend):
     """The exact baseline completes 20 generated courses (all kinds) without a contact, in
     both backends: the courses are designed around the physics' body too."""

@@ -400,12 +400,14 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._foot_arc = 0.0
         self._diverged = False
         sim = self._sim_for(scene)
-        # every episode starts at feed 0, straight: the configuration build_model checked
-        # against the scene (and the guide tube) when it built this model
-        sim.reset(0.0, self._q, check_overlap=False)
         self._has_obstacles = bool(scene is not None and scene.obstacles)
         view = self._views.get(sim)
-        if view is None:  # the model's indices, once per model
+        if view is not None:  # the start state of this model, saved at its first reset
+            sim.restore(view["start"])
+        else:  # the model's indices and its start, once per model
+            # every episode starts at feed 0, straight: the configuration build_model
+            # checked against the scene (and the guide tube) when it built this model
+            sim.reset(0.0, self._q, check_overlap=False)
             ix = sim.index
             tip_body = sim.model.body(f"link_{self.robot.n_sections}").id
             is_tip = np.array([b == f"link_{self.robot.n_sections}"
@@ -422,7 +424,7 @@ class CDSLMEnv(gym.Env, EzPickle):
                 "key_rows": _as_slice(ix.key_sites),
                 "feed_qpos": int(ix.feed_qpos), "joint_qpos": _as_slice(ix.joint_qpos),
                 "tip_rows": np.flatnonzero(is_tip), "body_rows": np.flatnonzero(~is_tip),
-                "distance": None, "hints": [None, None]}
+                "distance": None, "hints": [None, None], "start": sim.save_state()}
         self._view = view
         self._tip_body = view["tip_body"]
         self._terminal_dof, self._terminal_cables = view["terminal_dof"], view["terminal_cables"]
