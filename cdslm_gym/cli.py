@@ -1,5 +1,6 @@
-"""The ``cdslm-gym`` command: ``reproduce`` (the paper's Sect. 4 experiment) and
-``bench {tipfollow,sim,env}`` (our time beside the peer's, measured in one run)."""
+"""The ``cdslm-gym`` command: ``reproduce`` (the paper's Sect. 4 experiment),
+``bench {tipfollow,sim,env}`` (our time beside the peer's, measured in one run) and
+``courses`` (a picture of ObstacleCourse courses with the baseline in them)."""
 
 from __future__ import annotations
 
@@ -36,16 +37,55 @@ def _reproduce(argv: list[str]) -> int:
     return 0
 
 
+def _courses(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(
+        prog="cdslm-gym courses",
+        description="Render cdslm_gym/ObstacleCourse-v0 courses (the course of each reset "
+                    "seed, as agents.evaluate --seed gives them) with the exact baseline fed "
+                    "part of the way in, into one PNG; print each course's kind and the "
+                    "baseline's smallest clearance so far.")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1000, 1001, 1002],
+                    help="reset seeds, 1 to 9 (default 1000 1001 1002)")
+    ap.add_argument("--backend", choices=("mujoco", "kinematic"), default="mujoco")
+    ap.add_argument("--at", type=float, default=0.6,
+                    help="fraction of the course's max feed to feed in, (0, 1] (default 0.6)")
+    ap.add_argument("--width", type=int, default=480)
+    ap.add_argument("--height", type=int, default=360)
+    ap.add_argument("--out", default="results/courses.png", help="PNG file")
+    args = ap.parse_args(argv)
+    if not 1 <= len(args.seeds) <= 9 or min(args.seeds) < 0:
+        ap.error(f"--seeds must be 1 to 9 seeds >= 0, got {args.seeds}")
+    if not 0.0 < args.at <= 1.0:
+        ap.error(f"--at must lie in (0, 1], got {args.at}")
+    for name in ("width", "height"):
+        if not 16 <= getattr(args, name) <= 4096:
+            ap.error(f"--{name} must lie in [16, 4096], got {getattr(args, name)}")
+    from cdslm_gym.gallery import course_gallery
+
+    frames = course_gallery(args.seeds, args.out, backend=args.backend, at=args.at,
+                            width=args.width, height=args.height)
+    print(f"{'seed':>6}  {'kind':8}  {'obstacles':>9}  {'feed (mm)':>9}  "
+          f"{'of (mm)':>7}  {'min clearance (mm)':>18}")
+    for fr in frames:
+        print(f"{fr.seed:>6}  {fr.kind:8}  {fr.n_obstacles:>9}  {fr.feed * 1e3:>9.1f}  "
+              f"{fr.max_feed * 1e3:>7.1f}  {fr.min_clearance * 1e3:>18.2f}")
+    print("wrote:", args.out)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     usage = ("usage: cdslm-gym reproduce [--out DIR]\n"
-             f"       cdslm-gym bench {{{','.join(BENCHES)}}} [options]")
+             f"       cdslm-gym bench {{{','.join(BENCHES)}}} [options]\n"
+             "       cdslm-gym courses [--seeds S ...] [--out FILE.png] [options]")
     if not argv or argv[0] in ("-h", "--help"):
         print(usage)
         return 0
     cmd, rest = argv[0], argv[1:]
     if cmd == "reproduce":
         return _reproduce(rest)
+    if cmd == "courses":
+        return _courses(rest)
     if cmd == "bench":
         if not rest or rest[0] not in BENCHES:
             print(f"cdslm-gym bench: choose one of {', '.join(BENCHES)}", file=sys.stderr)

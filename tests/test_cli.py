@@ -53,3 +53,33 @@ def test_usage_and_bad_commands(capsys):
     assert "reproduce" in capsys.readouterr().out
     assert cli.main(["fly"]) == 2
     assert cli.main(["bench", "nothing"]) == 2
+
+
+def test_courses_renders_each_course_with_the_baseline_in_it(tmp_path, capsys):
+    """cdslm-gym courses: one panel per seed, the course of that reset seed, the baseline
+    fed in and clear of it; the frames are not blank; bad input is refused."""
+    import gymnasium as gym
+    import pytest
+
+    from cdslm_gym.gallery import course_frames
+
+    out = tmp_path / "c.png"
+    assert cli.main(["courses", "--seeds", "3", "4", "--backend", "kinematic", "--width",
+                     "64", "--height", "48", "--at", "0.3", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert out.stat().st_size > 0 and "wrote:" in printed
+    frames = course_frames([3], backend="kinematic", at=0.3, width=64, height=48)
+    env = gym.make("cdslm_gym/ObstacleCourse-v0", backend="kinematic").unwrapped
+    env.reset(seed=3)
+    fr = frames[0]
+    assert fr.kind == env.course.kind and fr.kind in printed
+    assert fr.n_obstacles == len(env.course.scene.obstacles)
+    assert 0.3 * fr.max_feed <= fr.feed < 0.3 * fr.max_feed + 0.007
+    assert fr.min_clearance >= env.course.clearance - 1e-4
+    assert fr.image.shape == (48, 64, 3) and fr.image.std() > 1.0
+    with pytest.raises(SystemExit):
+        cli.main(["courses", "--at", "0"])
+    with pytest.raises(ValueError, match="seeds"):
+        course_frames([])
+    with pytest.raises(ValueError, match="backend"):
+        course_frames([1], backend="pybullet")
