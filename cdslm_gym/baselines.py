@@ -50,8 +50,7 @@ class YardstickPolicy:
         key = id(env.path)
         cached = self._followers.get(i)
         if cached is None or cached[0] != key:
-            cached = (key, TipFollower(env.path, env.robot, method=self.method,
-                                       spacing=self.spacing, check_limits=False))
+            cached = (key, env.baseline_follower(self.method, spacing=self.spacing))
             self._followers[i] = cached
         return cached[1]
 

@@ -568,6 +568,14 @@ class CDSLMEnv(gym.Env, EzPickle):
         info = self._info(m, terms, clipped, limit_hits)
         return self._observation(m), reward, True, False, info
 
+    def baseline_follower(self, method: str = "exact", *, spacing: float = 1e-3) -> TipFollower:
+        """A fresh tip-following of this env's path for :meth:`baseline_action`
+        (``check_limits=False``: the env holds the joints at their limits itself); what
+        :class:`~cdslm_gym.baselines.YardstickPolicy` and the course design's baseline run
+        (:meth:`ObstacleCourseEnv.baseline_states`) both follow."""
+        return TipFollower(self.path, self.robot, method=method, spacing=spacing,
+                           check_limits=False)
+
     def baseline_action(self, follower) -> np.ndarray:
         """The action (float64) that makes this env follow ``follower``'s tip-following
         (a :class:`~cdslm_gym.tipfollow.TipFollower` of this env's path) from the current
@@ -864,19 +872,20 @@ class ObstacleCourseEnv(CDSLMEnv):
     def _make_world(self, rng: np.random.Generator):
         from cdslm_gym.courses import make_obstacle_course
 
-        also = self.baseline_states if self.course_physics else None
+        def make(course_rng):
+            return make_obstacle_course(
+                course_rng, robot=self.robot, kind=self.course_kind,
+                clearance=self.course_clearance,
+                also_clear=self.baseline_states if self.course_physics else None)
+
         if self.num_courses is None:
-            self.course = make_obstacle_course(rng, robot=self.robot, kind=self.course_kind,
-                                               clearance=self.course_clearance,
-                                               also_clear=also)
+            self.course = make(rng)
             self.course_index = None
         else:
             k = self.start_course + int(rng.integers(self.num_courses))
             course = self._courses.get(k)
             if course is None:
-                course = self._courses[k] = make_obstacle_course(
-                    np.random.default_rng(k), robot=self.robot, kind=self.course_kind,
-                    clearance=self.course_clearance, also_clear=also)
+                course = self._courses[k] = make(np.random.default_rng(k))
             self.course, self.course_index = course, k
         return self.course.path, self.course.scene, self.course.max_feed
 
@@ -956,9 +965,7 @@ class _BaselineRun(CDSLMEnv):
         finally:
             self._world = None
         sim = self._sim
-        # YardstickPolicy(env, method="exact")'s follower: the same solves, the same angles
-        follower = TipFollower(path, self.robot, method="exact", spacing=1e-3,
-                               check_limits=False)
+        follower = self.baseline_follower()  # YardstickPolicy(env)'s: the same angles
         states = [sim.data.qpos.copy()]
         sim.trajectory = states
         limit = 100 * math.ceil(self.max_feed / self.feed_step) + 10
