@@ -717,8 +717,7 @@ class Course:
             _sweep_key_points(self.reference_table, self.max_feed)
         sweeps = _sweeps(kp, self.robot)
         if self.extra_configurations is not None:
-            feeds, angles = self.extra_configurations
-            sweeps += _sweeps(key_points(angles, self.robot, feed=feeds), self.robot)
+            sweeps += _configuration_sweeps(self.extra_configurations, self.robot)
         return [(np.stack([sw.a, sw.b], axis=1), sw.radius) for sw in sweeps]
 
     def to_dict(self) -> dict:
@@ -1064,9 +1063,15 @@ def _design_sweeps(path, reference, robot, max_feed, also_clear):
         value = also_clear(path, reference, max_feed)
     except ValueError as exc:
         return f"also_clear: {exc}"
-    feeds, angles = _configurations("also_clear's return value", value, robot)
-    kp = key_points(angles, robot, feed=feeds)
-    return sweeps + _sweeps(kp, robot, base_margin=sweeps[0].grid_margin), (feeds, angles)
+    configs = _configurations("also_clear's return value", value, robot)
+    return sweeps + _configuration_sweeps(configs, robot, sweeps[0].grid_margin), configs
+
+
+def _configuration_sweeps(configs, robot, base_margin: float | None = None):
+    """:func:`_sweeps` of the configurations ``(feeds (M,), angles (M, 2n))``, placed by
+    forward kinematics."""
+    feeds, angles = configs
+    return _sweeps(key_points(angles, robot, feed=feeds), robot, base_margin=base_margin)
 
 
 def _configurations(name: str, value, robot: RobotConfig) -> tuple[np.ndarray, np.ndarray]:
