@@ -53,17 +53,13 @@ def _courses(argv: list[str]) -> int:
     ap.add_argument("--height", type=int, default=360)
     ap.add_argument("--out", default="results/courses.png", help="PNG file")
     args = ap.parse_args(argv)
-    if not 1 <= len(args.seeds) <= 9 or min(args.seeds) < 0:
-        ap.error(f"--seeds must be 1 to 9 seeds >= 0, got {args.seeds}")
-    if not 0.0 < args.at <= 1.0:
-        ap.error(f"--at must lie in (0, 1], got {args.at}")
-    for name in ("width", "height"):
-        if not 16 <= getattr(args, name) <= 4096:
-            ap.error(f"--{name} must lie in [16, 4096], got {getattr(args, name)}")
     from cdslm_gym.gallery import course_gallery
 
-    frames = course_gallery(args.seeds, args.out, backend=args.backend, at=args.at,
-                            width=args.width, height=args.height)
+    try:  # the arguments are checked (by the gallery and the env) before any course is made
+        frames = course_gallery(args.seeds, args.out, backend=args.backend, at=args.at,
+                                width=args.width, height=args.height)
+    except ValueError as exc:
+        ap.error(str(exc))
     print(f"{'seed':>6}  {'kind':8}  {'obstacles':>9}  {'feed (mm)':>9}  "
           f"{'of (mm)':>7}  {'min clearance (mm)':>18}")
     for fr in frames:

@@ -49,11 +49,8 @@ def course_frames(seeds, *, backend: str = "mujoco", at: float = 0.6, width: int
     if not 1 <= len(seeds) <= 9:
         raise ValueError(f"seeds must hold 1 to 9 seeds, got {len(seeds)}")
     seeds = [check_int(f"seeds[{i}]", s, low=0) for i, s in enumerate(seeds)]
-    if backend not in ("mujoco", "kinematic"):
-        raise ValueError(f"backend must be 'mujoco' or 'kinematic', got {backend!r}")
     at = check_real("at", at, low=0.0, high=1.0, low_open=True)
-    width = check_int("width", width, low=16, high=4096)
-    height = check_int("height", height, low=16, high=4096)
+    # the env checks backend, width and height as it is made, before any course is built
     env = gym.make("cdslm_gym/ObstacleCourse-v0", backend=backend, render_mode="rgb_array",
                    width=width, height=height, **env_kwargs).unwrapped
     policy = YardstickPolicy(env)

@@ -77,8 +77,9 @@ def test_courses_renders_each_course_with_the_baseline_in_it(tmp_path, capsys):
     assert 0.3 * fr.max_feed <= fr.feed < 0.3 * fr.max_feed + 0.007
     assert fr.min_clearance >= env.course.clearance - 1e-4
     assert fr.image.shape == (48, 64, 3) and fr.image.std() > 1.0
-    with pytest.raises(SystemExit):
-        cli.main(["courses", "--at", "0"])
+    for bad in (["--at", "0"], ["--seeds", "-1"], ["--width", "8"]):
+        with pytest.raises(SystemExit):
+            cli.main(["courses", "--backend", "kinematic", *bad])
     with pytest.raises(ValueError, match="seeds"):
         course_frames([])
     with pytest.raises(ValueError, match="backend"):
