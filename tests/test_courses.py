@@ -369,14 +369,22 @@ def test_course_reference_table_is_the_fresh_one(courses):
             [TipFollower(course.path, R).joint_angles(x) for x in f], rtol=0, atol=1e-12)
 
 
-def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "python"])
+def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses, compiled,
+                                                                      monkeypatch):
     """DistanceQuery.for_scene bounds a pipe segment's staves and a plate as a whole
     (axial groups) before their boxes: its candidates below a cutoff are exactly the pairs
     whose pairwise bound (DistanceQuery.bounds) is below it, with the same bounds, nearest
     first; the ring of every group holds its boxes; and nearest() is the brute-force
-    mj_geomDistance minimum over all pairs, on random and penetrating poses of all three
-    kinds."""
-    from cdslm_gym.sim.distance import DistanceQuery
+    mj_geomDistance minimum over all pairs, and its pair gives that distance, on random
+    and penetrating poses of all three kinds; with MuJoCo called from the compiled search
+    (found on this platform) and from Python."""
+    from cdslm_gym.sim import distance
+    from cdslm_gym.sim.distance import DistanceQuery, new_hints
+
+    assert distance.c_geom_distance() != 0
+    if not compiled:
+        monkeypatch.setattr(distance, "c_geom_distance", lambda: 0)
 
     rng = np.random.default_rng(11)
     n_deep = 0
@@ -411,6 +419,9 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
                         for a in ix.robot_geoms for c in ix.world_geoms)
             new, hint = query.nearest(d, None, 0.05, hint)
             assert new == pytest.approx(brute, abs=1e-9), (course.kind, f)
+            if hint is not None:
+                assert mujoco.mj_geomDistance(m, d, int(query.moving[hint[0]]),
+                                              int(query.static[hint[1]]), 0.05, None) == new
             rows = np.arange(0, ix.robot_geoms.size, 2)
             part = min(mujoco.mj_geomDistance(m, d, int(a), int(c), 0.05, None)
                        for a in ix.robot_geoms[rows] for c in ix.world_geoms)
@@ -418,7 +429,7 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses):
             # the env's split search: rows, then the others below what rows found
             others = np.setdiff1d(np.arange(ix.robot_geoms.size), rows)
             if i % 4 == 0:
-                hints = [None, None]  # otherwise the nearest pairs of the pose before
+                hints = new_hints()  # otherwise the nearest pairs of the pose before
             d_a, d_b = query.nearest_two(d, rows, others, 0.05, hints)
             assert d_a == pytest.approx(part, abs=1e-9)
             assert min(d_a, d_b) == pytest.approx(brute, abs=1e-9)

@@ -27,6 +27,7 @@ from cdslm_gym.kinematics import cable_coefficients
 from cdslm_gym.paths import Path, as_path, spiral_path
 from cdslm_gym.robot import RobotConfig
 from cdslm_gym.sim import SimulationDiverged
+from cdslm_gym.sim.distance import DistanceQuery, new_hints
 from cdslm_gym.tipfollow import FeedRecord, ReferenceTable, TipFollower
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "total_reward"]
@@ -424,7 +425,7 @@ class CDSLMEnv(gym.Env, EzPickle):
                 "key_rows": _as_slice(ix.key_sites),
                 "feed_qpos": int(ix.feed_qpos), "joint_qpos": _as_slice(ix.joint_qpos),
                 "tip_rows": np.flatnonzero(is_tip), "body_rows": np.flatnonzero(~is_tip),
-                "distance": None, "hints": [None, None], "start": sim.save_state()}
+                "distance": None, "hints": new_hints(), "start": sim.save_state()}
         self._view = view
         self._tip_body = view["tip_body"]
         self._terminal_dof, self._terminal_cables = view["terminal_dof"], view["terminal_cables"]
@@ -703,8 +704,6 @@ class CDSLMEnv(gym.Env, EzPickle):
         (:meth:`DistanceQuery.nearest_two
         <cdslm_gym.sim.distance.DistanceQuery.nearest_two>`; a pipe segment's staves and a
         plate are bounded as a whole first)."""
-        from cdslm_gym.sim.distance import DistanceQuery
-
         sim, view = self._sim, self._view
         q = view["distance"]
         if q is None:  # once per model

@@ -22,6 +22,11 @@ The bound of a sphere (centre p, radius s) and a group is the distance from p to
 solid of revolution ``{z0 <= z <= z1, r0 <= rho <= r1}`` minus s: a lower bound on its
 distance to every box of the group (the distance to a solid of revolution is the 2-D
 distance in the meridian half-plane through p).
+
+:func:`nearest` and :func:`nearest_two` run the whole best-first search here and call
+MuJoCo's own ``mj_geomDistance`` from compiled code (:func:`geom_distance`: the C function
+at the address ``fn``, on the ``mjModel`` and ``mjData`` at the addresses ``model`` and
+``data``, the ``_address`` of the Python objects), so a query costs one call from Python.
 """
 
 from __future__ import annotations
@@ -29,7 +34,35 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def geom_distance(typingctx, fn, model, data, geom1, geom2, distmax):
+    """``mj_geomDistance(model, data, geom1, geom2, distmax, NULL)`` (m) through the C
+    function at address ``fn``; ``model`` and ``data`` are the addresses of an ``mjModel``
+    and an ``mjData``. The address is an argument, not a constant, so the kernels that call
+    this stay cacheable."""
+    sig = types.float64(types.intp, types.intp, types.intp, types.intp, types.intp,
+                        types.float64)
+
+    def codegen(context, builder, signature, args):
+        ptr, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fnty = ir.FunctionType(ir.DoubleType(), [ptr, ptr, i32, i32, ir.DoubleType(), ptr])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(f, [builder.inttoptr(args[1], ptr), builder.inttoptr(args[2], ptr),
+                                builder.trunc(args[3], i32), builder.trunc(args[4], i32),
+                                args[5], ir.Constant(ptr, None)])
+
+    return sig, codegen
+
+
+@njit(cache=True)
+def probe(fn, model, data, geom1, geom2, distmax):
+    """:func:`geom_distance` from Python (to check the address once)."""
+    return geom_distance(fn, model, data, geom1, geom2, distmax)
 
 
 @njit(cache=True)
@@ -163,13 +196,67 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, g
 
 
 @njit(cache=True)
-def candidates_two(xpos, xmat, moving, rows_a, rows_b, sph, sph_start, outer, box,
-                   is_plane, grp, grp_start, members, single, cutoff, centres, ring,
-                   bound_a, pair_a, bound_b, pair_b):
-    """:func:`candidates` of ``rows_a`` and of ``rows_b`` in one call, into their own
-    buffers: returns ``(n_a, n_b)``."""
-    n_a = candidates(xpos, xmat, moving, rows_a, sph, sph_start, outer, box, is_plane, grp,
-                     grp_start, members, single, cutoff, centres, ring, bound_a, pair_a)
-    n_b = candidates(xpos, xmat, moving, rows_b, sph, sph_start, outer, box, is_plane, grp,
-                     grp_start, members, single, cutoff, centres, ring, bound_b, pair_b)
-    return n_a, n_b
+def _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_start, outer,
+                  box, is_plane, grp, grp_start, members, single, distmax, centres, ring,
+                  out_bound, out_pair, hint_i, hint_j):
+    """The smallest ``mj_geomDistance`` (m) between the moving geoms ``rows`` and the static
+    geoms below ``distmax``: the hint pair ``(hint_i, hint_j)`` (indices into moving and
+    static; ``hint_i < 0``: none) first, then the :func:`candidates` below the best so far,
+    nearest bound first, until a bound reaches it (negative bounds: all of them). Returns
+    ``(distance, i, j)``, the pair that gave it, or ``(distmax, -1, -1)``."""
+    best, bi, bj = distmax, -1, -1
+    if hint_i >= 0:
+        d = geom_distance(fn, model, data, moving[hint_i], static[hint_j], best)
+        if d < best:
+            best, bi, bj = d, hint_i, hint_j
+    n = candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, grp,
+                   grp_start, members, single, best, centres, ring, out_bound, out_pair)
+    for k in range(n):
+        b = out_bound[k]
+        if b >= best and b >= 0.0:
+            break
+        i, j = out_pair[k, 0], out_pair[k, 1]
+        if i == hint_i and j == hint_j:
+            continue  # measured above
+        d = geom_distance(fn, model, data, moving[i], static[j], best)
+        if d < best:
+            best, bi, bj = d, i, j
+    return best, bi, bj
+
+
+@njit(cache=True)
+def nearest(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_start, outer, box,
+            is_plane, grp, grp_start, members, single, distmax, centres, ring, out_bound,
+            out_pair, hint):
+    """:func:`_nearest_rows` with the hint pair ``hint`` ``(2,)`` int (``-1``: none), which
+    becomes the pair found (unchanged if none is below ``distmax``): the distance (m)."""
+    best, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph,
+                               sph_start, outer, box, is_plane, grp, grp_start, members,
+                               single, distmax, centres, ring, out_bound, out_pair, hint[0],
+                               hint[1])
+    if i >= 0:
+        hint[0], hint[1] = i, j
+    return best
+
+
+@njit(cache=True)
+def nearest_two(fn, model, data, xpos, xmat, moving, static, rows_a, rows_b, sph, sph_start,
+                outer, box, is_plane, grp, grp_start, members, single, distmax, centres, ring,
+                out_bound, out_pair, hints):
+    """:func:`nearest` of ``rows_a`` below ``distmax``, then of ``rows_b`` below what that
+    found, with the hint pairs ``hints`` ``(2, 2)`` int (row 0 for ``rows_a``, row 1 for
+    ``rows_b``; ``-1``: none), each replaced by the pair found: ``(d_a, d_b)`` (m; ``d_b``
+    is ``min(d_a, distmax)`` if no pair of ``rows_b`` is nearer)."""
+    d_a, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows_a, sph,
+                              sph_start, outer, box, is_plane, grp, grp_start, members,
+                              single, distmax, centres, ring, out_bound, out_pair, hints[0, 0],
+                              hints[0, 1])
+    if i >= 0:
+        hints[0, 0], hints[0, 1] = i, j
+    d_b, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows_b, sph,
+                              sph_start, outer, box, is_plane, grp, grp_start, members,
+                              single, min(d_a, distmax), centres, ring, out_bound, out_pair,
+                              hints[1, 0], hints[1, 1])
+    if i >= 0:
+        hints[1, 0], hints[1, 1] = i, j
+    return d_a, d_b

@@ -30,18 +30,59 @@ step), so it is neither exact nor fast here (measured with MuJoCo 4.0.1).
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import glob
 import math
+import os
 
 import mujoco
 import numpy as np
 
 from cdslm_gym.sim import _distance_kernels as _k
 
-__all__ = ["DistanceQuery"]
+__all__ = ["DistanceQuery", "c_geom_distance", "new_hints"]
 
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
 _SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 _CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+
+
+@functools.cache
+def c_geom_distance() -> int:
+    """The address of MuJoCo's C function ``mj_geomDistance`` in the library that the
+    ``mujoco`` bindings load, for the compiled search
+    (:func:`_distance_kernels.geom_distance <cdslm_gym.sim._distance_kernels.geom_distance>`);
+    0 where the library cannot be found, is another version than the bindings', or gives
+    another distance than ``mujoco.mj_geomDistance`` on a test pair (the search then calls
+    MuJoCo from Python; the same result, slower). Looked up once per process."""
+    here = os.path.dirname(mujoco.__file__)
+    names = [p for pat in ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll")
+             for p in sorted(glob.glob(os.path.join(here, pat)))]
+    for path in names:
+        try:
+            lib = ctypes.CDLL(path)
+            lib.mj_versionString.restype = ctypes.c_char_p
+            if lib.mj_versionString().decode() != mujoco.mj_versionString():
+                continue
+            fn = ctypes.cast(lib.mj_geomDistance, ctypes.c_void_p).value
+        except (OSError, AttributeError):
+            continue
+        model = mujoco.MjModel.from_xml_string(
+            '<mujoco><worldbody><geom type="cylinder" size=".1 .2"/><body pos="1 .3 0" '
+            'euler="10 20 30"><geom type="box" size=".1 .2 .3"/></body></worldbody>'
+            '</mujoco>')
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        want = mujoco.mj_geomDistance(model, data, 0, 1, 10.0, None)
+        if fn and _k.probe(fn, model._address, data._address, 0, 1, 10.0) == want:
+            return fn
+    return 0
+
+
+def new_hints() -> np.ndarray:
+    """Empty hint pairs for :meth:`DistanceQuery.nearest_two`: ``(2, 2)`` int64, all -1."""
+    return np.full((2, 2), -1, dtype=np.int64)
 
 
 def _cover(model: mujoco.MjModel, g: int, pieces_per_radius: float):
@@ -294,8 +335,8 @@ class DistanceQuery:
         self._ring_scratch = np.zeros(self._radius.size)
         self._out_bound = np.zeros(max(1, self.moving.size * nb))
         self._out_pair = np.zeros((max(1, self.moving.size * nb), 2), dtype=np.int64)
-        self._out_bound_b = np.zeros_like(self._out_bound)  # nearest_two's second list
-        self._out_pair_b = np.zeros_like(self._out_pair)
+        self._static64 = self.static.astype(np.int64)
+        self._hint = np.full(2, -1, dtype=np.int64)
 
     def candidates(self, data: mujoco.MjData, rows: np.ndarray | None, cutoff: float):
         """The pairs a search below ``cutoff`` (m) must measure: every (moving, static) pair
@@ -316,64 +357,70 @@ class DistanceQuery:
     def nearest(self, data: mujoco.MjData, rows: np.ndarray | None, distmax: float,
                 hint: tuple[int, int] | None = None):
         """:meth:`search` without a bounds matrix: ``(distance, (i, j))``, the smallest
-        ``mj_geomDistance`` (m) between the moving geoms ``rows`` (indices into ``moving``,
-        an int64 array; None: all) and the static geoms, or ``(distmax, None)`` if no pair
-        is nearer than ``distmax``. The ``hint`` pair (indices into moving and static; a
-        moving geom of ``rows``) is measured first; then the :meth:`candidates` below the
-        best so far, nearest bound first, until a bound reaches it (or, for negative
-        bounds, all of them)."""
-        best, pair = self._measure_hint(data, distmax, hint)
-        bounds, pairs = self.candidates(data, rows, best)
-        return self._best_first(data, bounds, pairs, best, pair)
+        ``mj_geomDistance`` (m) between the moving geoms ``rows`` (indices into ``moving``;
+        None: all) and the static geoms, or ``(distmax, None)`` if no pair is nearer than
+        ``distmax``. The ``hint`` pair (indices into moving and static; a moving geom of
+        ``rows``) is measured first; then the :meth:`candidates` below the best so far,
+        nearest bound first, until a bound reaches it (or, for negative bounds, all of
+        them). Compiled, MuJoCo called from the kernel (:func:`_distance_kernels.nearest
+        <cdslm_gym.sim._distance_kernels.nearest>`), where :func:`c_geom_distance` finds
+        MuJoCo's library; otherwise the same search with MuJoCo called from Python."""
+        rows = self._all_rows if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
+        h = self._hint
+        h[:] = (-1, -1) if hint is None else hint
+        fn = c_geom_distance()
+        if fn:
+            best = _k.nearest(fn, self.model._address, data._address, data.geom_xpos,
+                              data.geom_xmat, self._moving64, self._static64, rows, self._sph,
+                              self._sph_start, self._outer, self._box, self._plane_flags,
+                              self._grp, self._grp_start, self._members, self._single,
+                              float(distmax), self._centres, self._ring_scratch,
+                              self._out_bound, self._out_pair, h)
+        else:
+            best = self._nearest_py(data, rows, float(distmax), h)
+        return (best, (int(h[0]), int(h[1]))) if best < distmax else (distmax, None)
 
     def nearest_two(self, data: mujoco.MjData, rows_a: np.ndarray, rows_b: np.ndarray,
-                    distmax: float, hints: list):
+                    distmax: float, hints: np.ndarray):
         """:meth:`nearest` of ``rows_a`` below ``distmax``, then of ``rows_b`` below what
-        that found (both int64 arrays of indices into ``moving``), with one bounding pass
-        for both: ``(d_a, d_b)`` (m; ``d_b`` is ``min(d_a, distmax)`` if no pair of
-        ``rows_b`` is nearer). ``hints`` ``[hint_a, hint_b]`` (None, or a pair of ``rows_a``
-        and of ``rows_b``) are measured first and replaced by the nearest pairs found."""
-        n_a, n_b = _k.candidates_two(
-            data.geom_xpos, data.geom_xmat, self._moving64, rows_a, rows_b, self._sph,
-            self._sph_start, self._outer, self._box, self._plane_flags, self._grp,
-            self._grp_start, self._members, self._single, float(distmax), self._centres,
-            self._ring_scratch, self._out_bound, self._out_pair, self._out_bound_b,
-            self._out_pair_b)
-        best, pair = self._measure_hint(data, distmax, hints[0])
-        d_a, found = self._best_first(data, self._out_bound[:n_a], self._out_pair[:n_a], best,
-                                      pair)
-        hints[0] = found or hints[0]
-        best, pair = self._measure_hint(data, min(d_a, distmax), hints[1])
-        d_b, found = self._best_first(data, self._out_bound_b[:n_b], self._out_pair_b[:n_b],
-                                      best, pair)
-        hints[1] = found or hints[1]
-        return d_a, d_b
+        that found (both int64 arrays of indices into ``moving``), in one call of the
+        compiled search: ``(d_a, d_b)`` (m; ``d_b`` is ``min(d_a, distmax)`` if no pair of
+        ``rows_b`` is nearer). ``hints`` ``(2, 2)`` int64: the hint pairs of ``rows_a`` and
+        of ``rows_b`` (``-1``: none), measured first and replaced by the nearest pairs
+        found (:func:`new_hints`)."""
+        fn = c_geom_distance()
+        if fn:
+            return _k.nearest_two(fn, self.model._address, data._address, data.geom_xpos,
+                                  data.geom_xmat, self._moving64, self._static64, rows_a,
+                                  rows_b, self._sph, self._sph_start, self._outer, self._box,
+                                  self._plane_flags, self._grp, self._grp_start,
+                                  self._members, self._single, float(distmax), self._centres,
+                                  self._ring_scratch, self._out_bound, self._out_pair, hints)
+        d_a = self._nearest_py(data, rows_a, float(distmax), hints[0])
+        return d_a, self._nearest_py(data, rows_b, min(d_a, float(distmax)), hints[1])
 
-    def _measure_hint(self, data, best: float, hint):
-        """``(distance, hint)`` if the hint pair is nearer than ``best``, else
-        ``(best, None)``."""
-        if hint is None:
-            return best, None
-        i, j = hint
-        d = mujoco.mj_geomDistance(self.model, data, self._moving_list[i],
-                                   self._static_list[j], best, None)
-        return (d, (i, j)) if d < best else (best, None)
-
-    def _best_first(self, data, bounds: np.ndarray, pairs: np.ndarray, best: float, pair):
-        """Measure the candidate ``pairs`` (bounds ascending) until a bound reaches ``best``
-        (non-negative bounds only): ``(distance, pair)``, the smallest found or the inputs."""
-        if bounds.size == 0:
-            return best, pair
+    def _nearest_py(self, data, rows: np.ndarray, distmax: float, hint: np.ndarray) -> float:
+        """:func:`_distance_kernels.nearest <cdslm_gym.sim._distance_kernels.nearest>` with
+        ``mj_geomDistance`` called from Python (where :func:`c_geom_distance` is 0)."""
         m, ml, sl = self.model, self._moving_list, self._static_list
+        best, found = distmax, None
+        hi, hj = int(hint[0]), int(hint[1])
+        if hi >= 0:
+            d = mujoco.mj_geomDistance(m, data, ml[hi], sl[hj], best, None)
+            if d < best:
+                best, found = d, (hi, hj)
+        bounds, pairs = self.candidates(data, rows, best)
         for b, (i, j) in zip(bounds.tolist(), pairs.tolist(), strict=True):
             if b >= best and b >= 0.0:
                 break
-            if pair is not None and i == pair[0] and j == pair[1]:
-                continue
+            if i == hi and j == hj:
+                continue  # measured above
             d = mujoco.mj_geomDistance(m, data, ml[i], sl[j], best, None)
             if d < best:
-                best, pair = d, (i, j)
-        return best, pair
+                best, found = d, (i, j)
+        if found is not None:
+            hint[:] = found
+        return best
 
     def bounds(self, data: mujoco.MjData) -> np.ndarray:
         """Lower bounds ``(A, B)`` (m) on the distance of every (moving, static) pair in
