@@ -437,6 +437,31 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses, c
     assert n_deep >= 5  # penetrating poses are covered
 
 
+def test_candidates_memo_gives_the_pairs_of_fresh_bounds(courses):
+    """The candidates kernel skips a group or box while a moving geom's memo of its bound,
+    less how far the geom has moved since, reaches the cutoff: along a walk of 1 mm feed
+    steps with small joint noise (the memo in use, renewed every 10 mm) the candidates are
+    still exactly the pairs whose pairwise bound is below the cutoff."""
+    from cdslm_gym.sim.distance import DistanceQuery
+
+    rng = np.random.default_rng(5)
+    for course, m, d, ix, follower in _each_kind(courses):
+        query = DistanceQuery.for_scene(m, ix, course.scene)
+        plain = DistanceQuery(m, ix.robot_geoms, ix.world_geoms)
+        skipped = 0
+        for f in np.arange(0.02, min(course.max_feed, 0.3), 1e-3):
+            _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * 0.002)
+            bound = plain.bounds(d)
+            for cut in (0.03, 0.01):
+                _, pairs = query.candidates(d, None, cut)
+                want = np.flatnonzero(bound.reshape(-1) < cut)
+                got = pairs[:, 0] * bound.shape[1] + pairs[:, 1]
+                assert sorted(got.tolist()) == want.tolist(), (course.kind, f, cut)
+            moved = np.linalg.norm(d.geom_xpos[query.moving] - query._memo_centre, axis=1)
+            skipped += int(np.count_nonzero(moved > 0))  # memos kept from earlier poses
+        assert skipped > 0
+
+
 def test_distance_query_groups_validated():
     from cdslm_gym.sim import Box, Scene
     from cdslm_gym.sim.distance import DistanceQuery

@@ -116,17 +116,27 @@ def _ring_bound(grp, gi, px, py, pz, radius):
 
 @njit(cache=True)
 def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, grp,
-               grp_start, members, single, cutoff, centres, ring, out_bound, out_pair):
+               grp_start, members, single, cutoff, centres, ring, memo_centre, memo_low,
+               out_bound, out_pair):
     """Every (moving, static) pair of the moving geoms ``rows`` whose lower bound is below
     ``max(cutoff, 0)`` (a negative bound says nothing about the depth of a penetration, so
     such pairs are always candidates): their bounds ``out_bound[:n]`` (m, ascending) and
     pairs ``out_pair[:n]`` (index into moving, index into static). Returns n.
 
     ``centres`` ``(S, 3)`` and ``ring`` ``(S,)`` are scratch; ``out_*`` hold A B entries.
+
+    ``memo_centre`` ``(A, 3)`` and ``memo_low`` ``(A, G + len(single))`` carry over from
+    call to call (any state of the same model; NaN centres: none yet): moving geom i's
+    bounding-sphere bound to each group and each single box, computed with the sphere at
+    ``memo_centre[i]``. A bound is 1-Lipschitz in the sphere's centre, so once the centre
+    has moved by ``e`` the memo less ``e`` is still a lower bound, and a group or box whose
+    memo less ``e`` reaches the cutoff is skipped: the same pairs as computing every bound
+    afresh, for one test per pair. The memo is renewed once the centre has moved 10 mm.
     """
     _sphere_centres(xpos, xmat, moving, rows, sph, sph_start, centres)
     thr = max(cutoff, 0.0)
     n = 0
+    n_grp = grp.shape[0]
     for r in range(rows.size):
         i = rows[r]
         s0, s1 = sph_start[i], sph_start[i + 1]
@@ -136,7 +146,20 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, g
         ox = xpos[g, 0] + xmat[g, 0] * lx + xmat[g, 1] * ly + xmat[g, 2] * lz
         oy = xpos[g, 1] + xmat[g, 3] * lx + xmat[g, 4] * ly + xmat[g, 5] * lz
         oz = xpos[g, 2] + xmat[g, 6] * lx + xmat[g, 7] * ly + xmat[g, 8] * lz
-        for gi in range(grp.shape[0]):
+        ex, ey, ez = ox - memo_centre[i, 0], oy - memo_centre[i, 1], oz - memo_centre[i, 2]
+        moved = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if not moved <= 0.01:  # also NaN: no memo yet
+            for gi in range(n_grp):
+                memo_low[i, gi] = _ring_bound(grp, gi, ox, oy, oz, rad)
+            for m in range(single.size):
+                memo_low[i, n_grp + m] = _point_box(ox, oy, oz, rad, box, is_plane,
+                                                    single[m])
+            memo_centre[i, 0], memo_centre[i, 1], memo_centre[i, 2] = ox, oy, oz
+            moved = 0.0
+        moved += 1e-12  # rounding
+        for gi in range(n_grp):
+            if memo_low[i, gi] - moved >= thr:
+                continue  # the bounding sphere is beyond thr of every box of the group
             if many and _ring_bound(grp, gi, ox, oy, oz, rad) >= thr:
                 continue  # the bounding sphere is beyond thr of every box of the group
             near = False
@@ -170,6 +193,8 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, g
                     out_pair[n, 1] = j
                     n += 1
         for m in range(single.size):
+            if memo_low[i, n_grp + m] - moved >= thr:
+                continue
             j = single[m]
             best = _point_box(ox, oy, oz, rad, box, is_plane, j)
             if best >= thr:
@@ -198,7 +223,7 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, g
 @njit(cache=True)
 def _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_start, outer,
                   box, is_plane, grp, grp_start, members, single, distmax, centres, ring,
-                  out_bound, out_pair, hint_i, hint_j):
+                  memo_centre, memo_low, out_bound, out_pair, hint_i, hint_j):
     """The smallest ``mj_geomDistance`` (m) between the moving geoms ``rows`` and the static
     geoms below ``distmax``: the hint pair ``(hint_i, hint_j)`` (indices into moving and
     static; ``hint_i < 0``: none) first, then the :func:`candidates` below the best so far,
@@ -210,7 +235,8 @@ def _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_st
         if d < best:
             best, bi, bj = d, hint_i, hint_j
     n = candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, grp,
-                   grp_start, members, single, best, centres, ring, out_bound, out_pair)
+                   grp_start, members, single, best, centres, ring, memo_centre, memo_low,
+                   out_bound, out_pair)
     for k in range(n):
         b = out_bound[k]
         if b >= best and b >= 0.0:
@@ -226,14 +252,14 @@ def _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_st
 
 @njit(cache=True)
 def nearest(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_start, outer, box,
-            is_plane, grp, grp_start, members, single, distmax, centres, ring, out_bound,
-            out_pair, hint):
+            is_plane, grp, grp_start, members, single, distmax, centres, ring, memo_centre,
+            memo_low, out_bound, out_pair, hint):
     """:func:`_nearest_rows` with the hint pair ``hint`` ``(2,)`` int (``-1``: none), which
     becomes the pair found (unchanged if none is below ``distmax``): the distance (m)."""
     best, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph,
                                sph_start, outer, box, is_plane, grp, grp_start, members,
-                               single, distmax, centres, ring, out_bound, out_pair, hint[0],
-                               hint[1])
+                               single, distmax, centres, ring, memo_centre, memo_low,
+                               out_bound, out_pair, hint[0], hint[1])
     if i >= 0:
         hint[0], hint[1] = i, j
     return best
@@ -242,21 +268,21 @@ def nearest(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_start, o
 @njit(cache=True)
 def nearest_two(fn, model, data, xpos, xmat, moving, static, rows_a, rows_b, sph, sph_start,
                 outer, box, is_plane, grp, grp_start, members, single, distmax, centres, ring,
-                out_bound, out_pair, hints):
+                memo_centre, memo_low, out_bound, out_pair, hints):
     """:func:`nearest` of ``rows_a`` below ``distmax``, then of ``rows_b`` below what that
     found, with the hint pairs ``hints`` ``(2, 2)`` int (row 0 for ``rows_a``, row 1 for
     ``rows_b``; ``-1``: none), each replaced by the pair found: ``(d_a, d_b)`` (m; ``d_b``
     is ``min(d_a, distmax)`` if no pair of ``rows_b`` is nearer)."""
     d_a, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows_a, sph,
                               sph_start, outer, box, is_plane, grp, grp_start, members,
-                              single, distmax, centres, ring, out_bound, out_pair, hints[0, 0],
-                              hints[0, 1])
+                              single, distmax, centres, ring, memo_centre, memo_low,
+                              out_bound, out_pair, hints[0, 0], hints[0, 1])
     if i >= 0:
         hints[0, 0], hints[0, 1] = i, j
     d_b, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows_b, sph,
                               sph_start, outer, box, is_plane, grp, grp_start, members,
-                              single, min(d_a, distmax), centres, ring, out_bound, out_pair,
-                              hints[1, 0], hints[1, 1])
+                              single, min(d_a, distmax), centres, ring, memo_centre,
+                              memo_low, out_bound, out_pair, hints[1, 0], hints[1, 1])
     if i >= 0:
         hints[1, 0], hints[1, 1] = i, j
     return d_a, d_b

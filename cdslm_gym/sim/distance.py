@@ -336,6 +336,9 @@ class DistanceQuery:
         self._out_bound = np.zeros(max(1, self.moving.size * nb))
         self._out_pair = np.zeros((max(1, self.moving.size * nb), 2), dtype=np.int64)
         self._static64 = self.static.astype(np.int64)
+        # the kernels' memo of each moving geom's bounds to the groups and single boxes
+        self._memo_centre = np.full((self.moving.size, 3), np.nan)
+        self._memo_low = np.zeros((self.moving.size, self._grp.shape[0] + self._single.size))
         self._hint = np.full(2, -1, dtype=np.int64)
 
     def candidates(self, data: mujoco.MjData, rows: np.ndarray | None, cutoff: float):
@@ -350,8 +353,8 @@ class DistanceQuery:
                           self._all_rows if rows is None else rows, self._sph,
                           self._sph_start, self._outer, self._box, self._plane_flags,
                           self._grp, self._grp_start, self._members, self._single,
-                          float(cutoff), self._centres, self._ring_scratch, self._out_bound,
-                          self._out_pair)
+                          float(cutoff), self._centres, self._ring_scratch,
+                          self._memo_centre, self._memo_low, self._out_bound, self._out_pair)
         return self._out_bound[:n], self._out_pair[:n]
 
     def nearest(self, data: mujoco.MjData, rows: np.ndarray | None, distmax: float,
@@ -375,7 +378,8 @@ class DistanceQuery:
                               self._sph_start, self._outer, self._box, self._plane_flags,
                               self._grp, self._grp_start, self._members, self._single,
                               float(distmax), self._centres, self._ring_scratch,
-                              self._out_bound, self._out_pair, h)
+                              self._memo_centre, self._memo_low, self._out_bound,
+                              self._out_pair, h)
         else:
             best = self._nearest_py(data, rows, float(distmax), h)
         return (best, (int(h[0]), int(h[1]))) if best < distmax else (distmax, None)
@@ -395,7 +399,8 @@ class DistanceQuery:
                                   rows_b, self._sph, self._sph_start, self._outer, self._box,
                                   self._plane_flags, self._grp, self._grp_start,
                                   self._members, self._single, float(distmax), self._centres,
-                                  self._ring_scratch, self._out_bound, self._out_pair, hints)
+                                  self._ring_scratch, self._memo_centre, self._memo_low,
+                                  self._out_bound, self._out_pair, hints)
         d_a = self._nearest_py(data, rows_a, float(distmax), hints[0])
         return d_a, self._nearest_py(data, rows_b, min(d_a, float(distmax)), hints[1])
 
