@@ -909,11 +909,22 @@ class FeedRecord:
             raise ValueError(f"feed and angles must be finite, got {feed}, {(a0, a1)}")
         if feed < 0.0:
             raise ValueError(f"feed must be >= 0, got {feed}")
+        feeds, angles, n = self.kernel_buffers()
+        self.set_count(_kernels.record_write(feeds, angles, n, feed, a0, a1, _FEED_QUANTUM))
+
+    def kernel_buffers(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """``(feeds (K,), angles (K, 2), count)``: the record's arrays, with room for one
+        more record, for a compiled writer (:func:`cdslm_gym._kernels.record_write`, as in
+        the env's :func:`cdslm_gym._kernels.command`), which gives the new count to
+        :meth:`set_count`."""
         if self._n >= self._feeds.size:  # room for one more: double it
             self._feeds = np.concatenate([self._feeds, np.zeros(self._feeds.size)])
             self._angles = np.concatenate([self._angles, np.zeros_like(self._angles)])
-        self._n = _kernels.record_write(self._feeds, self._angles, self._n, feed, a0, a1,
-                                        _FEED_QUANTUM)
+        return self._feeds, self._angles, self._n
+
+    def set_count(self, n: int) -> None:
+        """The record's count after a compiled write into :meth:`kernel_buffers`."""
+        self._n = n
 
     def at(self, feed: float) -> tuple[float, float]:
         """The recorded terminal angles at ``feed`` (interpolated; zero for feed <= 0)."""

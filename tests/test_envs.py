@@ -5,6 +5,8 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import cdslm_gym
 from cdslm_gym.baselines import YardstickPolicy
@@ -233,6 +235,68 @@ def test_bad_actions():
         env.step(np.zeros(4, dtype=np.float32))
     _, _, _, _, info = env.step(np.array([2.0, -3.0, 0.5], dtype=np.float32))
     assert info["action_clipped"] == 2
+
+
+def _reference_command(env, a, feed0, q_prev, record):
+    """The env's action mapping as its docstring states it, written out independently of
+    the compiled step: clip, feed, commanded joints held at the limit, and the body
+    (replayed from ``record``, a FeedRecord written here, or the 2n joints with the
+    sections in the guide tube straight). -> (feed, q (2n,), clipped, limit hits)."""
+    r = env.robot
+    clipped = int(np.count_nonzero(np.abs(a) > 1.0))
+    a = np.clip(a, -1.0, 1.0)
+    df = a[0] * env.feed_step if env.allow_retraction else (a[0] + 1.0) / 2 * env.feed_step
+    feed = float(np.clip(feed0 + df, 0.0, env.max_feed))
+    terminal = env.action_mode == "terminal"
+    moved = (q_prev[-2:] if terminal else q_prev) + a[1:] * env.max_joint_step
+    hits = int(np.count_nonzero(np.abs(moved) > r.joint_limit))
+    moved = np.clip(moved, -r.joint_limit, r.joint_limit)
+    if terminal:
+        record.write(feed, moved)
+        q = record.replay(feed, guide_tolerance=1e-12)
+    else:
+        q = moved.copy()
+        for k in range(r.n_sections):  # joint centre K_k at x = feed - (n - k) L
+            if feed - (r.n_sections - 1 - k) * r.link_length <= 1e-12:
+                q[2 * k:2 * k + 2] = 0.0
+    return feed, q, clipped, hits
+
+
+@settings(max_examples=25, deadline=None)
+@given(mode=st.sampled_from(["terminal", "full"]), retraction=st.booleans(),
+       seed=st.integers(0, 2**16), scale=st.floats(0.2, 1.6))
+def test_action_mapping_matches_its_statement(mode, retraction, seed, scale):
+    """Any action sequence (in and out of [-1, 1], retracting or not, terminal or all 2n
+    joints): the feed, the 2n joint angles, the clipped and limit-hit counts of every step
+    are those of the mapping as stated, computed independently; a non-finite action
+    raises and changes nothing."""
+    from cdslm_gym.tipfollow import FeedRecord
+
+    env = make(backend="kinematic", action_mode=mode, allow_retraction=retraction).unwrapped
+    env.reset(seed=0)
+    record = FeedRecord(env.robot)
+    rng = np.random.default_rng(seed)
+    feed, q = 0.0, np.zeros(env.robot.n_joints)
+    for k in range(60):
+        a = rng.uniform(-scale, scale, env.action_space.shape)
+        if not retraction and k % 3:
+            a[0] = abs(a[0])  # mostly forward, to leave the guide tube
+        if k == 30:
+            bad = a.copy()
+            bad[-1] = np.nan
+            with pytest.raises(ValueError, match="finite"):
+                env.step(bad.astype(np.float32))
+            assert env._feed == feed and np.array_equal(env._q, q)
+        a32 = a.astype(np.float32)
+        _, _, _, _, info = env.step(a32)
+        feed, q, clipped, hits = _reference_command(env, a32.astype(np.float64), feed, q,
+                                                    record)
+        assert env._feed == pytest.approx(feed, abs=1e-15)
+        np.testing.assert_allclose(env._q, q, rtol=0, atol=1e-15)
+        assert (info["action_clipped"], info["limit_clipped"]) == (clipped, hits)
+        assert info["feed"] == env._feed
+    if mode == "terminal":
+        np.testing.assert_array_equal(env.record.feeds, record.feeds)
 
 
 @pytest.mark.parametrize("kwargs,match", [

@@ -28,7 +28,7 @@ from cdslm_gym.paths import Path, as_path, spiral_path
 from cdslm_gym.robot import RobotConfig
 from cdslm_gym.sim import SimulationDiverged
 from cdslm_gym.sim.distance import DistanceQuery, new_hints
-from cdslm_gym.tipfollow import FeedRecord, ReferenceTable, TipFollower
+from cdslm_gym.tipfollow import _FEED_QUANTUM, FeedRecord, ReferenceTable, TipFollower
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "total_reward"]
 
@@ -294,6 +294,8 @@ class CDSLMEnv(gym.Env, EzPickle):
                               self.drive == "ideal", self._universal, self._cab_a, self._cab_b,
                               self._cab_c)
         self._slack_buf = np.empty(4)
+        self._measure_out = np.empty(len(_kernels.MEASURE_OUT))
+        self._counts = np.zeros(3, dtype=np.int64)  # _kernels.command's
         self._viewer = None
         self._state_ready = False
         # the lookahead points are every stride-th row of an equal-arc table (~0.25 mm)
@@ -393,6 +395,12 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._ref_kp, self._ref_dkp, self._ref_tip_error_array, self._ref_last_feed = tables
         self.reference = ref
         self.max_feed = ref.max_feed
+        _, inv_ds, stride, last = self._look_table
+        h, r, ideal, universal, cab_a, cab_b, cab_c = self._slack_consts
+        self._measure_consts = np.array(
+            [ref.spacing, self._ref_last_feed, h, r, ideal, universal, cab_a, cab_b, cab_c,
+             inv_ds, stride, last, self.lookahead_spacing, self.n_lookahead, ref.goal_arc,
+             0.02], dtype=np.float64)
         self.record.reset()
         self._feed = 0.0
         self._q = np.zeros(self.robot.n_joints)
@@ -416,26 +424,26 @@ class CDSLMEnv(gym.Env, EzPickle):
             view = self._views[sim] = {
                 "tip_body": tip_body,
                 "terminal_dof": _as_slice(ix.joint_dof[-2:]),
-                # the terminal section's cable actuators and tendons (slack = rest - length)
-                "terminal_cables": (_as_slice(ix.cable_actuators[-1]),
-                                    _as_slice(ix.cable_tendons[-1])),
                 "tip_xmat": sim.data.xmat[tip_body].reshape(3, 3),  # a view
                 # views of the data's arrays the step reads (they live as long as the data)
                 "arrays": (sim.data.site_xpos, sim.data.ctrl, sim.data.ten_length),
-                "key_rows": _as_slice(ix.key_sites),
+                "key_index": np.asarray(ix.key_sites, dtype=np.int64),
+                # the terminal section's cable actuators and tendons (slack = rest - length)
+                "cables": np.concatenate([ix.cable_actuators[-1],
+                                          ix.cable_tendons[-1]]).astype(np.int64),
                 "feed_qpos": int(ix.feed_qpos), "joint_qpos": _as_slice(ix.joint_qpos),
                 "tip_rows": np.flatnonzero(is_tip), "body_rows": np.flatnonzero(~is_tip),
                 "distance": None, "hints": new_hints(), "start": sim.save_state()}
         self._view = view
         self._tip_body = view["tip_body"]
-        self._terminal_dof, self._terminal_cables = view["terminal_dof"], view["terminal_cables"]
+        self._terminal_dof = view["terminal_dof"]
         self._tip_xmat, self._feed_qpos = view["tip_xmat"], view["feed_qpos"]
         self._joint_qpos = view["joint_qpos"]
         if self.backend == "mujoco":
             self.control_period = sim.control_period
         self._metrics = self._measure()
         self._state_ready = True
-        obs = self._observation(self._metrics)
+        obs = self._obs
         info = self._info(self._metrics, {k: 0.0 for k in self._reward_names()}, 0, 0)
         if self.render_mode == "human":
             self.render()
@@ -492,39 +500,23 @@ class CDSLMEnv(gym.Env, EzPickle):
     def step(self, action):
         if not self._state_ready:
             raise RuntimeError("call reset() before step()")
-        vals = self._action_values(action)
-        clipped = 0
-        for i, x in enumerate(vals):
-            if x > 1.0 or x < -1.0:
-                vals[i] = 1.0 if x > 1.0 else -1.0
-                clipped += 1
-        df = vals[0] * self.feed_step if self.allow_retraction else \
-            0.5 * (vals[0] + 1.0) * self.feed_step
-        feed = min(max(self._feed + df, 0.0), self.max_feed)
-        # the commanded joints (the terminal pair, or all 2n) move by the increments, held
-        # at the joint limit
-        lim, mjs = self.robot.joint_limit, self.max_joint_step
-        terminal = self.action_mode == "terminal"
-        limit_hits = 0
-        moved = []
-        for prev, x in zip(self._q_list[-2:] if terminal else self._q_list, vals[1:],
-                           strict=True):
-            t = prev + x * mjs
-            if t > lim or t < -lim:
-                t = lim if t > lim else -lim
-                limit_hits += 1
-            moved.append(t)
-        if terminal:
-            self.record.write(feed, moved)
-            # sections still in the guide tube (their replayed feed <= 1e-12) stay straight
-            q_arr = self.record.replay(feed, guide_tolerance=1e-12)
-            q = q_arr.tolist()
-        else:
-            q = moved
-            n_in_guide = self._sections_in_guide(feed)
-            if n_in_guide:
-                q[:2 * n_in_guide] = [0.0] * (2 * n_in_guide)
-            q_arr = np.array(q)
+        a = self._action_array(action)
+        # the feed and the commanded joints (the terminal pair, or all 2n), held at their
+        # limits; the body replayed from the record (or, with all 2n commanded, the
+        # sections in the guide tube straight): one compiled call
+        feeds, angles, n_rec = self.record.kernel_buffers()
+        q_arr = np.empty(self.robot.n_joints)
+        counts = self._counts
+        feed, action_sq = _kernels.command(
+            a, self._feed, self._q, self.feed_step, self.allow_retraction, self.max_feed,
+            self.max_joint_step, self.robot.joint_limit, self.action_mode == "terminal",
+            feeds, angles, n_rec, _FEED_QUANTUM, self.robot.n_sections,
+            self.robot.link_length, q_arr, counts)
+        clipped, limit_hits, n_rec = counts.tolist()
+        if clipped < 0:
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        self.record.set_count(n_rec)
+        q = q_arr.tolist()
         prev_arc = self._metrics.foot_arc
         q_prev = self._q_list
         if self.backend == "mujoco":
@@ -535,7 +527,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             except SimulationDiverged:
                 if not self.terminate_on_divergence:
                     raise
-                return self._diverged_step(vals, clipped, limit_hits)
+                return self._diverged_step(action_sq, clipped, limit_hits)
             self._qdot = sim.data.qvel[self._terminal_dof].tolist()
         else:
             dt = self.control_period
@@ -544,19 +536,19 @@ class CDSLMEnv(gym.Env, EzPickle):
         if self.backend == "kinematic":
             self._set_qpos()
         m = self._metrics = self._measure()
-        terms = self._rewards(m, prev_arc, vals, limit_hits)
+        terms = self._rewards(m, prev_arc, action_sq, limit_hits)
         reward = total_reward(terms)
         at_end = feed >= self.max_feed - 1e-12
         success = bool(at_end and not m.collision and m.tip_error <= self.success_tolerance)
         terminated = bool(at_end or (m.collision and self.terminate_on_collision))
-        obs = self._observation(m)
+        obs = self._obs
         info = self._info(m, terms, clipped, limit_hits)
         info["is_success"] = success
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, False, info
 
-    def _diverged_step(self, vals: list[float], clipped: int, limit_hits: int):
+    def _diverged_step(self, action_sq: float, clipped: int, limit_hits: int):
         """The step's return when the physics diverged (``terminate_on_divergence``):
         terminated, ``info["diverged"]`` True, and the observation, metrics and reward
         terms of the last finite state (the physics' new one may hold NaN), with no
@@ -564,10 +556,10 @@ class CDSLMEnv(gym.Env, EzPickle):
         to go on)."""
         self._diverged = True
         m = self._metrics
-        terms = self._rewards(m, m.foot_arc, vals, limit_hits)
+        terms = self._rewards(m, m.foot_arc, action_sq, limit_hits)
         reward = total_reward(terms)
         info = self._info(m, terms, clipped, limit_hits)
-        return self._observation(m), reward, True, False, info
+        return self._obs.copy(), reward, True, False, info
 
     def baseline_follower(self, method: str = "exact", *, spacing: float = 1e-3) -> TipFollower:
         """A fresh tip-following of this env's path for :meth:`baseline_action`
@@ -604,8 +596,9 @@ class CDSLMEnv(gym.Env, EzPickle):
         return np.concatenate([[a_feed], np.clip(dq / max_dq, -1.0, 1.0)])
 
     # ------------------------------------------------------------------ internals
-    def _action_values(self, action) -> list[float]:
-        """The action as a list of floats, after checking its shape and finiteness."""
+    def _action_array(self, action) -> np.ndarray:
+        """The action as a float64 array, after checking its shape (its finiteness is
+        checked by :func:`cdslm_gym._kernels.command`)."""
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError):
@@ -613,22 +606,7 @@ class CDSLMEnv(gym.Env, EzPickle):
                              f"got {action!r}") from None
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        vals = a.tolist()
-        if not all(map(math.isfinite, vals)):
-            raise ValueError(f"action must be finite, got {vals}")
-        return vals
-
-    def _sections_in_guide(self, feed: float) -> int:
-        """How many sections (the first ones) have their joint centre behind the last key
-        point that may bend (K_k at x <= -L lies in the guide tube): K_k's x is
-        ``feed - (n - k + 1) L``."""
-        r = self.robot
-        n, L = r.n_sections, r.link_length
-        # section k (0-based) is in the guide iff feed - (n - 1 - k) L <= 1e-12
-        count = 0
-        while count < n and feed - (n - 1 - count) * L <= 1e-12:
-            count += 1
-        return count
+        return a
 
     def _set_qpos(self):
         """Kinematic backend: the commanded configuration is the configuration. MuJoCo's
@@ -641,37 +619,33 @@ class CDSLMEnv(gym.Env, EzPickle):
         mujoco.mj_kinematics(self._sim.model, d)
 
     def _measure(self) -> StepMetrics:
-        site_xpos, ctrl, ten_length = self._view["arrays"]
-        kp = site_xpos[self._view["key_rows"]].copy()
-        rot = self._tip_xmat.copy()
-        # Path.closest_near's compiled search; the tip is finite (a diverged physics step
-        # never gets here)
-        px, py, pz = kp[-1].tolist()
-        tip_err, arc = _kernels.foot_near(*self._near_tables, px, py, pz, self._foot_arc,
-                                          0.02)
-        self._foot_arc = arc
-        ref_kp = np.empty_like(kp)
-        ref_err, max_dev, mean_dev = _kernels.reference_deviation(
-            self._ref_kp, self._ref_dkp, self._ref_tip_error_array, self.reference.spacing,
-            self._ref_last_feed, self._feed, kp, ref_kp)
+        """The state's :class:`StepMetrics`, and its observation into ``self._obs`` (a new
+        array), in one compiled call (:func:`cdslm_gym._kernels.measure`) after the
+        clearance (:meth:`_clearance`)."""
         clear_tip = clear_body = self.clearance_radius
         collision = False
         if self._has_obstacles:
             clear_tip, clear_body, collision = self._clearance()
-        q1, q2 = self._q_list[-2], self._q_list[-1]
-        geo = self._geometric_slack(q1, q2)
-        if self.backend == "mujoco":
-            act, ten = self._terminal_cables
-            slack = [max(x, 0.0) for x in (ctrl[act] - ten_length[ten]).tolist()]
-            # Pulling-cable slack beyond what the geometry of the commanded configuration
-            # leaves (the decoupled drive cannot take all of it up, kinematics.pair_slack):
-            # in the physics, lost tension; zero in the kinematic backend by definition.
-            c1, c2 = (0 if q1 >= 0.0 else 2), (1 if q2 >= 0.0 else 3)
-            pulling = max(slack[c1] - geo[c1], 0.0) + max(slack[c2] - geo[c2], 0.0)
-        else:
-            slack, pulling = geo, 0.0
+        view = self._view
+        site_xpos, ctrl, ten_length = view["arrays"]
+        n1 = self.robot.n_sections + 1
+        kp, rot, ref_kp = np.empty((n1, 3)), np.empty((3, 3)), np.empty((n1, 3))
+        out = self._measure_out
+        self._obs = obs = np.empty(self._obs_dim, dtype=np.float32)
+        q = self._q_list
+        qd = self._qdot
+        # the tip is finite: a diverged physics step never gets here
+        _kernels.measure(site_xpos, view["key_index"], self._tip_xmat, *self._near_tables,
+                         self._ref_kp, self._ref_dkp, self._ref_tip_error_array,
+                         self._look_table[0], self._path_arcs, self._path_vertices,
+                         self._measure_consts, self._feed, q[-2], q[-1], qd[0], qd[1],
+                         self._foot_arc, clear_tip, clear_body, self.backend == "mujoco",
+                         ctrl, ten_length, view["cables"], kp, rot, ref_kp, out, obs)
+        (tip_err, arc, ref_err, max_dev, mean_dev, pulling, _, s0, s1, s2,
+         s3) = out.tolist()
+        self._foot_arc = arc
         return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, max_dev, mean_dev,
-                           clear_tip, clear_body, collision, slack, pulling)
+                           clear_tip, clear_body, collision, [s0, s1, s2, s3], pulling)
 
     def _geometric_slack(self, t1: float, t2: float) -> list[float]:
         """Slack (m) of the terminal section's four cables (angles ``t1``, ``t2`` rad) as
@@ -714,10 +688,10 @@ class CDSLMEnv(gym.Env, EzPickle):
         body = min(tip, rest)
         return min(tip, cap), min(body, cap), body < 0.0
 
-    def _rewards(self, m: StepMetrics, prev_arc: float, a: list[float], limit_hits: int):
+    def _rewards(self, m: StepMetrics, prev_arc: float, action_sq: float, limit_hits: int):
         return self.reward_terms(m.tip_error, m.mean_body_deviation, m.foot_arc - prev_arc,
-                                 float(m.collision), limit_hits, m.pulling_slack,
-                                 sum(x * x for x in a), math.exp)
+                                 float(m.collision), limit_hits, m.pulling_slack, action_sq,
+                                 math.exp)
 
     def reward_terms(self, tip_error, mean_body_deviation, arc_advance, collision, limit_hits,
                      pulling_slack, action_sq, exp=np.exp) -> dict:
@@ -735,22 +709,6 @@ class CDSLMEnv(gym.Env, EzPickle):
             "reward_limit": -w["limit"] * (limit_hits + pulling_slack / 1e-3),
             "reward_ctrl": -w["ctrl"] * action_sq,
         }
-
-    def _observation(self, m: StepMetrics) -> np.ndarray:
-        """The observation of ``m``, in the order of ``observation_structure``: the path
-        points (lookahead, foot point) and the reference tip, less the tip, rotated into the
-        tip frame (compiled: :func:`cdslm_gym._kernels.observation`)."""
-        q, qd = self._q_list, self._qdot
-        slack = m.cable_slack
-        obs = np.empty(self._obs_dim, dtype=np.float32)
-        table, inv_ds, stride, last = self._look_table
-        _kernels.observation(table, inv_ds, stride, last, self._path_arcs, self._path_vertices,
-                             m.foot_arc, self.lookahead_spacing, self.n_lookahead,
-                             m.key_points[-1], m.tip_rotation, m.reference_key_points[-1],
-                             (q[-2], q[-1], qd[0], qd[1], self._feed, self._progress(m)),
-                             (m.clearance_tip, m.clearance_body, slack[0], slack[1], slack[2],
-                              slack[3]), obs)
-        return obs
 
     def _progress(self, m: StepMetrics) -> float:
         goal = self.reference.goal_arc
