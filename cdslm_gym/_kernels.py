@@ -9,7 +9,9 @@ trust them (shapes, finiteness, ranges).
 * the record write and replay of :class:`cdslm_gym.tipfollow.FeedRecord`;
 * the env step's derived quantities (:class:`cdslm_gym.envs.CDSLMEnv`): the reference
   configuration and the body's deviation from it, the cables' geometric slack, the
-  observation vector;
+  observation vector; and the single env's step in two calls, :func:`command` (the action
+  applied: feed, commanded joints, record write and replay) before the physics and
+  :func:`measure` (all of the above and the observation) after it;
 * the universal-joint motor chain of the pair drive (:mod:`cdslm_gym.sim.drive`) and the
   simulator's finiteness check.
 

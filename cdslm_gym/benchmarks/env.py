@@ -105,6 +105,8 @@ def vectorised(env_id: str, kwargs: dict, steps: int, n_envs: int = 2, seed: int
                         seed=seed)
     rng = np.random.default_rng(seed)
     venv.reset()
+    for _ in range(4 * kwargs.get("num_courses", 0)):  # each env's course pool first
+        venv.reset()
     for _ in range(5):
         venv.step(_policy_action(env_id, venv.action_space, rng)[None].repeat(n_envs, 0))
     t0 = time.perf_counter()

@@ -293,7 +293,6 @@ class CDSLMEnv(gym.Env, EzPickle):
         self._slack_consts = (self.robot.disc_spacing, self.robot.cable_radius,
                               self.drive == "ideal", self._universal, self._cab_a, self._cab_b,
                               self._cab_c)
-        self._slack_buf = np.empty(4)
         self._measure_out = np.empty(len(_kernels.MEASURE_OUT))
         self._counts = np.zeros(3, dtype=np.int64)  # _kernels.command's
         self._viewer = None
@@ -647,21 +646,16 @@ class CDSLMEnv(gym.Env, EzPickle):
         return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, max_dev, mean_dev,
                            clear_tip, clear_body, collision, [s0, s1, s2, s3], pulling)
 
-    def _geometric_slack(self, t1: float, t2: float) -> list[float]:
-        """Slack (m) of the terminal section's four cables (angles ``t1``, ``t2`` rad) as
-        this env's drive and command chain leave it: rest length minus hole-to-hole length
-        (:func:`kinematics.section_cable_lengths`), >= 0. The ideal drive sets every cable
-        exactly (no slack); the pair drive shortens the pulling cable of each pair by
-        ``d`` and lets the other out by as much, ``d`` exact for the pulling cable of the
-        universal joint (``command_chain="universal"``) or Eq. 2-4 for each angle alone
-        (``"paper"``). Compiled: :func:`cdslm_gym._kernels.geometric_slack`."""
-        out = self._slack_buf
-        _kernels.geometric_slack(t1, t2, *self._slack_consts, out)
-        return out.tolist()
-
     def geometric_slack_many(self, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
-        """:meth:`_geometric_slack` for ``(m,)`` arrays of terminal angles -> ``(m, 4)`` m
-        (for the vector env; the same kernel, row by row)."""
+        """Slack (m) of the terminal section's four cables, ``(m, 4)``, for ``(m,)`` arrays
+        of its angles ``t1``, ``t2`` (rad), as this env's drive and command chain leave it:
+        rest length minus hole-to-hole length (:func:`kinematics.section_cable_lengths`),
+        >= 0. The ideal drive sets every cable exactly (no slack); the pair drive shortens
+        the pulling cable of each pair by ``d`` and lets the other out by as much, ``d``
+        exact for the pulling cable of the universal joint (``command_chain="universal"``)
+        or Eq. 2-4 for each angle alone (``"paper"``). For the vector env; the single env's
+        step computes the same in :func:`cdslm_gym._kernels.measure` (both
+        :func:`cdslm_gym._kernels.geometric_slack`)."""
         t1 = np.ascontiguousarray(t1, dtype=np.float64)
         t2 = np.ascontiguousarray(t2, dtype=np.float64)
         out = np.empty(t1.shape + (4,))
