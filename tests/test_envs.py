@@ -180,6 +180,32 @@ def test_observation_slices_against_independent_computations(drive):
         assert obs[s["cable_slack"]].max() > 1e-4
 
 
+def test_physics_cable_slack_and_pulling_slack_from_the_data():
+    """Physics backend: the observed cable slack is each terminal cable's actuator rest
+    length less its tendon's length in MuJoCo's data (>= 0), and the limit reward charges
+    the pulling cables' slack beyond the commanded geometry's (the pulling cable of each
+    pair: 0 / 1 for a non-negative angle, 2 / 3 for a negative one) at 1 per mm."""
+    env = make(backend="mujoco").unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(6)
+    s = env.observation_structure
+    ix = env.sim.index
+    act, ten = ix.cable_actuators[-1], ix.cable_tendons[-1]
+    charged = 0
+    for _ in range(60):
+        obs, _, _, _, info = env.step(np.array([1.0, *rng.uniform(-1, 1, 2)]))
+        slack = np.maximum(env.data.ctrl[act] - env.data.ten_length[ten], 0.0)
+        np.testing.assert_allclose(obs[s["cable_slack"]], slack, rtol=0, atol=1e-7)
+        t1, t2 = env._q[-2:]
+        geo = env.geometric_slack_many(np.array([t1]), np.array([t2]))[0]
+        pull = [0 if t1 >= 0 else 2, 1 if t2 >= 0 else 3]
+        pulling = float(np.sum(np.maximum(slack[pull] - geo[pull], 0.0)))
+        want = -env.weights["limit"] * (info["limit_clipped"] + pulling / 1e-3)
+        assert info["reward_limit"] == pytest.approx(want, abs=1e-12)
+        charged += pulling > 0
+    assert charged > 0  # the pulling cables do lose tension: the check is not vacuous
+
+
 def test_follow_the_leader_for_any_terminal_commands():
     """With the feed at full step (25 steps per section), K_j now is where K_(j+1) was 25
     steps ago, whatever the agent did with the terminal section."""
