@@ -473,6 +473,9 @@ def measure(site_xpos, key_rows, tip_xmat, v, s, cubic, mean_ds, smooth, ref_kp,
                     consts[6], consts[7], consts[8], geo)
     pulling = 0.0
     if physics:
+        # the pulling cables' slack beyond what the commanded geometry leaves (the decoupled
+        # drive cannot take all of it up, kinematics.pair_slack): in the physics, lost
+        # tension; zero in the kinematic backend by definition
         for c in range(4):
             g = geo[c]
             geo[c] = max(ctrl[cables[c]] - ten_length[cables[4 + c]], 0.0)  # slack now
