@@ -396,10 +396,14 @@ class CDSLMEnv(gym.Env, EzPickle):
         self.max_feed = ref.max_feed
         _, inv_ds, stride, last = self._look_table
         h, r, ideal, universal, cab_a, cab_b, cab_c = self._slack_consts
-        self._measure_consts = np.array(
-            [ref.spacing, self._ref_last_feed, h, r, ideal, universal, cab_a, cab_b, cab_c,
-             inv_ds, stride, last, self.lookahead_spacing, self.n_lookahead, ref.goal_arc,
-             0.02], dtype=np.float64)
+        consts = {"ref_spacing": ref.spacing, "ref_last_feed": self._ref_last_feed,
+                  "disc_spacing": h, "cable_radius": r, "ideal": ideal, "universal": universal,
+                  "cab_a": cab_a, "cab_b": cab_b, "cab_c": cab_c, "look_inv_ds": inv_ds,
+                  "look_stride": stride, "look_last": last,
+                  "lookahead_spacing": self.lookahead_spacing, "n_lookahead": self.n_lookahead,
+                  "goal_arc": ref.goal_arc, "foot_window": 0.02}
+        self._measure_consts = np.array([consts[k] for k in _kernels.MEASURE_CONSTS],
+                                        dtype=np.float64)
         self.record.reset()
         self._feed = 0.0
         self._q = np.zeros(self.robot.n_joints)
@@ -640,6 +644,7 @@ class CDSLMEnv(gym.Env, EzPickle):
                          self._measure_consts, self._feed, q[-2], q[-1], qd[0], qd[1],
                          self._foot_arc, clear_tip, clear_body, self.backend == "mujoco",
                          ctrl, ten_length, view["cables"], kp, rot, ref_kp, out, obs)
+        # in the order of _kernels.MEASURE_OUT
         (tip_err, arc, ref_err, max_dev, mean_dev, pulling, _, s0, s1, s2,
          s3) = out.tolist()
         self._foot_arc = arc
