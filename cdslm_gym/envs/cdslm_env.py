@@ -77,6 +77,7 @@ class StepMetrics(NamedTuple):
     collision: bool
     cable_slack: list  # (4,) m, the terminal section's cables
     pulling_slack: float  # m, terminal pulling-cable slack beyond the geometric slack
+    progress: float  # foot arc / the reference's goal arc, in [0, 1]
 
 
 class CDSLMEnv(gym.Env, EzPickle):
@@ -645,11 +646,12 @@ class CDSLMEnv(gym.Env, EzPickle):
                          self._foot_arc, clear_tip, clear_body, self.backend == "mujoco",
                          ctrl, ten_length, view["cables"], kp, rot, ref_kp, out, obs)
         # in the order of _kernels.MEASURE_OUT
-        (tip_err, arc, ref_err, max_dev, mean_dev, pulling, _, s0, s1, s2,
+        (tip_err, arc, ref_err, max_dev, mean_dev, pulling, progress, s0, s1, s2,
          s3) = out.tolist()
         self._foot_arc = arc
         return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, max_dev, mean_dev,
-                           clear_tip, clear_body, collision, [s0, s1, s2, s3], pulling)
+                           clear_tip, clear_body, collision, [s0, s1, s2, s3], pulling,
+                           progress)
 
     def geometric_slack_many(self, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
         """Slack (m) of the terminal section's four cables, ``(m, 4)``, for ``(m,)`` arrays
@@ -709,16 +711,12 @@ class CDSLMEnv(gym.Env, EzPickle):
             "reward_ctrl": -w["ctrl"] * action_sq,
         }
 
-    def _progress(self, m: StepMetrics) -> float:
-        goal = self.reference.goal_arc
-        return min(max(m.foot_arc / goal, 0.0), 1.0) if goal > 0 else 0.0
-
     def _info(self, m: StepMetrics, terms: dict, clipped: int, limit_hits: int) -> dict:
         info = {
             "tip_error": m.tip_error,
             "tip_position": m.key_points[-1].copy(),
             "reference_tip_error": m.reference_tip_error,
-            "progress": self._progress(m),
+            "progress": m.progress,
             "collision": m.collision,
             "clearance": m.clearance_body,
             "feed": self._feed,
