@@ -159,7 +159,7 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, g
         moved += 1e-12  # rounding
         for gi in range(n_grp):
             if memo_low[i, gi] - moved >= thr:
-                continue  # the bounding sphere is beyond thr of every box of the group
+                continue  # the memo already puts the group beyond thr
             if many and _ring_bound(grp, gi, ox, oy, oz, rad) >= thr:
                 continue  # the bounding sphere is beyond thr of every box of the group
             near = False
