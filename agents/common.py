@@ -59,7 +59,7 @@ def bare_env_id(env_id: str) -> str:
 # ----------------------------------------------------------------------------- the env
 @dataclass(frozen=True)
 class EnvSetup:
-    """The env of a run as a :func:`cdslm_gym.config.load_env_config` document:
+    """The env of a run as a :func:`cdslm_gym.tools.config.load_env_config` document:
     ``env_id``, ``env_kwargs`` (YAML values) and optionally ``path`` / ``robot`` specs."""
 
     env_id: str
@@ -78,8 +78,8 @@ class EnvSetup:
 
     def kwargs(self) -> dict:
         """Keyword arguments for ``gymnasium.make(env_id, ...)`` (path spec turned into a
-        :class:`~cdslm_gym.paths.Path`)."""
-        from cdslm_gym.config import load_env_config
+        :class:`~cdslm_gym.core.paths.Path`)."""
+        from cdslm_gym.tools.config import load_env_config
 
         return load_env_config(self.document()).kwargs
 
@@ -92,7 +92,7 @@ class EnvSetup:
 
 def _read_env_doc(config):
     """The document of an env config (its path and robot specs kept as written, for
-    ``config.yaml``; :func:`~cdslm_gym.config.load_env_config` turns them into objects)."""
+    ``config.yaml``; :func:`~cdslm_gym.tools.config.load_env_config` turns them into objects)."""
     if isinstance(config, Mapping):
         return dict(config)
     name = os.fspath(config)
@@ -112,7 +112,7 @@ def resolve_env(env_id: str | None = None, *, config=None, env_kwargs: Mapping |
     """
     doc = {}
     if config is not None:
-        from cdslm_gym.config import load_env_config
+        from cdslm_gym.tools.config import load_env_config
 
         doc = _read_env_doc(config)
         load_env_config(doc)  # validates keys and values with the project's messages
@@ -154,7 +154,7 @@ class EpisodeTracking(gym.Wrapper):
 
 def vec_episode_tracking(venv):
     """:class:`EpisodeTracking` for an SB3 ``VecEnv`` whose finished envs report their last
-    step's info (as :func:`cdslm_gym.vector.sb3_vec_env` does): the same statistics in the
+    step's info (as :func:`cdslm_gym.envs.vector.sb3_vec_env` does): the same statistics in the
     info of each env's last step."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 

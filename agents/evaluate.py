@@ -6,7 +6,7 @@
     python -m agents.evaluate --model baseline --env cdslm_gym/TipFollow-v0 --backend kinematic
 
 Every method (the saved policy, deterministic, with its ``VecNormalize`` statistics; and
-:class:`~cdslm_gym.baselines.YardstickPolicy`) runs the same episodes: a fresh env each,
+:class:`~cdslm_gym.envs.baseline.YardstickPolicy`) runs the same episodes: a fresh env each,
 reset with the seeds ``seed, seed + 1, ...``, so random paths and obstacle courses are the
 same scenes for all. Per method it reports the tip tracking error (RMSE, mean and max over
 the steps 1..T of every episode, ``info["tip_error"]``: distance of the tip to the
@@ -71,8 +71,8 @@ class Method:
 
 
 def baseline_method(method: str = "exact", *, spacing: float = 1e-3) -> Method:
-    """:class:`~cdslm_gym.baselines.YardstickPolicy` with ``method`` as a :class:`Method`."""
-    from cdslm_gym.baselines import YardstickPolicy
+    """:class:`~cdslm_gym.envs.baseline.YardstickPolicy` with ``method`` as a :class:`Method`."""
+    from cdslm_gym.envs.baseline import YardstickPolicy
 
     def bind(env):
         pol = YardstickPolicy(env, method=method, spacing=spacing)
@@ -284,7 +284,7 @@ def _plots(out: Path, logs_by_method: dict) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from cdslm_gym.plotting import plot_robot_3d
+    from cdslm_gym.tools.plotting import plot_robot_3d
 
     firsts = [logs[0] for logs in logs_by_method.values()]
     n = len(firsts)

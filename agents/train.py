@@ -64,7 +64,7 @@ __all__ = ["train", "build_vec_env", "write_learning_curve", "main", "EVAL_SEED_
 
 #: How training envs are vectorised: SB3's DummyVecEnv / SubprocVecEnv of single envs, or
 #: ``gymnasium.make_vec``'s vector entry point in this process (TipFollow's kinematic
-#: backend is batched in numpy there, :mod:`cdslm_gym.vector`).
+#: backend is batched in numpy there, :mod:`cdslm_gym.envs.vector`).
 VEC_ENVS = ("dummy", "subproc", "batched")
 
 #: The eval env's seeds start here above the training seed (other scenes than training).
@@ -88,7 +88,7 @@ def build_vec_env(setup: EnvSetup, *, n_envs: int, seed: int, monitor_dir: Path 
         import gymnasium as gym
 
         import cdslm_gym  # noqa: F401
-        from cdslm_gym.vector import sb3_vec_env
+        from cdslm_gym.envs.vector import sb3_vec_env
 
         if gym.spec(setup.env_id).vector_entry_point:
             venv = gym.make_vec(setup.env_id, num_envs=n_envs,
@@ -243,7 +243,7 @@ def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None
         vec_env: ``"dummy"`` (default; the envs step in well under a millisecond, so
             subprocesses rarely pay on 2 cores), ``"subproc"``, or ``"batched"``
             (``gymnasium.make_vec``'s vector entry point in this process: TipFollow's
-            kinematic backend batched in numpy, :mod:`cdslm_gym.vector`; other envs as
+            kinematic backend batched in numpy, :mod:`cdslm_gym.envs.vector`; other envs as
             Gymnasium's ``SyncVectorEnv``).
         n_threads: torch threads (``<= 0``: torch's default).
         progress_bar, tensorboard, verbose: SB3's.

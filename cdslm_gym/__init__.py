@@ -1,8 +1,8 @@
 """cdslm_gym: the cable-driven snake-like manipulator of Xue & Fan (2022) as a
 Gymnasium environment, with its kinematics and exact tip-following."""
 
+from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.envs import ENV_IDS, register_envs
-from cdslm_gym.robot import RobotConfig
 
 register_envs()
 

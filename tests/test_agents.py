@@ -24,7 +24,7 @@ from agents.common import (  # noqa: E402
     prepare_hyperparams,
     resolve_env,
 )
-from cdslm_gym.paths import spiral_path  # noqa: E402
+from cdslm_gym.core.paths import spiral_path  # noqa: E402
 from cdslm_gym.tipfollow import follow_path  # noqa: E402
 
 KINEMATIC = REPO_ROOT / "configs" / "tipfollow_spiral_kinematic.yaml"

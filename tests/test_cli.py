@@ -1,8 +1,8 @@
 import json
 
-from cdslm_gym import cli
-from cdslm_gym.reproduce import METHOD_ORDER
 from cdslm_gym.tipfollow import METHODS
+from cdslm_gym.tools import cli
+from cdslm_gym.tools.reproduce import METHOD_ORDER
 
 
 def test_every_method_is_reproduced():
@@ -61,7 +61,7 @@ def test_courses_renders_each_course_with_the_baseline_in_it(tmp_path, capsys):
     import gymnasium as gym
     import pytest
 
-    from cdslm_gym.gallery import course_frames
+    from cdslm_gym.tools.gallery import course_frames
 
     out = tmp_path / "c.png"
     assert cli.main(["courses", "--seeds", "3", "4", "--backend", "kinematic", "--width",

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
+from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.courses import (
     COURSE_KINDS,
     MIN_OBSTACLE_X,
@@ -23,7 +24,6 @@ from cdslm_gym.courses import (
     path_from_dict,
     random_smooth_path,
 )
-from cdslm_gym.robot import RobotConfig
 from cdslm_gym.sim import CDSLMSim, Cylinder, PipeSection, PlateWithHole, Scene
 from cdslm_gym.tipfollow import TipFollower, follow_path
 
@@ -202,7 +202,7 @@ def test_sweep_reads_the_reference(courses):
     """The sweep's key points (read off the course's table) are the lazily made reference's
     (follow_feeds on the sweep feeds, max_feed last); a course read back from its dict
     makes the same reference; one made with neither reference nor table is refused."""
-    from cdslm_gym.courses import Course, _sweep_key_points
+    from cdslm_gym.courses.design import Course, _sweep_key_points
 
     for seed in (1, 2, 3):
         course = courses[seed]
@@ -481,8 +481,8 @@ def test_course_kernels_equal_the_numpy_geometry(courses):
     distances (random, parallel and degenerate segments), the blocked axis distance
     against the brute-force minimum over every swept segment, and the radial need of a
     sweep against _line_window's windows."""
-    from cdslm_gym import _course_kernels as ck
-    from cdslm_gym import courses as cm
+    from cdslm_gym.courses import design as cm
+    from cdslm_gym.courses import kernels as ck
 
     rng = np.random.default_rng(3)
     p = rng.normal(size=(400, 4, 3)) * 0.1
@@ -526,7 +526,7 @@ def test_course_clearance_counts_every_contact(courses, shrink):
     pipe course as made and with its bore narrowed into the reference body."""
     import dataclasses
 
-    from cdslm_gym.courses import _grid_feeds, course_clearance
+    from cdslm_gym.courses.design import _grid_feeds, course_clearance
     from cdslm_gym.sim import ModelIndex, Scene, build_model
 
     course = courses[1]

@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import cdslm_gym
-from cdslm_gym.baselines import YardstickPolicy
+from cdslm_gym.core.kinematics import key_points
+from cdslm_gym.core.paths import helix_path, spiral_path
 from cdslm_gym.envs import CDSLMEnv
-from cdslm_gym.kinematics import key_points
-from cdslm_gym.paths import helix_path, spiral_path
+from cdslm_gym.envs.baseline import YardstickPolicy
 from cdslm_gym.tipfollow import follow_path
 
 BACKENDS = ("kinematic", "mujoco")
@@ -141,7 +141,7 @@ def test_observation_slices_against_independent_computations(drive):
     (lookahead from ``path.point_at``, the foot from the batched exact ``path.closest``, the
     reference tip from ``follow_path``), and the cable slack is rest minus hole-to-hole
     length (``kinematics.cable_lengths``) of the drive that holds the commanded angles."""
-    from cdslm_gym.kinematics import cable_lengths
+    from cdslm_gym.core.kinematics import cable_lengths
 
     env = make(backend="kinematic", drive=drive).unwrapped
     env.reset(seed=0)
@@ -388,7 +388,7 @@ def test_sb3_subproc_vec_env():
 def test_configs_load_and_make():
     from pathlib import Path
 
-    from cdslm_gym.config import load_env_config
+    from cdslm_gym.tools.config import load_env_config
 
     files = sorted(Path(__file__).parent.parent.joinpath("configs").glob("*.yaml"))
     env_files = [f for f in files if "env_id" in f.read_text()]

@@ -6,8 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from cdslm_gym import kinematics as K
-from cdslm_gym.robot import RobotConfig
+from cdslm_gym.core import kinematics as K
+from cdslm_gym.core.robot import RobotConfig
 
 R = RobotConfig()
 LIM = R.joint_limit

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
-from cdslm_gym.paths import (
+from cdslm_gym.core.paths import (
     ParametricPath,
     PolylinePath,
     SplinePath,

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from cdslm_gym.robot import RobotConfig
+from cdslm_gym.core.robot import RobotConfig
 
 
 def test_defaults_are_the_papers():

@@ -12,8 +12,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdslm_gym import kinematics as K
-from cdslm_gym.robot import RobotConfig
+from cdslm_gym.core import kinematics as K
+from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.sim import (
     Box,
     CDSLMSim,

@@ -5,9 +5,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdslm_gym.kinematics import key_points
-from cdslm_gym.paths import PolylinePath, arc_path, helix_path, line_path, sine_path, spiral_path
-from cdslm_gym.robot import RobotConfig
+from cdslm_gym.core.kinematics import key_points
+from cdslm_gym.core.paths import (
+    PolylinePath,
+    arc_path,
+    helix_path,
+    line_path,
+    sine_path,
+    spiral_path,
+)
+from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.tipfollow import (
     METHODS,
     PathTooShortError,

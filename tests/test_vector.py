@@ -1,12 +1,12 @@
-"""The batched kinematic TipFollow (cdslm_gym.vector) against single envs, step by step."""
+"""The batched kinematic TipFollow (cdslm_gym.envs.vector) against single envs, step by step."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import cdslm_gym  # noqa: F401
-from cdslm_gym.paths import PolylinePath, SplinePath, spiral_path
-from cdslm_gym.vector import TipFollowVectorEnv, make_vector_env, sb3_vec_env
+from cdslm_gym.core.paths import PolylinePath, SplinePath, spiral_path
+from cdslm_gym.envs.vector import TipFollowVectorEnv, make_vector_env, sb3_vec_env
 
 KEYS = ("tip_error", "reference_tip_error", "progress", "feed", "body_deviation", "clearance",
         "action_clipped", "limit_clipped", "is_success", "reward_tip", "reward_body",

@@ -6,7 +6,7 @@
 
 from gymnasium.envs.registration import register, registry
 
-from cdslm_gym.envs.cdslm_env import CDSLMEnv, ObstacleCourseEnv, StepMetrics, TipFollowEnv
+from cdslm_gym.envs.base import CDSLMEnv, ObstacleCourseEnv, StepMetrics, TipFollowEnv
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_IDS",
            "register_envs"]
@@ -18,11 +18,11 @@ def register_envs() -> None:
     """Register the environments with Gymnasium (idempotent)."""
     if "cdslm_gym/TipFollow-v0" not in registry:
         # max_feed 0.75 m: the paper's Sect. 4 experiment (125 steps of 6 mm).
-        # the vector entry point batches the kinematic backend (cdslm_gym.vector)
-        register(id="cdslm_gym/TipFollow-v0", entry_point="cdslm_gym.envs.cdslm_env:TipFollowEnv",
-                 vector_entry_point="cdslm_gym.vector:make_vector_env",
+        # the vector entry point batches the kinematic backend (cdslm_gym.envs.vector)
+        register(id="cdslm_gym/TipFollow-v0", entry_point="cdslm_gym.envs.base:TipFollowEnv",
+                 vector_entry_point="cdslm_gym.envs.vector:make_vector_env",
                  kwargs={"max_feed": 0.75}, max_episode_steps=400)
     if "cdslm_gym/ObstacleCourse-v0" not in registry:
         register(id="cdslm_gym/ObstacleCourse-v0",
-                 entry_point="cdslm_gym.envs.cdslm_env:ObstacleCourseEnv",
+                 entry_point="cdslm_gym.envs.base:ObstacleCourseEnv",
                  max_episode_steps=400)

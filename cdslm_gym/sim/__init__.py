@@ -2,7 +2,7 @@
 cable-sheath tendons, gear-rack motors, water and obstacles.
 
 * :func:`build_model` / :func:`build_mjcf` / :func:`build_spec` - the model from a
-  :class:`~cdslm_gym.robot.RobotConfig` and a :class:`Scene` (robot and world apart:
+  :class:`~cdslm_gym.core.robot.RobotConfig` and a :class:`Scene` (robot and world apart:
   :func:`build_robot_spec`, :func:`add_scene`);
 * :class:`WaterOptions`, :class:`RobotPhysics`, :class:`SolverOptions` - medium, physics
   beyond the geometry, integration;

@@ -23,9 +23,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from cdslm_gym import _kernels, kinematics
-from cdslm_gym._validation import as_float_array, check_real
-from cdslm_gym.robot import RobotConfig
+from cdslm_gym.core import kinematics
+from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.core.validation import as_float_array, check_real
+from cdslm_gym.sim import drive_kernels
 from cdslm_gym.sim.model import ModelIndex
 
 __all__ = [
@@ -200,10 +201,10 @@ def universal_joint_to_motor(joint_angles, robot: RobotConfig | None = None) -> 
 def _universal_motor(th: np.ndarray, robot: RobotConfig) -> np.ndarray:
     """:func:`universal_joint_to_motor` for checked ``(..., 2n)`` angles: the inner cable's
     length in the closed form of :func:`kinematics.section_cable_lengths` (with |sin|, the
-    inner cable of either sign), compiled (:func:`cdslm_gym._kernels.universal_motor`)."""
+    inner cable of either sign), compiled (:func:`cdslm_gym.sim.drive_kernels.universal_motor`)."""
     rows = np.ascontiguousarray(th, dtype=np.float64).reshape(-1, th.shape[-1])
     out = np.empty_like(rows)
-    _kernels.universal_motor_many(rows, robot.disc_spacing, robot.cable_radius,
+    drive_kernels.universal_motor_many(rows, robot.disc_spacing, robot.cable_radius,
                                   2.0 * robot.reduction / robot.gear_diameter, out)
     return out.reshape(th.shape)
 

@@ -16,7 +16,7 @@ Frames and names (DESIGN.md, kinematics.py):
   of ``carriage`` for k = 1) with hinge ``joint_(2k-1)`` about (0, 0, 1), and its child
   body ``link_k`` at the same point with hinge ``joint_(2k)`` about (0, -1, 0), so that the
   link frame is ``Q_k = Rz(theta_(2k-1)) R_(-y)(theta_(2k))`` of the previous one
-  (:func:`cdslm_gym.kinematics.section_rotation`); the link's x axis runs along it and
+  (:func:`cdslm_gym.core.kinematics.section_rotation`); the link's x axis runs along it and
   site ``K(k+1)`` sits at (L, 0, 0) in it;
 * qpos = (feed, theta_1, ..., theta_2n), Table 1's order;
 * cables: tendon ``cable_k_c`` (c = 0..3 on +y, +z, -y, -z, :data:`CABLE_ANGLES`) through
@@ -43,9 +43,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from cdslm_gym import kinematics
-from cdslm_gym.kinematics import CABLE_ANGLES
-from cdslm_gym.robot import RobotConfig
+from cdslm_gym.core import kinematics
+from cdslm_gym.core.kinematics import CABLE_ANGLES
+from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.sim.options import (
     DEFAULT_WATER,
     GRAVITY,

@@ -1,6 +1,7 @@
-"""Physical and numerical options of the MuJoCo model that :class:`~cdslm_gym.robot.RobotConfig`
-does not hold: the medium (:class:`WaterOptions`), the arm's physics beyond its geometry
-(:class:`RobotPhysics`) and the integration (:class:`SolverOptions`).
+"""Physical and numerical options of the MuJoCo model that
+:class:`~cdslm_gym.core.robot.RobotConfig` does not hold: the medium (:class:`WaterOptions`),
+the arm's physics beyond its geometry (:class:`RobotPhysics`)
+and the integration (:class:`SolverOptions`).
 
 All in SI units. Every field is validated on construction; a bad value raises ``ValueError``
 or ``TypeError`` naming the field, the value and the allowed range.
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cdslm_gym._validation import as_float_array, check_int, check_real
+from cdslm_gym.core.validation import as_float_array, check_int, check_real
 
 __all__ = [
     "WaterOptions",

@@ -13,7 +13,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from cdslm_gym._validation import as_float_array, check_real
+from cdslm_gym.core.validation import as_float_array, check_real
 
 __all__ = ["add_path"]
 

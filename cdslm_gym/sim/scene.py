@@ -22,7 +22,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from cdslm_gym._validation import as_float_array, check_int, check_real
+from cdslm_gym.core.validation import as_float_array, check_int, check_real
 
 __all__ = [
     "Sphere",

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from cdslm_gym import _kernels
-from cdslm_gym._validation import check_int, check_real
-from cdslm_gym.robot import RobotConfig
+from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.core.validation import check_int, check_real
+from cdslm_gym.sim import drive_kernels
 from cdslm_gym.sim.drive import (
     CableState,
     cable_state,
@@ -323,7 +323,7 @@ class CDSLMSim:
                               else cables, np.empty(idx.motor_gain.shape[1]),
                               (r.disc_spacing, r.cable_radius, 2.0 * r.reduction / r.gear_diameter))
         cables, motors, consts = self._pair_map
-        _kernels.universal_motor(joint_angles, *consts, motors)
+        drive_kernels.universal_motor(joint_angles, *consts, motors)
         ctrl = self.data.ctrl
         ctrl[idx.feed_actuator] = feed
         ctrl[cables] = idx.motor_gain @ motors + idx.rest_straight
@@ -361,7 +361,7 @@ class CDSLMSim:
             d = self.data
             views = self._state_views = (d, (d.qpos, d.qvel, d.qacc, d.warning.number,
                                              _WATCHED_INDEX))
-        if _kernels.step_ok(*views[1], self._warnings):
+        if drive_kernels.step_ok(*views[1], self._warnings):
             return
         self._diverged = True
         counts = self._warning_counts()

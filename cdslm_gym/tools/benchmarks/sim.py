@@ -1,6 +1,6 @@
 """Benchmark: the MuJoCo model's step and control period beside Gymnasium's Ant-v5 step.
 
-``cdslm-gym bench sim`` (or ``python -m cdslm_gym.benchmarks.sim``) times, in one run:
+``cdslm-gym bench sim`` (or ``python -m cdslm_gym.tools.benchmarks.sim``) times, in one run:
 
 * one ``mj_step`` of the default underwater model (``CDSLMSim()``: 7 sections, water with
   buoyancy, drag and a current), the arm fed out and moving between random targets;

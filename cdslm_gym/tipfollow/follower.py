@@ -40,15 +40,15 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import minimize
 
-from cdslm_gym import _kernels
-from cdslm_gym._validation import check_int, check_real
-from cdslm_gym.kinematics import (
+from cdslm_gym.core.kinematics import (
     cable_lengths,
     dh_frames,
     key_points,
 )
-from cdslm_gym.paths import Path, as_path
-from cdslm_gym.robot import RobotConfig, as_robot
+from cdslm_gym.core.paths import Path, as_path
+from cdslm_gym.core.robot import RobotConfig, as_robot
+from cdslm_gym.core.validation import check_int, check_real
+from cdslm_gym.tipfollow import record_kernels
 
 __all__ = [
     "METHODS",
@@ -62,11 +62,12 @@ __all__ = [
     "FeedRecord",
     "ReferenceTable",
     "follow_feeds",
+    "FEED_QUANTUM",
 ]
 
 METHODS = ("yardstick", "yardstick-interp", "exact", "bisection", "optimization")
 
-_FEED_QUANTUM = 1e-12  # m: feeds closer than this share one record
+FEED_QUANTUM = 1e-12  # m: feeds closer than this share one record
 _EYE3 = np.eye(3)
 _ZERO2 = np.zeros(2)
 
@@ -76,7 +77,7 @@ class PathTooShortError(ValueError):
 
 
 def _feed_key(feed: float) -> int:
-    return int(round(feed / _FEED_QUANTUM))
+    return int(round(feed / FEED_QUANTUM))
 
 
 class TerminalRecord(NamedTuple):
@@ -110,7 +111,8 @@ class TipFollower:
     for the sphere's centre, and so on back to the feed line) is solved once and kept.
 
     Args:
-        path: a :class:`~cdslm_gym.paths.Path` starting at the origin (or ``(m, 3)`` waypoints).
+        path: a :class:`~cdslm_gym.core.paths.Path` starting at the origin (or ``(m, 3)``
+            waypoints).
         robot: the arm; default ``RobotConfig()``.
         method: one of ``"yardstick"``, ``"yardstick-interp"``, ``"exact"``, ``"bisection"``.
         spacing: spacing (m) of the yardstick's equal-arc-length points (Sect. 3.1).
@@ -157,19 +159,19 @@ class TipFollower:
 
     def solve(self, feed: float) -> TerminalRecord:
         """The terminal section's record at ``feed`` (m, in [0, n L]), solving it if needed."""
-        feed = check_real("feed", feed, low=0.0, high=self.max_feed + _FEED_QUANTUM)
+        feed = check_real("feed", feed, low=0.0, high=self.max_feed + FEED_QUANTUM)
         return self._solve(feed)
 
     def _solve(self, feed: float) -> TerminalRecord:
         return self._solve_key(_feed_key(feed))
 
     def _solve_key(self, key: int) -> TerminalRecord:
-        """Records are keyed by the feed in units of ``_FEED_QUANTUM``: integer keys make
+        """Records are keyed by the feed in units of ``FEED_QUANTUM``: integer keys make
         ``feed - L`` the same record however the feed was reached."""
         rec = self._records.get(key)
         if rec is not None:
             return rec
-        feed = key * _FEED_QUANTUM
+        feed = key * FEED_QUANTUM
         if key <= 0:
             tip = np.array([feed, 0.0, 0.0])
             rec = TerminalRecord(feed, np.zeros(2), np.eye(3), tip, tip, 0.0, -1.0, -1)
@@ -182,7 +184,7 @@ class TipFollower:
         L = self._L
         prev_key = key - self._key_L
         if prev_key <= 0:
-            centre = np.array([prev_key * _FEED_QUANTUM, 0.0, 0.0])  # K_n on the feed line
+            centre = np.array([prev_key * FEED_QUANTUM, 0.0, 0.0])  # K_n on the feed line
             r_prev = _EYE3
             arc_lo, prev_index = feed, -1  # chord <= arc + (L - f) < L before arc f
         else:
@@ -263,14 +265,14 @@ class TipFollower:
         L2 = L * L
         records = self._records
         n_k = len(keys)
-        feed = np.array(keys, dtype=float) * _FEED_QUANTUM
+        feed = np.array(keys, dtype=float) * FEED_QUANTUM
         centre = np.zeros((n_k, 3))
         r_prev = np.broadcast_to(_EYE3, (n_k, 3, 3)).copy()
         arc_lo = feed.copy()  # on the feed line: chord <= arc + (L - f) < L before arc f
         for row, key in enumerate(keys):
             prev_key = key - self._key_L
             if prev_key <= 0:
-                centre[row, 0] = prev_key * _FEED_QUANTUM
+                centre[row, 0] = prev_key * FEED_QUANTUM
             else:
                 prev = records[prev_key]
                 centre[row], r_prev[row] = prev.tip, prev.rotation
@@ -536,7 +538,7 @@ class TipFollower:
     def joint_angles(self, feed: float) -> np.ndarray:
         """All 2n joint angles at ``feed`` by replay: section k gets the terminal record at
         ``feed - (n - k) L`` (zero while that lies on the feed line). ``(2n,)`` rad."""
-        feed = check_real("feed", feed, low=0.0, high=self.max_feed + _FEED_QUANTUM)
+        feed = check_real("feed", feed, low=0.0, high=self.max_feed + FEED_QUANTUM)
         return self._replay(feed)
 
     def _replay(self, feed: float) -> np.ndarray:
@@ -680,7 +682,7 @@ def follow_path(path, robot: RobotConfig | None = None, *, step: float = 0.006,
     """Feed the arm along ``path`` in ``n_steps`` steps of ``step`` metres (Sect. 3-4).
 
     Args:
-        path: a :class:`~cdslm_gym.paths.Path` starting at the origin, or ``(m, 3)`` waypoints.
+        path: a :class:`~cdslm_gym.core.paths.Path` starting at the origin, or ``(m, 3)`` waypoints.
         robot: the arm; default ``RobotConfig()`` (the paper's).
         step: feed step s (m), in (0, L].
         n_steps: number of feed steps; ``n_steps * step`` must not exceed ``n L`` (the
@@ -786,7 +788,7 @@ def follow_feeds(follower: TipFollower, feeds, *, step: float) -> TipFollowResul
         raise TypeError(f"follower must be a TipFollower, got {type(follower).__name__}")
     f = np.asarray(feeds, dtype=np.float64)
     if f.ndim != 1 or f.size < 2 or f[0] != 0.0 or np.any(np.diff(f) <= 0.0) \
-            or f[-1] > follower.max_feed + _FEED_QUANTUM:
+            or f[-1] > follower.max_feed + FEED_QUANTUM:
         raise ValueError(f"feeds must increase from 0 to at most n L = {follower.max_feed} m "
                          f"(at least 2 of them), got {f.size} feeds from "
                          f"{f[:1].tolist()} to {f[-1:].tolist()}")
@@ -910,12 +912,13 @@ class FeedRecord:
         if feed < 0.0:
             raise ValueError(f"feed must be >= 0, got {feed}")
         feeds, angles, n = self.kernel_buffers()
-        self.set_count(_kernels.record_write(feeds, angles, n, feed, a0, a1, _FEED_QUANTUM))
+        self.set_count(record_kernels.record_write(feeds, angles, n, feed, a0, a1, FEED_QUANTUM))
 
     def kernel_buffers(self) -> tuple[np.ndarray, np.ndarray, int]:
         """``(feeds (K,), angles (K, 2), count)``: the record's arrays, with room for one
-        more record, for a compiled writer (:func:`cdslm_gym._kernels.record_write`, as in
-        the env's :func:`cdslm_gym._kernels.command`), which gives the new count to
+        more record, for a compiled writer
+        (:func:`~cdslm_gym.tipfollow.record_kernels.record_write`, as in
+        the env's :func:`cdslm_gym.envs.step_kernels.command`), which gives the new count to
         :meth:`set_count`."""
         if self._n >= self._feeds.size:  # room for one more: double it
             self._feeds = np.concatenate([self._feeds, np.zeros(self._feeds.size)])
@@ -929,7 +932,7 @@ class FeedRecord:
     def at(self, feed: float) -> tuple[float, float]:
         """The recorded terminal angles at ``feed`` (interpolated; zero for feed <= 0)."""
         out = np.empty(2)
-        _kernels.record_replay(self._feeds, self._angles, self._n, float(feed), 1, 0.0, 0.0,
+        record_kernels.record_replay(self._feeds, self._angles, self._n, float(feed), 1, 0.0, 0.0,
                                out)
         return float(out[0]), float(out[1])
 
@@ -938,7 +941,7 @@ class FeedRecord:
         zero where that feed is at most ``guide_tolerance`` (m; the section is still on the
         feed line). ``(2n,)`` rad, a new array."""
         r = self.robot
-        _kernels.record_replay(self._feeds, self._angles, self._n, float(feed), r.n_sections,
+        record_kernels.record_replay(self._feeds, self._angles, self._n, float(feed), r.n_sections,
                                r.link_length, guide_tolerance, self._out)
         return self._out.copy()
 

@@ -59,7 +59,7 @@ def baseline_actions(env_id: str = "cdslm_gym/TipFollow-v0") -> np.ndarray:
     backend, seed 0), ``(steps, 3)``: what a trained agent's actions look like, replayed
     by :func:`single` so that only the env is timed."""
     import cdslm_gym  # noqa: F401
-    from cdslm_gym.baselines import YardstickPolicy
+    from cdslm_gym.envs.baseline import YardstickPolicy
 
     env = gym.make(env_id, backend="kinematic")
     env.reset(seed=0)
@@ -120,7 +120,7 @@ def vectorised(env_id: str, kwargs: dict, steps: int, n_envs: int = 2, seed: int
 
 def batched(env_id: str, kwargs: dict, steps: int, num_envs: int, seed: int = 0) -> float:
     """Total steps per second of ``gymnasium.make_vec(env_id, num_envs)`` in this process:
-    ours through its vector entry point (:class:`cdslm_gym.vector.TipFollowVectorEnv`),
+    ours through its vector entry point (:class:`cdslm_gym.envs.vector.TipFollowVectorEnv`),
     the peer's as a ``SyncVectorEnv``."""
     import cdslm_gym  # noqa: F401
 

@@ -7,8 +7,8 @@ import argparse
 
 import numpy as np
 
-from cdslm_gym.paths import spiral_path
-from cdslm_gym.robot import RobotConfig
+from cdslm_gym.core.paths import spiral_path
+from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.tipfollow import follow_path
 
 METHODS_TIMED = ("exact", "yardstick", "yardstick-interp", "bisection", "optimization")

@@ -53,11 +53,11 @@ import mujoco
 import numpy as np
 from scipy.optimize import minimize
 
-from cdslm_gym import _course_kernels as _ck
-from cdslm_gym._validation import as_float_array, check_int, check_real
-from cdslm_gym.kinematics import key_points
-from cdslm_gym.paths import ParametricPath, Path, SplinePath, _with_recipe
-from cdslm_gym.robot import RobotConfig, as_robot
+from cdslm_gym.core.kinematics import key_points
+from cdslm_gym.core.paths import ParametricPath, Path, SplinePath, _with_recipe
+from cdslm_gym.core.robot import RobotConfig, as_robot
+from cdslm_gym.core.validation import as_float_array, check_int, check_real
+from cdslm_gym.courses import kernels as _ck
 from cdslm_gym.sim import (
     Box,
     Cylinder,
@@ -188,7 +188,7 @@ def random_smooth_path(rng: np.random.Generator, *, robot: RobotConfig | None = 
     before carried on at half its size plus a fresh random part), the initial heading
     uniform within ``max_initial_angle`` of +x, and the heading kept within
     ``max_heading`` of +x (so x grows along the path: it cannot turn back into the guide
-    tube or cross itself). A C2 cubic spline (:class:`~cdslm_gym.paths.SplinePath`, start
+    tube or cross itself). A C2 cubic spline (:class:`~cdslm_gym.core.paths.SplinePath`, start
     tangent = initial heading, natural end) runs through them. A candidate is kept when
 
     * every tangent of the spline is within ``max_heading`` of +x, and
@@ -219,7 +219,7 @@ def random_smooth_path(rng: np.random.Generator, *, robot: RobotConfig | None = 
         max_tries: candidates drawn before giving up, 1..10000.
 
     Returns:
-        A :class:`~cdslm_gym.paths.SplinePath` starting at the origin; its ``waypoints``
+        A :class:`~cdslm_gym.core.paths.SplinePath` starting at the origin; its ``waypoints``
         and ``start_tangent`` (an attribute added here, (3,) unit) rebuild it
         (:func:`path_from_dict` of ``{"type": "spline", "waypoints": ..., "start_tangent":
         ...}``).
@@ -341,7 +341,7 @@ def bend_path(lead_in: float, radius: float, angle: float, after: float, *,
     arc of ``radius`` m through ``angle`` rad turning toward ``toward`` (its part across +x),
     then ``after`` m straight. Tangent-continuous; parametrised by arc length.
 
-    (:func:`~cdslm_gym.paths.arc_path` is the planar case without the straight run after.)
+    (:func:`~cdslm_gym.core.paths.arc_path` is the planar case without the straight run after.)
 
     Args:
         lead_in: m, >= 0. radius: m, > 0. angle: rad, in (0, pi]. after: m, >= 0.
@@ -663,7 +663,7 @@ class Course:
 
     Attributes:
         kind: one of :data:`COURSE_KINDS`.
-        path: the reference path, from the origin (:class:`~cdslm_gym.paths.Path`).
+        path: the reference path, from the origin (:class:`~cdslm_gym.core.paths.Path`).
         scene: the obstacles (:class:`~cdslm_gym.sim.Scene`, no floor).
         max_feed: the feed (m) up to which the guarantee holds.
         clearance: the designed smallest distance (m) between the reference body (and the

@@ -1,0 +1,31 @@
+"""Compiled (numba) kernel of a section's four cable lengths in closed form (Eq. 2-4 for
+the universal joint), the one implementation of the formula of
+:func:`cdslm_gym.core.kinematics.section_cable_lengths`.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+__all__ = ['cable_lengths4']
+
+
+@njit(cache=True)
+def cable_lengths4(t1, t2, h, r):
+    """The four cable lengths (m) of a section with angles ``t1``, ``t2`` (rad), disc
+    spacing ``h`` and cable radius ``r``, in closed form: with holes ``a = (-h/2, y, z)``,
+    ``b = (h/2, y, z)`` (y, z = +-r) and Q the section's rotation,
+    ``L^2 = |Q b - a|^2 = h^2/2 + 2 r^2 - 2 a.Q b``, i.e.
+
+        L_0,2^2 = h^2/2 (1 + c1 c2) + 2 r^2 (1 - c1) -+ h r s1 (1 + c2),
+        L_1,3^2 = h^2/2 (1 + c1 c2) + 2 r^2 (1 - c2) -+ h r s2 (1 + c1)
+
+    (c_i, s_i the cosine and sine of t1, t2); for one rotation alone the in-plane pair is
+    Eq. 2-4. Returns ``(L0, L1, L2, L3)``."""
+    c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
+    base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
+    u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
+    b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
+    return math.sqrt(b1 - u1), math.sqrt(b2 - u2), math.sqrt(b1 + u1), math.sqrt(b2 + u2)

@@ -1,0 +1,389 @@
+"""A batched ``TipFollow`` for the kinematic backend: ``num_envs`` arms stepped together (the
+forward kinematics of all of them in one numpy call, the single env's compiled kernels row
+by row), the vector entry point of ``cdslm_gym/TipFollow-v0``.
+
+``gymnasium.make_vec("cdslm_gym/TipFollow-v0", num_envs=64, backend="kinematic")`` returns a
+:class:`TipFollowVectorEnv`; for the MuJoCo backend (or options it does not batch) the
+vector entry point returns Gymnasium's ``SyncVectorEnv`` of single envs instead.
+:func:`sb3_vec_env` wraps it as a Stable-Baselines3 ``VecEnv``.
+
+Every quantity comes from the same home as in :class:`~cdslm_gym.envs.CDSLMEnv` (the
+env's validation, reference table, lookahead table and reward terms; the core's forward
+kinematics, Eq. 6; the kernels of :mod:`cdslm_gym.envs.step_kernels` for the foot point, the record,
+the reference, the slack and the observation), and each step equals the single env's given
+the same actions (a test checks it to 1e-12): the single env places the arm with MuJoCo's
+forward kinematics, this one with :func:`kinematics.link_frames`, which equal MuJoCo's
+frames to 1e-15 m.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from cdslm_gym.core.kinematics import link_frames
+from cdslm_gym.core.validation import check_int
+from cdslm_gym.envs import step_kernels
+from cdslm_gym.envs.base import CDSLMEnv, total_reward
+from cdslm_gym.tipfollow import FEED_QUANTUM, record_kernels
+
+__all__ = ["TipFollowVectorEnv", "make_vector_env", "sb3_vec_env"]
+
+_INFO_KEYS = ("tip_error", "reference_tip_error", "progress", "collision", "clearance", "feed",
+              "body_deviation", "action_clipped", "limit_clipped", "diverged", "is_success")
+# keyword arguments of CDSLMEnv the batched env cannot take (other values than these)
+_UNBATCHED = {"backend": "kinematic", "random_path": False, "action_mode": "terminal",
+              "allow_retraction": False, "render_mode": None}
+
+
+def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
+                    **kwargs) -> VectorEnv:
+    """The vector entry point of ``cdslm_gym/TipFollow-v0``: :class:`TipFollowVectorEnv`
+    where the options allow (kinematic backend, fixed path, terminal actions, no
+    retraction, no rendering), else a ``SyncVectorEnv`` of ``num_envs`` single envs with
+    the same options."""
+    num_envs = check_int("num_envs", num_envs, low=1)
+    kwargs.setdefault("backend", "mujoco")  # the registered default
+    if all(kwargs.get(k, v) == v for k, v in _UNBATCHED.items()):
+        return TipFollowVectorEnv(num_envs, max_episode_steps=max_episode_steps, **kwargs)
+
+    def single():
+        return gym.make("cdslm_gym/TipFollow-v0", max_episode_steps=max_episode_steps, **kwargs)
+
+    return gym.vector.SyncVectorEnv([single] * num_envs,
+                                    autoreset_mode=AutoresetMode.SAME_STEP)
+
+
+class TipFollowVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~cdslm_gym.envs.TipFollowEnv` (kinematic backend) in
+    one batch: the same spaces (batched), rewards, ``info`` keys and episode ends, with
+    Gymnasium's ``SAME_STEP`` autoreset (a finished env starts over within the step; its
+    last observation and info are in ``info["final_obs"]`` and ``info["final_info"]``).
+
+    Args:
+        num_envs: >= 1.
+        max_episode_steps: truncation (as the registration's ``TimeLimit``), or None.
+        **kwargs: as :class:`~cdslm_gym.envs.CDSLMEnv`, except that ``backend`` must be
+            ``"kinematic"`` and ``random_path``, ``action_mode="full"``,
+            ``allow_retraction`` and rendering are not batched (ValueError naming the
+            argument; :func:`make_vector_env` falls back to single envs for them).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None, **kwargs):
+        self.num_envs = check_int("num_envs", num_envs, low=1)
+        self.max_episode_steps = None if max_episode_steps is None else check_int(
+            "max_episode_steps", max_episode_steps, low=1)
+        kwargs.setdefault("backend", "kinematic")
+        for key, allowed in _UNBATCHED.items():
+            if kwargs.get(key, allowed) != allowed:
+                raise ValueError(f"TipFollowVectorEnv batches {key}={allowed!r} only, got "
+                                 f"{key}={kwargs[key]!r}; use make_vector_env (it falls back "
+                                 "to single envs) or gymnasium.make_vec(..., "
+                                 "vectorization_mode='sync')")
+        # One single env holds the validated options, the reference table and the path's
+        # tables: the batch reads them, so each idea keeps one home.
+        self.env = env = CDSLMEnv(**kwargs)
+        env.reset(seed=0)
+        if env._has_obstacles:
+            raise ValueError("TipFollowVectorEnv batches scenes without obstacles only")
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.observation_space = batch_space(env.observation_space, self.num_envs)
+        self.action_space = batch_space(env.action_space, self.num_envs)
+        self.observation_structure = env.observation_structure
+        self.robot, self.path, self.reference = env.robot, env.path, env.reference
+        self.max_feed = env.max_feed
+        self._state_ready = False
+        self._capacity = 0
+        self.render_mode = None
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        """All envs at the start: the arm straight, feed 0 (nothing random: the path is
+        fixed). Returns ``(obs (num_envs, dim), info)``."""
+        if isinstance(seed, list | tuple):
+            seed = None if seed[0] is None else int(seed[0])
+        super().reset(seed=seed)
+        N = self.num_envs
+        self._feed = np.zeros(N)
+        self._q = np.zeros((N, self.robot.n_joints))
+        self._qdot = np.zeros((N, 2))
+        self._foot_arc = np.zeros(N)
+        self._steps = np.zeros(N, dtype=np.int64)
+        self._grow(64, fresh=True)
+        self._n_rec = np.ones(N, dtype=np.int64)
+        n1 = self.robot.n_sections + 1
+        self._kp, self._ref_kp = np.zeros((N, n1, 3)), np.zeros((N, n1, 3))
+        self._rot = np.zeros((N, 3, 3))
+        self._tip_error, self._ref_err = np.zeros(N), np.zeros(N)
+        self._max_dev, self._mean_dev = np.zeros(N), np.zeros(N)
+        self._slack = np.zeros((N, 4))
+        self._measure()
+        self._state_ready = True
+        obs = self._observation(np.arange(N))
+        info = self._info(np.arange(N), {k: np.zeros(N) for k in self.env._reward_names()},
+                          np.zeros(N, dtype=np.int64), np.zeros(N, dtype=np.int64),
+                          np.zeros(N, dtype=bool))
+        return obs, info
+
+    def step(self, actions):
+        if not self._state_ready:
+            raise RuntimeError("call reset() before step()")
+        N = self.num_envs
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            i = int(np.argmax(~np.all(np.isfinite(a), axis=1)))
+            raise ValueError(f"actions must be finite, got {a[i].tolist()} for env {i}")
+        clipped = np.count_nonzero(np.abs(a) > 1.0, axis=1)
+        a = np.clip(a, -1.0, 1.0)
+        env = self.env
+        feed = np.minimum(self._feed + 0.5 * (a[:, 0] + 1.0) * env.feed_step, self.max_feed)
+        lim = self.robot.joint_limit
+        term = self._q[:, -2:] + a[:, 1:] * env.max_joint_step
+        limit_hits = np.count_nonzero(np.abs(term) > lim, axis=1)
+        term = np.clip(term, -lim, lim)
+        self._write(feed, term)
+        prev_arc = self._foot_arc.copy()
+        q = self._replay(feed)
+        self._qdot = (q[:, -2:] - self._q[:, -2:]) / env.control_period
+        self._feed, self._q = feed, q
+        self._measure()
+        self._steps += 1
+        rows = np.arange(N)
+        terms = env.reward_terms(self._tip_error, self._mean_dev, self._foot_arc - prev_arc,
+                                 np.zeros(N), limit_hits, np.zeros(N),
+                                 np.einsum("ij,ij->i", a, a))
+        reward = total_reward(terms)
+        at_end = feed >= self.max_feed - 1e-12
+        success = at_end & (self._tip_error <= env.success_tolerance)
+        terminated = at_end.copy()
+        # as Gymnasium's TimeLimit: truncated at the limit, whether or not also terminated
+        truncated = self._steps >= self.max_episode_steps if self.max_episode_steps \
+            is not None else np.zeros(N, dtype=bool)
+        obs = self._observation(rows)
+        info = self._info(rows, terms, clipped, limit_hits, success)
+        done = terminated | truncated
+        if done.any():
+            info = self._autoreset(np.flatnonzero(done), obs, info)
+        return obs, reward, terminated, truncated, info
+
+    def close_extras(self, **kwargs):
+        self.env.close()
+
+    # ------------------------------------------------------------------ record / replay
+    def _grow(self, capacity: int, fresh: bool = False) -> None:
+        """Room for ``capacity`` records per env (the rows of ``FeedRecord``'s arrays)."""
+        N = self.num_envs
+        feeds = np.zeros((N, capacity))
+        angles = np.zeros((N, capacity, 2))
+        if not fresh:
+            feeds[:, :self._capacity] = self._rec_feed
+            angles[:, :self._capacity] = self._rec_angles
+        self._rec_feed, self._rec_angles, self._capacity = feeds, angles, capacity
+
+    def _write(self, feed: np.ndarray, term: np.ndarray) -> None:
+        """:meth:`FeedRecord.write <cdslm_gym.tipfollow.FeedRecord.write>` for every env
+        (the same kernel, row by row)."""
+        if int(self._n_rec.max()) >= self._capacity:
+            self._grow(2 * self._capacity)
+        record_kernels.record_write_many(self._rec_feed, self._rec_angles, self._n_rec, feed,
+                                   np.ascontiguousarray(term), FEED_QUANTUM)
+
+    def _replay(self, feed: np.ndarray) -> np.ndarray:
+        """:meth:`FeedRecord.replay <cdslm_gym.tipfollow.FeedRecord.replay>` for every env,
+        sections in the guide tube straight: ``(num_envs, 2n)`` rad."""
+        out = np.empty((self.num_envs, self.robot.n_joints))
+        record_kernels.record_replay_many(self._rec_feed, self._rec_angles, self._n_rec, feed,
+                                    self.robot.n_sections, self.robot.link_length, 1e-12, out)
+        return out
+
+    # ------------------------------------------------------------------ measurement
+    def _measure(self, rows: np.ndarray | None = None) -> None:
+        """Key points, tip frame, tip error and foot arc, reference and body deviation and
+        cable slack of the envs ``rows`` (default all): the batched
+        :meth:`CDSLMEnv._measure`."""
+        env = self.env
+        if rows is None:
+            rows = slice(None)
+        q, feed = self._q[rows], self._feed[rows]
+        frames = link_frames(q, self.robot, feed=feed)
+        kp = np.ascontiguousarray(frames[..., :3, 3])
+        self._kp[rows] = kp
+        self._rot[rows] = frames[:, -1, :3, :3]
+        self._tip_error[rows], self._foot_arc[rows] = self.path.closest_near_many(
+            kp[:, -1], self._foot_arc[rows])
+        m = kp.shape[0]
+        ref_kp = np.empty_like(kp)
+        err, worst, mean = np.empty(m), np.empty(m), np.empty(m)
+        record_kernels.reference_deviation_many(env._ref_kp, env._ref_dkp, env._ref_tip_error_array,
+                                          self.reference.spacing, env._ref_last_feed,
+                                          np.ascontiguousarray(feed), kp, ref_kp, err, worst,
+                                          mean)
+        self._ref_kp[rows], self._ref_err[rows] = ref_kp, err
+        self._max_dev[rows], self._mean_dev[rows] = worst, mean
+        self._slack[rows] = env.geometric_slack_many(q[:, -2], q[:, -1])
+
+    def _observation(self, rows: np.ndarray) -> np.ndarray:
+        """:meth:`CDSLMEnv._observation` for the envs ``rows``: the same kernel, row by row."""
+        env = self.env
+        n = rows.size
+        head = np.empty((n, 6))
+        head[:, 0:2] = self._q[rows, -2:]
+        head[:, 2:4] = self._qdot[rows]
+        head[:, 4] = self._feed[rows]
+        head[:, 5] = self._progress(rows)
+        tail = np.empty((n, 6))
+        tail[:, 0:2] = env.clearance_radius
+        tail[:, 2:] = self._slack[rows]
+        obs = np.empty((n, env.observation_space.shape[0]), dtype=np.float32)
+        table, inv_ds, stride, last = env._look_table
+        step_kernels.observation_many(table, inv_ds, stride, last, env._path_arcs,
+                                  env._path_vertices, np.ascontiguousarray(self._foot_arc[rows]),
+                                  env.lookahead_spacing, env.n_lookahead,
+                                  np.ascontiguousarray(self._kp[rows, -1]),
+                                  np.ascontiguousarray(self._rot[rows]),
+                                  np.ascontiguousarray(self._ref_kp[rows, -1]), head, tail, obs)
+        return obs
+
+    def _progress(self, rows: np.ndarray) -> np.ndarray:
+        goal = self.reference.goal_arc
+        if goal <= 0:
+            return np.zeros(rows.size)
+        return np.clip(self._foot_arc[rows] / goal, 0.0, 1.0)
+
+    def _info(self, rows, terms, clipped, limit_hits, success) -> dict[str, Any]:
+        """Gymnasium's vector info: one ``(num_envs,)`` array per key of the single env's
+        ``info``, each with its all-true ``_key`` mask."""
+        N = rows.size
+        values = {
+            "tip_error": self._tip_error[rows], "reference_tip_error": self._ref_err[rows],
+            "progress": self._progress(rows), "collision": np.zeros(N, dtype=bool),
+            "clearance": np.full(N, self.env.clearance_radius), "feed": self._feed[rows],
+            "body_deviation": self._max_dev[rows], "action_clipped": clipped,
+            "limit_clipped": limit_hits, "diverged": np.zeros(N, dtype=bool),
+            "is_success": success, "tip_position": self._kp[rows, -1].copy(),
+        }
+        values.update({k: np.asarray(v, dtype=np.float64) for k, v in terms.items()})
+        info: dict[str, Any] = {}
+        mask = np.ones(N, dtype=bool)
+        for key, value in values.items():
+            info[key] = value
+            info[f"_{key}"] = mask
+        return info
+
+    def _autoreset(self, done: np.ndarray, obs: np.ndarray, info: dict) -> dict:
+        """``SAME_STEP`` autoreset of the envs ``done``: their final observation and info
+        into ``info["final_obs"]`` / ``info["final_info"]``, then their state, observation
+        and info are those of a fresh episode."""
+        N = self.num_envs
+        final_obs = np.full(N, None, dtype=object)
+        for i in done.tolist():
+            final_obs[i] = obs[i].copy()
+        mask = np.zeros(N, dtype=bool)
+        mask[done] = True
+        final_info = {}
+        for key, value in info.items():
+            if key.startswith("_"):
+                final_info[key] = mask
+            else:
+                arr = np.zeros_like(value)
+                arr[done] = value[done]
+                final_info[key] = arr
+        # fresh episodes
+        self._feed[done] = 0.0
+        self._q[done] = 0.0
+        self._qdot[done] = 0.0
+        self._foot_arc[done] = 0.0
+        self._steps[done] = 0
+        self._n_rec[done] = 1
+        self._rec_feed[done] = 0.0
+        self._rec_angles[done] = 0.0
+        self._measure(done)
+        obs[done] = self._observation(done)
+        zero = {k: np.zeros(done.size) for k in self.env._reward_names()}
+        fresh = self._info(done, zero, np.zeros(done.size, dtype=np.int64),
+                           np.zeros(done.size, dtype=np.int64), np.zeros(done.size, dtype=bool))
+        for key, value in fresh.items():
+            if not key.startswith("_"):
+                info[key][done] = value
+        info["final_obs"], info["_final_obs"] = final_obs, mask
+        info["final_info"], info["_final_info"] = final_info, mask
+        return info
+
+
+def sb3_vec_env(venv: VectorEnv):
+    """A Stable-Baselines3 ``VecEnv`` over a Gymnasium vector env with ``SAME_STEP``
+    autoreset (e.g. :class:`TipFollowVectorEnv`): SB3's conventions (done = terminated or
+    truncated, ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]``, a
+    list of per-env info dicts)."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    class _SB3VecEnv(VecEnv):
+        def __init__(self, venv):
+            mode = venv.metadata.get("autoreset_mode")
+            if mode != AutoresetMode.SAME_STEP:
+                raise ValueError(f"venv must autoreset in SAME_STEP mode, got {mode!r}")
+            self.venv = venv
+            super().__init__(venv.num_envs, venv.single_observation_space,
+                             venv.single_action_space)
+            self._actions = None
+            self._seed = None
+
+        def reset(self):
+            obs, _ = self.venv.reset(seed=self._seed)
+            self._seed = None
+            return obs
+
+        def step_async(self, actions):
+            self._actions = actions
+
+        def step_wait(self):
+            obs, rew, term, trunc, info = self.venv.step(self._actions)
+            dones = term | trunc
+            infos = []
+            keys = [k for k in info if not k.startswith("_") and k not in
+                    ("final_obs", "final_info")]
+            final = info.get("final_info", {})
+            for i in range(self.num_envs):
+                if dones[i]:
+                    d = {k: _item(final[k][i]) for k in keys if k in final}
+                    d["terminal_observation"] = info["final_obs"][i]
+                    d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+                else:
+                    d = {k: _item(info[k][i]) for k in keys}
+                infos.append(d)
+            return obs, rew.astype(np.float32), dones, infos
+
+        def close(self):
+            self.venv.close()
+
+        def seed(self, seed=None):
+            self._seed = seed
+            return [seed] * self.num_envs
+
+        def get_attr(self, attr_name, indices=None):
+            return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+        def set_attr(self, attr_name, value, indices=None):
+            setattr(self.venv, attr_name, value)
+
+        def env_method(self, method_name, *args, indices=None, **kwargs):
+            result = getattr(self.venv, method_name)(*args, **kwargs)
+            return [result] * len(self._get_indices(indices))
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False] * len(self._get_indices(indices))
+
+    return _SB3VecEnv(venv)
+
+
+def _item(value):
+    return value.item() if isinstance(value, np.generic) else value
