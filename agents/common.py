@@ -28,7 +28,8 @@ import yaml
 
 __all__ = ["ALGO_NAMES", "REPO_ROOT", "HYPERPARAMS_DIR", "MONITOR_KEYWORDS", "EnvSetup",
            "Prepared", "algo_class", "bare_env_id", "resolve_env", "load_hyperparams",
-           "parse_key_values", "prepare_hyperparams", "make_env",
+           "parse_key_values", "prepare_hyperparams", "make_env", "read_yaml", "check_env_id",
+           "check_env_kwargs", "check_model_kwargs",
            "EpisodeTracking", "versions"]
 
 ALGO_NAMES = ("ppo", "sac", "td3")
@@ -90,16 +91,82 @@ class EnvSetup:
         return gym.make(self.env_id, **{**self.kwargs(), **overrides})
 
 
+def read_yaml(name: str, what: str):
+    """The parsed YAML file ``name``; a ValueError naming ``what`` and the position of a
+    syntax error (or a missing file)."""
+    if not os.path.isfile(name):
+        raise ValueError(f"{what} {name!r} does not exist")
+    try:
+        with open(name) as fh:
+            return yaml.safe_load(fh)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise ValueError(f"{what} {name!r} is not valid YAML: {problem}{where}") from None
+
+
 def _read_env_doc(config):
     """The document of an env config (its path and robot specs kept as written, for
     ``config.yaml``; :func:`~cdslm_gym.tools.config.load_env_config` turns them into objects)."""
     if isinstance(config, Mapping):
-        return dict(config)
-    name = os.fspath(config)
-    if not os.path.isfile(name):
-        raise ValueError(f"env config file {name!r} does not exist")
-    with open(name) as fh:
-        return yaml.safe_load(fh)
+        doc, name = dict(config), "<mapping>"
+    else:
+        name = os.fspath(config)
+        doc = read_yaml(name, "env config file")
+    if not isinstance(doc, Mapping):
+        raise ValueError(f"env config {name!r} must be a mapping with env_id and env_kwargs, "
+                         f"got {type(doc).__name__}")
+    for key in ("env_kwargs", "path", "robot"):
+        if doc.get(key) is not None and not isinstance(doc[key], Mapping):
+            raise ValueError(f"{key} in env config {name!r} must be a mapping (key: value), "
+                             f"got {type(doc[key]).__name__} {doc[key]!r}")
+    return dict(doc)
+
+
+def check_env_id(env_id) -> str:
+    """``env_id`` if Gymnasium knows it (a ``"module:"`` prefix is imported first); a
+    ValueError listing the cdslm_gym ids otherwise."""
+    import cdslm_gym
+
+    if not isinstance(env_id, str) or not env_id:
+        raise ValueError(f"env id must be a non-empty str, got {env_id!r}")
+    if ":" in env_id:
+        import importlib
+
+        module = env_id.split(":", 1)[0]
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            raise ValueError(f"env id {env_id!r}: module {module!r} cannot be imported") \
+                from None
+    if bare_env_id(env_id) not in gym.registry:
+        raise ValueError(f"unknown env id {env_id!r}; the ids of cdslm_gym are "
+                         f"{', '.join(cdslm_gym.ENV_IDS)}")
+    return env_id
+
+
+def check_env_kwargs(env_id: str, kwargs: Mapping, *, what: str = "env_kwargs") -> None:
+    """A ValueError naming every key of ``kwargs`` that the env's constructor does not take
+    (and the keys it takes); the values are the env's to check."""
+    import inspect
+
+    from gymnasium.envs.registration import load_env_creator
+
+    entry = gym.spec(bare_env_id(env_id)).entry_point
+    creator = load_env_creator(entry) if isinstance(entry, str) else entry
+    try:
+        params = inspect.signature(creator).parameters
+    except (TypeError, ValueError):
+        return
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return
+    allowed = [n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY,
+                                                         p.POSITIONAL_OR_KEYWORD)]
+    unknown = [k for k in kwargs if k not in allowed]
+    if unknown:
+        raise ValueError(f"{what}: {bare_env_id(env_id)} takes no keyword {unknown[0]!r}; "
+                         f"it takes {', '.join(allowed)}")
 
 
 def resolve_env(env_id: str | None = None, *, config=None, env_kwargs: Mapping | None = None,
@@ -121,7 +188,9 @@ def resolve_env(env_id: str | None = None, *, config=None, env_kwargs: Mapping |
         raise ValueError("give an env id (--env) or a config file naming one (--config)")
     if env_id is not None and cfg_id is not None and bare_env_id(env_id) != bare_env_id(cfg_id):
         raise ValueError(f"--env {env_id!r} disagrees with the config's env_id {cfg_id!r}")
+    check_env_id(env_id or cfg_id)
     kwargs = {**dict(doc.get("env_kwargs") or {}), **dict(env_kwargs or {})}
+    check_env_kwargs(env_id or cfg_id, kwargs, what="env_kwargs (--config, --env-kwargs)")
     if backend is not None:
         if backend not in ("mujoco", "kinematic"):
             raise ValueError(f"backend must be 'mujoco' or 'kinematic', got {backend!r}")
@@ -205,10 +274,10 @@ def load_hyperparams(algo: str, env_id: str, source=None, backend: str | None = 
         table, name = source, "<mapping>"
     else:
         name = os.fspath(source)
-        if not os.path.isfile(name):
-            raise ValueError(f"hyperparameter file {name!r} does not exist")
-        with open(name) as fh:
-            table = yaml.safe_load(fh) or {}
+        table = read_yaml(name, "hyperparameter file") or {}
+        if not isinstance(table, Mapping):
+            raise ValueError(f"hyperparameter file {name!r} must map env ids to "
+                             f"hyperparameters, got {type(table).__name__}")
     key = bare_env_id(env_id)
     if backend is not None and f"{key}@{backend}" in table:
         key = f"{key}@{backend}"
@@ -304,12 +373,16 @@ def prepare_hyperparams(raw: Mapping) -> Prepared:
     if bad:
         raise ValueError(f"hyperparameter keys {bad} are not supported by agents/train.py; "
                          "train with python -m rl_zoo3.train for those")
-    n_envs = int(hp.pop("n_envs", 1))
-    if n_envs < 1:
+    n_envs = hp.pop("n_envs", 1)
+    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     n_timesteps = hp.pop("n_timesteps", None)
     n_timesteps = None if n_timesteps is None else int(float(n_timesteps))
-    env_kwargs = dict(hp.pop("env_kwargs", None) or {})
+    env_kwargs = hp.pop("env_kwargs", None) or {}
+    if not isinstance(env_kwargs, Mapping):
+        raise ValueError(f"hyperparameter env_kwargs must be a mapping, got "
+                         f"{type(env_kwargs).__name__} {env_kwargs!r}")
+    env_kwargs = dict(env_kwargs)
     normalize = hp.pop("normalize", False)
     if isinstance(normalize, str):
         normalize = _eval_python("normalize", normalize)
@@ -349,6 +422,21 @@ def prepare_hyperparams(raw: Mapping) -> Prepared:
         noise = (noise_type.strip(), float(noise_std))
     hp.setdefault("policy", "MlpPolicy")
     return Prepared(hp, n_envs, n_timesteps, normalize, env_kwargs, noise)
+
+
+def check_model_kwargs(algo: str, kwargs: Mapping) -> None:
+    """A ValueError naming the first key of ``kwargs`` (hyperparameters left for the
+    algorithm's constructor) that ``algo``'s class does not take, with the keys it takes."""
+    import inspect
+
+    params = inspect.signature(algo_class(algo).__init__).parameters
+    allowed = [n for n in params if n not in ("self", "env", "seed", "device", "verbose",
+                                               "tensorboard_log", "_init_setup_model")]
+    unknown = [k for k in kwargs if k not in params or k not in allowed]
+    if unknown:
+        raise ValueError(f"hyperparameter {unknown[0]!r} is not one of {algo}'s (-params / "
+                         f"--hyperparams); it takes {', '.join(sorted(allowed))}, n_envs, "
+                         "n_timesteps, normalize, env_kwargs, noise_type, noise_std")
 
 
 # ----------------------------------------------------------------------------- provenance

@@ -27,6 +27,7 @@ if not __package__:  # run as a file (python agents/demo.py): make the package i
 from agents.common import REPO_ROOT
 from agents.evaluate import compare, format_table
 from agents.train import train
+from cdslm_gym.tools.cliutil import HelpFormatter, add_debug_flag, guarded_main, plain
 
 __all__ = ["DEFAULT_TIMESTEPS", "demo", "main"]
 
@@ -49,29 +50,41 @@ def demo(*, timesteps: int = DEFAULT_TIMESTEPS, seed: int = 0, out="runs/demo",
     return rows, run, out / "report", t1 - t0, time.perf_counter() - t1
 
 
+EPILOG = """examples:
+  python -m agents.demo                      # about 3 minutes on 2 CPU cores
+  python -m agents.demo --timesteps 20000    # a quick look
+  python -m agents.demo --seed 1 --episodes 2 --out runs/demo-seed1"""
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.demo",
-                                 description=__doc__.split("\n\n")[0])
+                                 description=plain(__doc__.split("\n\n")[0]),
+                                 formatter_class=HelpFormatter, epilog=EPILOG)
     ap.add_argument("--timesteps", type=int, default=DEFAULT_TIMESTEPS,
-                    help=f"PPO training budget (default {DEFAULT_TIMESTEPS})")
-    ap.add_argument("--seed", type=int, default=0)
+                    help="PPO training budget, >= 1")
+    ap.add_argument("--seed", type=int, default=0, help="training and evaluation seed")
     ap.add_argument("--episodes", type=int, default=1,
                     help="evaluation episodes (the spiral is the same every episode)")
     ap.add_argument("--out", default="runs/demo",
                     help="folder for the run (ppo-<timesteps>-seed<seed>/) and report/")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_debug_flag(ap)
     args = ap.parse_args(argv)
     if args.timesteps < 1:
         ap.error(f"--timesteps must be >= 1, got {args.timesteps}")
-    rows, run, report, t_train, t_eval = demo(
-        timesteps=args.timesteps, seed=args.seed, out=args.out, episodes=args.episodes,
-        progress_bar=not args.no_progress)
-    print(f"\nPPO, {args.timesteps} timesteps on cdslm_gym/TipFollow-v0 (kinematic backend, "
-          f"the paper's spiral), seed {args.seed}: trained in {t_train:.0f} s, evaluated in "
-          f"{t_eval:.0f} s\n")
-    print(format_table(rows))
-    print(f"\nrun: {run}\nreport: {report / 'report.md'}")
-    return 0
+
+    def body() -> int:
+        rows, run, report, t_train, t_eval = demo(
+            timesteps=args.timesteps, seed=args.seed, out=args.out, episodes=args.episodes,
+            progress_bar=not args.no_progress)
+        print(f"\nPPO, {args.timesteps} timesteps on cdslm_gym/TipFollow-v0 (kinematic "
+              f"backend, the paper's spiral), seed {args.seed}: trained in {t_train:.0f} s, "
+              f"evaluated in {t_eval:.0f} s\n")
+        print(format_table(rows))
+        print(f"\nrun: {run}\nreport: {report / 'report.md'}")
+        return 0
+
+    return guarded_main("agents.demo", body, debug=args.debug)
 
 
 if __name__ == "__main__":

@@ -39,6 +39,22 @@ if not __package__:  # run as a file (python agents/evaluate.py): make the packa
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from agents.common import EnvSetup, algo_class, bare_env_id, parse_key_values, resolve_env
+from agents.runfolder import (
+    INCOMPLETE,
+    load_run_config,
+    load_vecnormalize,
+    read_vecnormalize,
+    save_vecnormalize,
+    vecnormalize_file,
+)
+from cdslm_gym.tools.cliutil import (
+    HelpFormatter,
+    add_debug_flag,
+    check_device,
+    check_writable,
+    guarded_main,
+    plain,
+)
 
 __all__ = ["TABLE_COLUMNS", "EpisodeLog", "Method", "baseline_method", "load_agent",
            "agent_method", "run_episodes", "summarize", "evaluate", "compare",
@@ -93,55 +109,109 @@ class Agent:
     model_path: Path
 
 
-def load_agent(source, *, which: str = "final", device: str = "cpu") -> Agent:
-    """Load a run folder of :func:`agents.train.train` (or a ``.zip`` inside one: the
-    final or best model, or a checkpoint, each with its own statistics).
-
-    ``which`` (for a folder): ``"final"`` (``model.zip`` and ``vecnormalize.pkl``) or
-    ``"best"`` (``best/best_model.zip`` and ``best/vecnormalize.pkl``, the best eval)."""
-    from agents.train import load_run_config
-
-    src = Path(source)
+def _stats_files(src: Path, which: str) -> tuple[Path, Path, Path]:
+    """``(run_dir, model_path, vecnormalize .pkl name)`` of a run folder or a model file."""
     if src.is_file():
-        model_path = src
         run_dir = src.parent if (src.parent / "config.yaml").exists() else src.parent.parent
         parts = src.stem.rsplit("_", 2)  # checkpoints: <algo>_<N>_steps.zip
         vn = (src.parent / f"{parts[0]}_vecnormalize_{parts[1]}_steps.pkl"
               if src.parent.name == "checkpoints" and len(parts) == 3
               else src.parent / "vecnormalize.pkl")
-    elif src.is_dir():
-        run_dir = src
+        return run_dir, src, vn
+    if src.is_dir():
         if which == "final":
-            model_path, vn = src / "model.zip", src / "vecnormalize.pkl"
-        elif which == "best":
-            model_path, vn = src / "best" / "best_model.zip", src / "best" / "vecnormalize.pkl"
-        else:
-            raise ValueError(f"which must be 'final' or 'best', got {which!r}")
-    else:
-        raise ValueError(f"model {source!r} is neither a run folder nor a model file")
+            return src, src / "model.zip", src / "vecnormalize.pkl"
+        if which == "best":
+            return src, src / "best" / "best_model.zip", src / "best" / "vecnormalize.pkl"
+        raise ValueError(f"which must be 'final' or 'best', got {which!r}")
+    raise ValueError(f"model {str(src)!r} is neither a run folder nor a model file")
+
+
+def _statistics(model_path: Path, pkl: Path, cfg: dict, trust_pickle: bool) -> Path | None:
+    """The ``.npz`` statistics of a model (converted from SB3's pickle only when
+    ``trust_pickle``), or None for a run without normalisation."""
+    npz = vecnormalize_file(pkl)
+    if cfg.get("normalize") is None and not npz.is_file():
+        return None
+    if npz.is_file():
+        read_vecnormalize(npz)  # refuses a broken file before any work
+        return npz
+    if not pkl.is_file():
+        raise ValueError(f"{model_path} was trained on normalised observations but its "
+                         f"statistics {npz} are missing")
+    if not trust_pickle:
+        raise ValueError(f"{model_path} has its statistics only as a pickle ({pkl.name}, "
+                         "written before version 2 of the run folder); loading a pickle runs "
+                         "the code it holds: if you trust its source, pass --trust-pickle "
+                         f"once (trust_pickle=True), which writes {npz.name} beside it")
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    env = resolve_env(config=cfg["env"]).make()
+    try:
+        vn = VecNormalize.load(str(pkl), DummyVecEnv([lambda: env]))
+    except Exception as exc:  # noqa: BLE001 - whatever a broken pickle raises
+        raise ValueError(f"statistics {pkl} cannot be read ({type(exc).__name__}: {exc})") \
+            from None
+    finally:
+        env.close()
+    return save_vecnormalize(vn, npz)
+
+
+def load_agent(source, *, which: str = "final", device: str = "cpu",
+               trust_pickle: bool = False) -> Agent:
+    """Load a run folder of :func:`agents.train.train` (or a ``.zip`` inside one: the
+    final or best model, or a checkpoint, each with its own statistics).
+
+    ``which`` (for a folder): ``"final"`` (``model.zip`` and ``vecnormalize.npz``) or
+    ``"best"`` (``best/best_model.zip`` and ``best/vecnormalize.npz``, the best eval).
+    The statistics are read as plain arrays (:func:`agents.runfolder.load_vecnormalize`);
+    a run folder that has them only as SB3's pickle is refused unless ``trust_pickle``.
+    Note that an SB3 ``model.zip`` holds pickled objects too: load only models you trust.
+    An incomplete run folder (training killed) is refused."""
+    run_dir, model_path, pkl = _stats_files(Path(source), which)
+    if (run_dir / INCOMPLETE).exists():
+        load_run_config(run_dir)  # refuses it, saying why
     if not model_path.is_file():
         raise ValueError(f"no model file {model_path} (train one with python -m agents.train)")
     cfg = load_run_config(run_dir)
-    if cfg.get("normalize") is not None and not vn.is_file():
-        raise ValueError(f"{model_path} was trained on normalised observations but its "
-                         f"statistics {vn} are missing")
-    model = algo_class(cfg["algo"]).load(model_path, device=device)
+    vn = _statistics(model_path, pkl, cfg, trust_pickle)
+    check_device(device, what="device")
+    try:
+        model = algo_class(cfg["algo"]).load(model_path, device=device)
+    except Exception as exc:  # noqa: BLE001 - a truncated or foreign zip raises anything
+        raise ValueError(f"model file {model_path} cannot be loaded as a {cfg['algo']} model "
+                         f"(truncated or not an SB3 zip: {type(exc).__name__}: {exc})") \
+            from None
+    src = Path(source)
     suffix = f" [{src.stem}]" if src.is_file() else "" if which == "final" else f" [{which}]"
-    return Agent(f"{cfg['algo']} ({run_dir.name}){suffix}", model,
-                 vn if vn.is_file() else None, cfg, run_dir, model_path)
+    return Agent(f"{cfg['algo']} ({run_dir.name}){suffix}", model, vn, cfg, run_dir,
+                 model_path)
+
+
+def _check_spaces(agent: Agent, env) -> None:
+    """A ValueError when ``env``'s observation or action space is not the one the model
+    was trained on (other env_kwargs change what the policy sees)."""
+    for what, ours, theirs in (("observation", env.observation_space,
+                                agent.model.observation_space),
+                               ("action", env.action_space, agent.model.action_space)):
+        if ours.shape != theirs.shape:
+            raise ValueError(f"the env's {what} shape {ours.shape} differs from the "
+                             f"{theirs.shape} that {agent.model_path} was trained on: the "
+                             f"env kwargs (--config / --env-kwargs) must keep its {what}s "
+                             f"(trained with {agent.config['env'].get('env_kwargs')})")
 
 
 def agent_method(agent: Agent) -> Method:
     """A loaded :class:`Agent` as a :class:`Method`: observations normalised with the
     run's statistics (not updated), deterministic actions."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
     def bind(env):
+        _check_spaces(agent, env)
         model = agent.model
         if agent.vecnormalize is None:
             return lambda obs: model.predict(obs, deterministic=True)[0]
-        vn = VecNormalize.load(str(agent.vecnormalize), DummyVecEnv([lambda: env]))
-        vn.training, vn.norm_reward = False, False
+        vn = load_vecnormalize(agent.vecnormalize, DummyVecEnv([lambda: env]))
         return lambda obs: model.predict(vn.normalize_obs(obs), deterministic=True)[0]
 
     return Method(agent.name, bind, {"kind": "agent", "algo": agent.config["algo"],
@@ -347,7 +417,9 @@ def _report_md(rows, setup: EnvSetup, methods, seeds, files, wall) -> str:
             lines.append(f"* **{m.name}**: `YardstickPolicy(env, method="
                          f"\"{m.info.get('solver')}\")`")
     lines += ["", "## Files", ""] + [f"* `{f.name}`" for f in files]
-    lines += ["", f"Command: `{shlex.join(sys.orig_argv)}` ({wall:.1f} s)", ""]
+    lines += ["", f"Command: `{shlex.join(sys.orig_argv)}`", "",
+              f"Evaluation time (these rollouts and files, not the whole command): "
+              f"{wall:.1f} s", ""]
     return "\n".join(lines)
 
 
@@ -400,11 +472,12 @@ def eval_setup(agents: Sequence[Agent], env_id: str | None = None, *, config=Non
 
 
 def build_methods(models: Sequence, *, baseline_methods: Sequence[str] = ("exact",),
-                  which: str = "final", device: str = "cpu") -> tuple[list[Agent], list[Method]]:
+                  which: str = "final", device: str = "cpu",
+                  trust_pickle: bool = False) -> tuple[list[Agent], list[Method]]:
     """Load the models (run folders or ``.zip``; the word ``"baseline"`` is skipped) and
     add one baseline per solver in ``baseline_methods``."""
-    agents = [load_agent(m, which=which, device=device) for m in models
-              if str(m) != "baseline"]
+    agents = [load_agent(m, which=which, device=device, trust_pickle=trust_pickle)
+              for m in models if str(m) != "baseline"]
     methods = [agent_method(a) for a in agents]
     methods += [baseline_method(b) for b in baseline_methods]
     return agents, methods
@@ -413,21 +486,33 @@ def build_methods(models: Sequence, *, baseline_methods: Sequence[str] = ("exact
 def compare(models: Sequence, env_id: str | None = None, *, config=None, episodes: int = 3,
             seed: int = 0, out=None, baseline_methods: Sequence[str] = ("exact",),
             backend: str | None = None, env_kwargs=None, which: str = "final",
-            device: str = "cpu", plots: bool = True) -> list[dict]:
+            device: str = "cpu", plots: bool = True, trust_pickle: bool = False) -> list[dict]:
     """Evaluate every model (run folders or ``.zip``; ``"baseline"`` entries are skipped)
     and one baseline per solver in ``baseline_methods`` on the same seeds (the env:
     :func:`eval_setup`); write the report into ``out`` if given; return the table rows
-    (models first, in order, then the baselines; keys of :func:`summarize`)."""
+    (models first, in order, then the baselines; keys of :func:`summarize`).
+    ``trust_pickle``: see :func:`load_agent`."""
+    _check_count("episodes", episodes, 1)
+    _check_count("seed", seed, 0)
+    if out is not None:
+        check_writable(out, what="out")
     agents, methods = build_methods(models, baseline_methods=baseline_methods, which=which,
-                                    device=device)
+                                    device=device, trust_pickle=trust_pickle)
     setup = eval_setup(agents, env_id, config=config, env_kwargs=env_kwargs, backend=backend)
     return evaluate_methods(methods, setup, episodes=episodes, seed=seed, out=out, plots=plots)
+
+
+def _check_count(name: str, value, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__} {value!r}")
+    if not low <= value <= 2 ** 31 - 1:
+        raise ValueError(f"{name} must be in [{low}, {2 ** 31 - 1}], got {value}")
 
 
 def evaluate(model=None, env_id: str | None = None, *, config=None, episodes: int = 3,
              seed: int = 0, out=None, baseline_method: str | None = "exact",
              backend: str | None = None, env_kwargs=None, which: str = "final",
-             device: str = "cpu", plots: bool = True) -> list[dict]:
+             device: str = "cpu", plots: bool = True, trust_pickle: bool = False) -> list[dict]:
     """Evaluate a saved policy (run folder, ``.zip``, or None / ``"baseline"`` for the
     baseline alone) and the baseline (``baseline_method``; None for none) on the same
     seeds: :func:`compare` with one model."""
@@ -435,47 +520,73 @@ def evaluate(model=None, env_id: str | None = None, *, config=None, episodes: in
                    episodes=episodes, seed=seed, out=out,
                    baseline_methods=() if baseline_method is None else (baseline_method,),
                    backend=backend, env_kwargs=env_kwargs, which=which, device=device,
-                   plots=plots)
+                   plots=plots, trust_pickle=trust_pickle)
+
+
+#: What ``--help`` of evaluate and compare says about loading files.
+TRUST_NOTE = """Trust: a model.zip is pickled code (SB3 zips hold pickled objects, run as they
+load): evaluate only models you trained or got from a source you trust. The observation
+statistics are read as plain arrays (vecnormalize.npz); a run folder that has them only as
+vecnormalize.pkl is refused unless --trust-pickle (which converts it once)."""
 
 
 def add_common_args(ap: argparse.ArgumentParser) -> None:
     """The flags evaluate.py and compare.py share."""
     ap.add_argument("--env", help="env id (default the first model's training env)")
     ap.add_argument("--config", help="env config YAML (configs/*.yaml)")
-    ap.add_argument("--backend", choices=("mujoco", "kinematic"))
-    ap.add_argument("--env-kwargs", nargs="+", default=[], metavar="KEY:VALUE")
-    ap.add_argument("--episodes", type=int, default=3)
-    ap.add_argument("--seed", type=int, default=0, help="first reset seed")
+    ap.add_argument("--backend", choices=("mujoco", "kinematic"),
+                    help="simulation backend, on top of the env's config")
+    ap.add_argument("--env-kwargs", nargs="+", default=[], metavar="KEY:VALUE",
+                    help="env keyword arguments on top of the config's, e.g. max_feed:0.3")
+    ap.add_argument("--episodes", type=int, default=3, help="episodes per method, >= 1")
+    ap.add_argument("--seed", type=int, default=0,
+                    help="first reset seed (then seed + 1, ...), >= 0")
     ap.add_argument("--out", help="report folder (default reports/<name>)")
     ap.add_argument("--baseline-method", nargs="+", default=["exact"],
                     help="tip-following solver(s) of the baseline: exact, yardstick, "
                     "yardstick-interp, bisection; 'none' for no baseline")
     ap.add_argument("--which", choices=("final", "best"), default="final",
                     help="final model.zip or the eval callback's best model")
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--device", default="cpu",
+                    help="torch device for the policy: cpu, auto, cuda[:<index>]")
+    ap.add_argument("--no-plots", action="store_true", help="tables and CSVs only")
+    ap.add_argument("--trust-pickle", action="store_true",
+                    help="load statistics that exist only as SB3's vecnormalize.pkl "
+                    "(unpickling runs the file's code) and write vecnormalize.npz beside it")
+    add_debug_flag(ap)
 
 
 def run_cli(args, models: Sequence, default_out: str, prog: str) -> int:
-    """Shared body of the evaluate and compare commands."""
+    """Shared body of the evaluate and compare commands: a one-line error and exit code 2
+    for bad input (:func:`~cdslm_gym.tools.cliutil.guarded_main`)."""
     baselines = [] if args.baseline_method == ["none"] else list(args.baseline_method)
     out = Path(args.out or default_out)
-    try:
+
+    def body() -> int:
         rows = compare(models, args.env, config=args.config, episodes=args.episodes,
                        seed=args.seed, out=out, baseline_methods=baselines,
                        backend=args.backend, env_kwargs=parse_key_values(args.env_kwargs),
-                       which=args.which, device=args.device, plots=not args.no_plots)
-    except ValueError as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
-        return 2
-    print(format_table(rows))
-    print(f"\nreport: {out / 'report.md'}")
-    return 0
+                       which=args.which, device=args.device, plots=not args.no_plots,
+                       trust_pickle=args.trust_pickle)
+        print(format_table(rows))
+        print(f"\nreport: {out / 'report.md'}")
+        return 0
+
+    return guarded_main(prog, body, debug=args.debug)
+
+
+EPILOG = """examples:
+  python -m agents.evaluate --model runs/ppo --episodes 5 --out reports/ppo
+  python -m agents.evaluate --model runs/ppo --which best --baseline-method exact yardstick
+  python -m agents.evaluate --model baseline --env cdslm_gym/TipFollow-v0 --backend kinematic
+
+""" + TRUST_NOTE
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m agents.evaluate",
-                                 description=__doc__.split("\n\n")[0])
+                                 description=plain(__doc__.split("\n\n")[0]),
+                                 formatter_class=HelpFormatter, epilog=EPILOG)
     ap.add_argument("--model", default="baseline",
                     help="run folder of agents.train, a model .zip, or 'baseline'")
     add_common_args(ap)

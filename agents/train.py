@@ -46,11 +46,21 @@ import yaml
 if not __package__:  # run as a file (python agents/train.py): make the package importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CallbackList,
+    CheckpointCallback,
+    EvalCallback,
+    ProgressBarCallback,
+)
+
 from agents.common import (
     ALGO_NAMES,
     MONITOR_KEYWORDS,
     EnvSetup,
     algo_class,
+    check_env_kwargs,
+    check_model_kwargs,
     load_hyperparams,
     make_env,
     parse_key_values,
@@ -59,8 +69,16 @@ from agents.common import (
     vec_episode_tracking,
     versions,
 )
+from agents.runfolder import (
+    RunStage,
+    load_run_config,
+    save_vecnormalize,
+    vecnormalize_file,
+)
+from cdslm_gym.tools.cliutil import HelpFormatter, add_debug_flag, check_device, guarded_main, plain
 
-__all__ = ["train", "build_vec_env", "write_learning_curve", "main", "EVAL_SEED_OFFSET"]
+__all__ = ["train", "build_vec_env", "write_learning_curve", "load_run_config", "main",
+           "EVAL_SEED_OFFSET", "MAX_SEED"]
 
 #: How training envs are vectorised: SB3's DummyVecEnv / SubprocVecEnv of single envs, or
 #: ``gymnasium.make_vec``'s vector entry point in this process (TipFollow's kinematic
@@ -211,6 +229,69 @@ def _default_run_dir(algo: str, env_id: str, seed: int) -> Path:
     return Path("runs") / f"{algo}-{name}-seed{seed}-{stamp}"
 
 
+def _check_int(name: str, value, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{name} must be an int, got {type(value).__name__} {value!r}")
+    if value < low or (high is not None and value > high):
+        span = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise ValueError(f"{name} must be {span}, got {value}")
+    return int(value)
+
+
+#: Largest seed: the eval env and the envs' ranks add to it, within numpy's 2**32 - 1.
+MAX_SEED = 2 ** 31 - 1
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """Everything a run needs, validated before any file is written."""
+
+    cls: type
+    setup: EnvSetup
+    raw: dict
+    prep: object
+    seed: int
+    n_envs: int
+    timesteps: int
+    run_dir: Path
+
+
+def _plan(algo, env_id, config, hyperparams, overrides, env_kwargs, n_envs, seed, timesteps,
+          out, backend, device, eval_freq, eval_episodes, vec_env) -> _Plan:
+    """Check every argument of :func:`train` (a ValueError / TypeError naming it) and
+    resolve the env, hyperparameters and run folder."""
+    cls = algo_class(algo)
+    if env_id is None and config is None:
+        raise ValueError("give env_id or a config naming one")
+    seed = _check_int("seed", seed, 0, MAX_SEED - EVAL_SEED_OFFSET)
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
+    check_device(device, what="device")
+    if n_envs is not None:
+        n_envs = _check_int("n_envs", n_envs, 1, 1024)
+    if timesteps is not None:
+        timesteps = _check_int("timesteps", timesteps, 1)
+    _check_int("eval_freq", eval_freq, -(2 ** 62))
+    if eval_freq > 0:
+        _check_int("eval_episodes", eval_episodes, 1)
+    setup = resolve_env(env_id, config=config, env_kwargs=env_kwargs, backend=backend)
+    raw = load_hyperparams(algo, setup.env_id, hyperparams,
+                           backend=setup.env_kwargs.get("backend", "mujoco"))
+    raw.update(dict(overrides or {}))
+    prep = prepare_hyperparams(raw)
+    check_model_kwargs(algo, prep.model_kwargs)
+    if prep.env_kwargs:  # the hyperparameter file's env_kwargs rank below everything else
+        setup = dataclasses.replace(setup, env_kwargs={**prep.env_kwargs, **setup.env_kwargs})
+        check_env_kwargs(setup.env_id, setup.env_kwargs, what="env_kwargs (hyperparameters)")
+    n_envs = prep.n_envs if n_envs is None else n_envs
+    timesteps = prep.n_timesteps if timesteps is None else timesteps
+    if timesteps is None or timesteps < 1:
+        raise ValueError(f"timesteps must be >= 1 (or n_timesteps in the hyperparameters), "
+                         f"got {timesteps}")
+    run_dir = Path(out) if out is not None else _default_run_dir(algo, setup.env_id, seed)
+    return _Plan(cls, setup, raw, prep, seed, n_envs, timesteps, run_dir)
+
+
 def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None,
           overrides: Mapping | None = None, env_kwargs: Mapping | None = None,
           n_envs: int | None = None, seed: int = 0, timesteps: int | None = None,
@@ -231,12 +312,14 @@ def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None
         overrides: hyperparameters on top of the file's (``{"n_steps": 64}``).
         env_kwargs: env keyword arguments on top of the config's.
         n_envs: parallel envs (default the hyperparameters' ``n_envs``).
-        seed: seeds everything (see the module docstring).
+        seed: seeds everything (see the module docstring), 0 to 2**31 - 10001.
         timesteps: training budget (default the hyperparameters' ``n_timesteps``).
         out: run folder (default ``runs/<algo>-<env>-seed<seed>-<time>``); it must not hold
-            a ``model.zip`` already unless ``overwrite``.
+            a run already unless ``overwrite``. The run is written into
+            ``<out>.incomplete/`` and moved into place when it is saved
+            (:mod:`agents.runfolder`): a killed run never leaves a folder that lies.
         backend: ``"mujoco"`` or ``"kinematic"``, on top of everything else.
-        device: torch device.
+        device: torch device (``cpu``, ``auto``, ``cuda[:i]``; checked to exist here).
         eval_freq: evaluate every this many timesteps (all envs together) on a separate
             env; ``<= 0`` disables. eval_episodes: episodes per evaluation.
         save_freq: checkpoint every this many timesteps; ``<= 0`` disables.
@@ -248,116 +331,158 @@ def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None
         n_threads: torch threads (``<= 0``: torch's default).
         progress_bar, tensorboard, verbose: SB3's.
         callbacks: further SB3 callbacks for ``learn``.
+
+    Every argument is checked (ValueError / TypeError naming it) before any file is
+    written; a start that fails later (the env refuses a value) removes its staging folder.
+    Ctrl-C during training saves the model so far (``status: interrupted``).
     """
     import torch
-    from stable_baselines3.common.callbacks import (
-        CallbackList,
-        CheckpointCallback,
-        EvalCallback,
-        ProgressBarCallback,
-    )
     from stable_baselines3.common.utils import set_random_seed
+
+    started = time.perf_counter()
+    plan = _plan(algo, env_id, config, hyperparams, overrides, env_kwargs, n_envs, seed,
+                 timesteps, out, backend, device, eval_freq, eval_episodes, vec_env)
+    stage = RunStage(plan.run_dir, overwrite=overwrite)
+    record = {
+        "algo": algo, "env": plan.setup.document(), "hyperparams": _yaml_safe(plan.raw),
+        "normalize": plan.prep.normalize, "n_envs": plan.n_envs, "seed": plan.seed,
+        "timesteps": plan.timesteps, "device": device, "vec_env": vec_env,
+        "eval_freq": eval_freq, "eval_episodes": eval_episodes, "save_freq": save_freq,
+        "n_threads": n_threads, "versions": versions(), "command": shlex.join(sys.orig_argv),
+        "created": _dt.datetime.now().isoformat(timespec="seconds"), "status": "running",
+    }
+    staging = stage.open()
+    try:
+        _write_config(staging, record)
+        if n_threads > 0:
+            torch.set_num_threads(int(n_threads))
+        set_random_seed(plan.seed)
+        model, envs, curve, cbs = _build(plan, staging, device=device, eval_freq=eval_freq,
+                                         eval_episodes=eval_episodes, save_freq=save_freq,
+                                         vec_env=vec_env, progress_bar=progress_bar,
+                                         tensorboard=tensorboard, verbose=verbose)
+    except BaseException:
+        stage.discard()
+        raise
+    status = "complete"
+    try:
+        model.learn(total_timesteps=plan.timesteps, callback=CallbackList([*cbs, *callbacks]),
+                    tb_log_name=algo, progress_bar=False)
+    except KeyboardInterrupt:
+        status = "interrupted"
+    finally:
+        for env in envs:
+            env.close()
+    _save_run(staging, model, curve, record, status=status,
+              wall=time.perf_counter() - started)
+    run_dir = stage.commit()
+    if status == "interrupted":
+        raise KeyboardInterrupt(f"training interrupted; the model so far is in {run_dir}")
+    return run_dir
+
+
+def _build(plan: _Plan, run_dir: Path, *, device, eval_freq, eval_episodes, save_freq,
+           vec_env, progress_bar, tensorboard, verbose):
+    """The model, its envs (to close), the learning-curve callback and the callbacks."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    cls = algo_class(algo)
-    started = time.perf_counter()
-    if env_id is None and config is None:
-        raise ValueError("give env_id or a config naming one")
-    setup = resolve_env(env_id, config=config, env_kwargs=env_kwargs, backend=backend)
-    raw = load_hyperparams(algo, setup.env_id, hyperparams,
-                           backend=setup.env_kwargs.get("backend", "mujoco"))
-    raw.update(dict(overrides or {}))
-    prep = prepare_hyperparams(raw)
-    if prep.env_kwargs:  # the hyperparameter file's env_kwargs rank below everything else
-        setup = dataclasses.replace(setup, env_kwargs={**prep.env_kwargs, **setup.env_kwargs})
-    seed = int(seed)
-    run_dir = Path(out) if out is not None else _default_run_dir(algo, setup.env_id, seed)
-    if (run_dir / "model.zip").exists() and not overwrite:
-        raise ValueError(f"{run_dir} already holds a model.zip; choose another --out or pass "
-                         "--overwrite")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if n_threads > 0:
-        torch.set_num_threads(int(n_threads))
-    set_random_seed(seed)
-
-    n_envs = prep.n_envs if n_envs is None else int(n_envs)
-    if n_envs < 1:
-        raise ValueError(f"n_envs must be >= 1, got {n_envs}")
-    timesteps = prep.n_timesteps if timesteps is None else int(timesteps)
-    if timesteps is None or timesteps < 1:
-        raise ValueError(f"timesteps must be >= 1 (or n_timesteps in the hyperparameters), "
-                         f"got {timesteps}")
-
-    record = {
-        "algo": algo, "env": setup.document(), "hyperparams": _yaml_safe(raw),
-        "normalize": prep.normalize, "n_envs": n_envs, "seed": seed, "timesteps": timesteps,
-        "device": device, "vec_env": vec_env, "eval_freq": eval_freq,
-        "eval_episodes": eval_episodes, "save_freq": save_freq, "n_threads": n_threads,
-        "versions": versions(), "command": shlex.join(sys.orig_argv),
-        "created": _dt.datetime.now().isoformat(timespec="seconds"),
-    }
-    _write_config(run_dir, record)
-
-    env = build_vec_env(setup, n_envs=n_envs, seed=seed, monitor_dir=run_dir / "monitor",
-                        vec_env=vec_env)
-    if prep.normalize is not None:
-        env = VecNormalize(env, **prep.normalize)
+    env = build_vec_env(plan.setup, n_envs=plan.n_envs, seed=plan.seed,
+                        monitor_dir=run_dir / "monitor", vec_env=vec_env)
+    envs = [env]
+    normalize = plan.prep.normalize
+    if normalize is not None:
+        env = VecNormalize(env, **normalize)
     curve = _learning_curve_callback()
-    callbacks = [curve, *callbacks]
-    eval_env = None
+    cbs = [curve]
     if eval_freq > 0:
-        from stable_baselines3.common.callbacks import BaseCallback
-
         # the same vectorisation as training, so that SB3 can sync the VecNormalize stats
-        eval_env = build_vec_env(setup, n_envs=1, seed=seed + EVAL_SEED_OFFSET,
+        eval_env = build_vec_env(plan.setup, n_envs=1, seed=plan.seed + EVAL_SEED_OFFSET,
                                  vec_env="batched" if vec_env == "batched" else "dummy")
-        if prep.normalize is not None:
-            eval_env = VecNormalize(eval_env, **{**prep.normalize, "training": False,
+        envs.append(eval_env)
+        if normalize is not None:
+            eval_env = VecNormalize(eval_env, **{**normalize, "training": False,
                                                  "norm_reward": False})
-
-        class SaveVecNormalize(BaseCallback):
-            """On a new best eval: the training env's statistics beside best_model.zip."""
-
-            def _on_step(self) -> bool:
-                vn = self.model.get_vec_normalize_env()
-                if vn is not None:
-                    vn.save(str(run_dir / "best" / "vecnormalize.pkl"))
-                return True
-
-        callbacks.append(EvalCallback(
-            eval_env, n_eval_episodes=eval_episodes, eval_freq=max(eval_freq // n_envs, 1),
-            log_path=str(run_dir / "eval"), best_model_save_path=str(run_dir / "best"),
-            callback_on_new_best=SaveVecNormalize(), deterministic=True, verbose=verbose))
+        cbs.append(EvalCallback(
+            eval_env, n_eval_episodes=eval_episodes,
+            eval_freq=max(eval_freq // plan.n_envs, 1), log_path=str(run_dir / "eval"),
+            best_model_save_path=str(run_dir / "best"),
+            callback_on_new_best=_save_stats_callback(run_dir / "best" / "vecnormalize.pkl"),
+            deterministic=True, verbose=verbose))
     if save_freq > 0:
-        callbacks.append(CheckpointCallback(
-            save_freq=max(save_freq // n_envs, 1), save_path=str(run_dir / "checkpoints"),
-            name_prefix=algo, save_vecnormalize=prep.normalize is not None, verbose=verbose))
+        cbs.append(_checkpoint_callback(max(save_freq // plan.n_envs, 1),
+                                        run_dir / "checkpoints", plan.cls.__name__.lower(),
+                                        normalize is not None, verbose))
     if progress_bar:
-        callbacks.append(ProgressBarCallback())
-
-    kwargs = dict(prep.model_kwargs)
-    noise = prep.action_noise(int(np.prod(env.action_space.shape)))
+        cbs.append(_progress_bar_callback())
+    kwargs = dict(plan.prep.model_kwargs)
+    noise = plan.prep.action_noise(int(np.prod(env.action_space.shape)))
     if noise is not None:
         kwargs["action_noise"] = noise
-    model = cls(env=env, seed=seed, device=device, verbose=verbose,
-                tensorboard_log=str(run_dir / "tb") if tensorboard else None, **kwargs)
-    try:
-        model.learn(total_timesteps=timesteps, callback=CallbackList(callbacks),
-                    tb_log_name=algo, progress_bar=False)
-    finally:
-        model.save(run_dir / "model.zip")
-        vn = model.get_vec_normalize_env()
-        if vn is not None:
-            vn.save(str(run_dir / "vecnormalize.pkl"))
-        env.close()
-        if eval_env is not None:
-            eval_env.close()
-        write_learning_curve(run_dir, curve.rows)
-        record["trained_timesteps"] = int(model.num_timesteps)
-        record["wall_time_s"] = round(time.perf_counter() - started, 3)
-        record["episodes"] = len(curve.rows)
-        _write_config(run_dir, record)
-    return run_dir
+    model = plan.cls(env=env, seed=plan.seed, device=device, verbose=verbose,
+                     tensorboard_log=str(run_dir / "tb") if tensorboard else None, **kwargs)
+    return model, envs, curve, cbs
+
+
+def _save_run(run_dir: Path, model, curve, record: dict, *, status: str, wall: float) -> None:
+    """The model, its statistics (npz and SB3's pkl), the learning curve and the final
+    config (written last)."""
+    model.save(run_dir / "model.zip")
+    vn = model.get_vec_normalize_env()
+    if vn is not None:
+        vn.save(str(run_dir / "vecnormalize.pkl"))
+        save_vecnormalize(vn, run_dir / "vecnormalize.npz")
+    write_learning_curve(run_dir, curve.rows)
+    record.update(trained_timesteps=int(model.num_timesteps), wall_time_s=round(wall, 3),
+                  episodes=len(curve.rows), status=status)
+    _write_config(run_dir, record)
+
+
+def _save_stats_callback(pkl: Path):
+    """On a new best eval: the training env's statistics beside best_model.zip (npz, and
+    SB3's pkl)."""
+
+    class SaveVecNormalize(BaseCallback):
+        def _on_step(self) -> bool:
+            vn = self.model.get_vec_normalize_env()
+            if vn is not None:
+                vn.save(str(pkl))
+                save_vecnormalize(vn, vecnormalize_file(pkl))
+            return True
+
+    return SaveVecNormalize()
+
+
+def _checkpoint_callback(save_freq: int, folder: Path, prefix: str, normalized: bool,
+                         verbose: int):
+    """SB3's checkpoints, with the statistics also as ``<prefix>_vecnormalize_<N>_steps.npz``."""
+
+    class Checkpoint(CheckpointCallback):
+        def _on_step(self) -> bool:
+            ok = super()._on_step()
+            vn = self.model.get_vec_normalize_env()
+            if vn is not None and self.n_calls % self.save_freq == 0:
+                save_vecnormalize(vn, folder / f"{prefix}_vecnormalize_{self.num_timesteps}"
+                                  "_steps.npz")
+            return ok
+
+    return Checkpoint(save_freq=save_freq, save_path=str(folder), name_prefix=prefix,
+                      save_vecnormalize=normalized, verbose=verbose)
+
+
+def _progress_bar_callback():
+    """SB3's progress bar, its total the timesteps the algorithm will actually run (PPO
+    collects whole rollouts of ``n_steps * n_envs``; the others stop within one step of all
+    envs), so that it ends at its total."""
+    from stable_baselines3.common.callbacks import tqdm
+
+    class ProgressBar(ProgressBarCallback):
+        def _on_training_start(self) -> None:
+            total = self.locals["total_timesteps"] - self.model.num_timesteps
+            n = self.training_env.num_envs
+            chunk = getattr(self.model, "n_steps", 1) * n
+            self.pbar = tqdm(total=-(-total // chunk) * chunk)
+
+    return ProgressBar()
 
 
 def _write_config(run_dir: Path, record: dict) -> None:
@@ -365,51 +490,67 @@ def _write_config(run_dir: Path, record: dict) -> None:
         yaml.safe_dump(record, fh, sort_keys=False)
 
 
-def load_run_config(run_dir) -> dict:
-    """The ``config.yaml`` of a run folder."""
-    p = Path(run_dir) / "config.yaml"
-    if not p.is_file():
-        raise ValueError(f"{run_dir} is not a run folder of agents/train.py (no config.yaml)")
-    with open(p) as fh:
-        return yaml.safe_load(fh)
+EPILOG = """examples:
+  python -m agents.train --algo ppo --config configs/tipfollow_spiral_kinematic.yaml \\
+      --timesteps 100000 --out runs/ppo
+  python -m agents.train --algo sac --env cdslm_gym/TipFollow-v0 --backend kinematic \\
+      --params learning_starts:1000 policy_kwargs:'dict(net_arch=[64, 64])'
+  python -m agents.train --algo ppo --config configs/obstacle_course_kinematic.yaml \\
+      --env-kwargs num_courses:8 --seed 3 --out runs/ppo-courses --overwrite
+
+The run is written into <out>.incomplete/ and moved to <out> when it is saved; a killed
+run leaves only that staging folder, which agents.evaluate refuses. A model.zip is
+pickled code: evaluate only models you trained or trust."""
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split(
-        "\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--algo", required=True, choices=ALGO_NAMES)
+    ap = argparse.ArgumentParser(prog="python -m agents.train", description=plain(
+        __doc__.split("\n\n")[0]), formatter_class=HelpFormatter, epilog=EPILOG)
+    ap.add_argument("--algo", required=True, choices=ALGO_NAMES, help="the SB3 algorithm")
     ap.add_argument("--env", help="env id, e.g. cdslm_gym/TipFollow-v0 (or from --config)")
     ap.add_argument("--config", help="env config YAML (configs/*.yaml)")
     ap.add_argument("--hyperparams", help="RL Zoo-format YAML (default "
                     "configs/hyperparams/<algo>.yml)")
-    ap.add_argument("-params", "--hyperparam", nargs="+", default=[], metavar="KEY:VALUE",
+    ap.add_argument("--params", "-params", "--hyperparam", dest="hyperparam", nargs="+",
+                    default=[], metavar="KEY:VALUE",
                     help="override hyperparameters, e.g. n_steps:64 "
-                    "policy_kwargs:'dict(net_arch=[8])'")
+                    "policy_kwargs:'dict(net_arch=[8])' (-params, RL Zoo's spelling, still "
+                    "works but is deprecated)")
     ap.add_argument("--env-kwargs", nargs="+", default=[], metavar="KEY:VALUE",
                     help="env keyword arguments, e.g. max_feed:0.3")
-    ap.add_argument("--n-envs", type=int)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--timesteps", type=int, help="budget (default n_timesteps of the "
-                    "hyperparameters)")
+    ap.add_argument("--n-envs", type=int, help="parallel envs, 1 to 1024 (default the "
+                    "hyperparameters' n_envs)")
+    ap.add_argument("--seed", type=int, default=0,
+                    help=f"seeds everything, 0 to {MAX_SEED - EVAL_SEED_OFFSET}")
+    ap.add_argument("--timesteps", type=int, help="training budget, >= 1 (default "
+                    "n_timesteps of the hyperparameters)")
     ap.add_argument("--out", help="run folder (default runs/<algo>-<env>-seed<S>-<time>)")
-    ap.add_argument("--backend", choices=("mujoco", "kinematic"))
-    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--backend", choices=("mujoco", "kinematic"),
+                    help="simulation backend, on top of --config and --env-kwargs")
+    ap.add_argument("--device", default="cpu", help="torch device: cpu, auto, cuda or "
+                    "cuda:<index> (checked to exist)")
     ap.add_argument("--eval-freq", type=int, default=10_000, help="timesteps; <= 0: none")
-    ap.add_argument("--eval-episodes", type=int, default=3)
+    ap.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation")
     ap.add_argument("--save-freq", type=int, default=50_000, help="timesteps; <= 0: none")
     ap.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
                     help="batched: gymnasium.make_vec's batched TipFollow (kinematic backend)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (<= 0: default)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    ap.add_argument("--no-tensorboard", action="store_true")
-    ap.add_argument("--overwrite", action="store_true", help="reuse a run folder")
-    ap.add_argument("-v", "--verbose", type=int, default=0)
+    ap.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace the run in --out (once the new one is saved)")
+    ap.add_argument("-v", "--verbose", type=int, default=0, help="SB3's verbosity, 0 to 2")
+    add_debug_flag(ap)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    try:
+    if "-params" in argv:
+        print("agents.train: note: -params is deprecated; write --params", file=sys.stderr)
+
+    def body() -> int:
         run = train(args.algo, args.env, config=args.config, hyperparams=args.hyperparams,
                     overrides=parse_key_values(args.hyperparam),
                     env_kwargs=parse_key_values(args.env_kwargs), n_envs=args.n_envs,
@@ -419,16 +560,15 @@ def main(argv: list[str] | None = None) -> int:
                     vec_env=args.vec_env, n_threads=args.threads,
                     progress_bar=not args.no_progress, tensorboard=not args.no_tensorboard,
                     verbose=args.verbose, overwrite=args.overwrite)
-    except ValueError as exc:
-        print(f"agents.train: {exc}", file=sys.stderr)
-        return 2
-    cfg = load_run_config(run)
-    print(f"trained {cfg['algo']} on {cfg['env']['env_id']} for {cfg['trained_timesteps']} "
-          f"timesteps ({cfg['episodes']} episodes) in {cfg['wall_time_s']:.1f} s")
-    print(f"run folder: {run}")
-    return 0
+        cfg = load_run_config(run)
+        print(f"trained {cfg['algo']} on {cfg['env']['env_id']} for "
+              f"{cfg['trained_timesteps']} timesteps ({cfg['episodes']} episodes) in "
+              f"{cfg['wall_time_s']:.1f} s")
+        print(f"run folder: {run}")
+        return 0
+
+    return guarded_main("agents.train", body, debug=args.debug)
 
 
 if __name__ == "__main__":
     sys.exit(main())
-

@@ -185,7 +185,7 @@ def test_checkpoints_load_with_their_own_statistics(tmp_path, ppo_run):
 
     ckpt = sorted((ppo_run / "checkpoints").glob("ppo_*_steps.zip"))[-1]
     agent = ev.load_agent(ckpt)
-    assert agent.vecnormalize.name == ckpt.name.replace("ppo_", "ppo_vecnormalize_")[:-4] + ".pkl"
+    assert agent.vecnormalize.name == ckpt.name.replace("ppo_", "ppo_vecnormalize_")[:-4] + ".npz"
     assert agent.run_dir == ppo_run and agent.name.endswith(f"[{ckpt.stem}]")
     for name in ("config.yaml", "model.zip"):  # a model without its statistics
         shutil.copy(ppo_run / name, tmp_path / name)

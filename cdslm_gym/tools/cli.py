@@ -1,12 +1,15 @@
 """The ``cdslm-gym`` command: ``reproduce`` (the paper's Sect. 4 experiment),
 ``bench {tipfollow,sim,env}`` (our time beside the peer's, measured in one run) and
-``courses`` (a picture of ObstacleCourse courses with the baseline in them)."""
+``courses`` (a picture of ObstacleCourse courses with the baseline in them). Output paths
+are checked before any work; bad input exits with code 2 and a one-line message."""
 
 from __future__ import annotations
 
 import argparse
 import importlib
 import sys
+
+from cdslm_gym.tools.cliutil import HelpFormatter, check_writable
 
 BENCHES = {
     "tipfollow": "cdslm_gym.tools.benchmarks.tipfollow",
@@ -15,19 +18,45 @@ BENCHES = {
 }
 
 
+#: One line per subcommand, for ``cdslm-gym --help``.
+COMMANDS = {
+    "reproduce": "the paper's Sect. 4 experiment (spiral, every tip-following method):\n"
+                 "             Table 2 / Table 3 analogues, Figs. 12-16, metrics",
+    "bench": "timings beside a peer, measured in the same run: tipfollow (solvers),\n"
+             "             sim (MuJoCo step vs Ant-v5), env (env step vs Gymnasium envs)",
+    "courses": "a PNG of ObstacleCourse courses with the exact baseline fed into each",
+}
+BENCH_HELP = {
+    "tipfollow": "per-step time of every tip-following method on the paper's spiral",
+    "sim": "the MuJoCo model's step and control period beside Gymnasium's Ant-v5 step",
+    "env": "env.step of TipFollow / ObstacleCourse beside Reacher-v5 and Ant-v5",
+}
+
+
+def _parser(prog: str, description: str, epilog: str) -> argparse.ArgumentParser:
+    return argparse.ArgumentParser(prog=prog, description=description, epilog=epilog,
+                                   formatter_class=HelpFormatter)
+
+
 def _reproduce(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(
-        prog="cdslm-gym reproduce",
-        description="Reproduce Xue & Fan (2022) Sect. 4: the spiral of Eq. 12, L = 150 mm, "
-                    "s = 6 mm, 125 steps, every tip-following method; print the Table 2 and "
-                    "Table 3 analogues and write figures and metrics.")
+    ap = _parser(
+        "cdslm-gym reproduce",
+        "Reproduce Xue & Fan (2022) Sect. 4: the spiral of Eq. 12, L = 150 mm, s = 6 mm, "
+        "125 steps, every tip-following method; print the Table 2 and Table 3 analogues and "
+        "write figures and metrics.",
+        "examples:\n  cdslm-gym reproduce\n  cdslm-gym reproduce --out /tmp/repro "
+        "--spacing-mm 0.5\n  cdslm-gym reproduce --no-plots")
     ap.add_argument("--out", default="results/reproduce", help="output folder")
     ap.add_argument("--spacing-mm", type=float, default=1.0,
-                    help="yardstick discrete spacing in mm (default 1)")
+                    help="yardstick discrete spacing in mm, 0.001 to 75")
     ap.add_argument("--no-plots", action="store_true", help="write metrics only")
     args = ap.parse_args(argv)
     if not 0.001 <= args.spacing_mm <= 75.0:
         ap.error(f"--spacing-mm must lie in [0.001, 75], got {args.spacing_mm}")
+    try:
+        check_writable(args.out, what="--out")
+    except ValueError as exc:
+        ap.error(str(exc))
     from cdslm_gym.tools.reproduce import format_tables, run_reproduce
 
     report = run_reproduce(args.out, spacing=args.spacing_mm * 1e-3, plots=not args.no_plots)
@@ -38,24 +67,28 @@ def _reproduce(argv: list[str]) -> int:
 
 
 def _courses(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(
-        prog="cdslm-gym courses",
-        description="Render cdslm_gym/ObstacleCourse-v0 courses (the course of each reset "
-                    "seed, as agents.evaluate --seed gives them) with the exact baseline fed "
-                    "part of the way in, into one PNG; print each course's kind and the "
-                    "baseline's smallest clearance so far.")
+    ap = _parser(
+        "cdslm-gym courses",
+        "Render cdslm_gym/ObstacleCourse-v0 courses (the course of each reset seed, as "
+        "agents.evaluate --seed gives them) with the exact baseline fed part of the way in, "
+        "into one PNG; print each course's kind and the baseline's smallest clearance so far.",
+        "examples:\n  cdslm-gym courses\n  cdslm-gym courses --seeds 1 2 3 4 5 6 --backend "
+        "kinematic --out /tmp/courses.png\n  cdslm-gym courses --seeds 7 --at 1 --width 960 "
+        "--height 720")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1000, 1001, 1002],
-                    help="reset seeds, 1 to 9 (default 1000 1001 1002)")
-    ap.add_argument("--backend", choices=("mujoco", "kinematic"), default="mujoco")
+                    help="reset seeds, 1 to 9 of them, each >= 0")
+    ap.add_argument("--backend", choices=("mujoco", "kinematic"), default="mujoco",
+                    help="simulation backend of the env")
     ap.add_argument("--at", type=float, default=0.6,
-                    help="fraction of the course's max feed to feed in, (0, 1] (default 0.6)")
-    ap.add_argument("--width", type=int, default=480)
-    ap.add_argument("--height", type=int, default=360)
+                    help="fraction of the course's max feed to feed in, (0, 1]")
+    ap.add_argument("--width", type=int, default=480, help="width of each panel (pixels)")
+    ap.add_argument("--height", type=int, default=360, help="height of each panel (pixels)")
     ap.add_argument("--out", default="results/courses.png", help="PNG file")
     args = ap.parse_args(argv)
     from cdslm_gym.tools.gallery import course_gallery
 
     try:  # the arguments are checked (by the gallery and the env) before any course is made
+        check_writable(args.out, what="--out", is_file=True)
         frames = course_gallery(args.seeds, args.out, backend=args.backend, at=args.at,
                                 width=args.width, height=args.height)
     except ValueError as exc:
@@ -69,13 +102,44 @@ def _courses(argv: list[str]) -> int:
     return 0
 
 
+def _bench(argv: list[str]) -> int:
+    listing = "\n".join(f"  {name:<10} {text}" for name, text in BENCH_HELP.items())
+    usage = (f"usage: cdslm-gym bench {{{','.join(BENCHES)}}} [options]\n\n"
+             "Timings beside a peer, measured in the same run (ratios are the figures\n"
+             f"to quote on a shared machine):\n{listing}\n\n"
+             "cdslm-gym bench <name> --help shows the options of one.")
+    if argv and argv[0] in ("-h", "--help"):
+        print(usage)
+        return 0
+    if not argv or argv[0] not in BENCHES:
+        got = f", got {argv[0]!r}" if argv else ""
+        print(f"cdslm-gym bench: choose one of {', '.join(BENCHES)}{got}\n\n{usage}",
+              file=sys.stderr)
+        return 2
+    try:
+        mod = importlib.import_module(BENCHES[argv[0]])
+    except ModuleNotFoundError as exc:
+        print(f"cdslm-gym bench {argv[0]}: not available ({exc})", file=sys.stderr)
+        return 2
+    return int(mod.main(argv[1:]) or 0)
+
+
+def _usage() -> str:
+    lines = ["usage: cdslm-gym {reproduce,bench,courses} [options]", "",
+             "Tools of cdslm_gym (the cable-driven snake-like manipulator of Xue & Fan 2022).",
+             "", "commands:"]
+    lines += [f"  {name:<10} {text}" for name, text in COMMANDS.items()]
+    lines += ["", "cdslm-gym <command> --help shows the options of one; training and",
+              "evaluation: python -m agents.train --help, python -m agents.evaluate --help.",
+              "", "examples:", "  cdslm-gym reproduce --out results/reproduce",
+              "  cdslm-gym bench env --steps 500", "  cdslm-gym courses --seeds 1 2 3"]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    usage = ("usage: cdslm-gym reproduce [--out DIR]\n"
-             f"       cdslm-gym bench {{{','.join(BENCHES)}}} [options]\n"
-             "       cdslm-gym courses [--seeds S ...] [--out FILE.png] [options]")
     if not argv or argv[0] in ("-h", "--help"):
-        print(usage)
+        print(_usage())
         return 0
     cmd, rest = argv[0], argv[1:]
     if cmd == "reproduce":
@@ -83,16 +147,9 @@ def main(argv: list[str] | None = None) -> int:
     if cmd == "courses":
         return _courses(rest)
     if cmd == "bench":
-        if not rest or rest[0] not in BENCHES:
-            print(f"cdslm-gym bench: choose one of {', '.join(BENCHES)}", file=sys.stderr)
-            return 2
-        try:
-            mod = importlib.import_module(BENCHES[rest[0]])
-        except ModuleNotFoundError as exc:
-            print(f"cdslm-gym bench {rest[0]}: not available ({exc})", file=sys.stderr)
-            return 2
-        return int(mod.main(rest[1:]) or 0)
-    print(f"cdslm-gym: unknown command {cmd!r}\n{usage}", file=sys.stderr)
+        return _bench(rest)
+    print(f"cdslm-gym: unknown command {cmd!r}; choose one of {', '.join(COMMANDS)}\n\n"
+          f"{_usage()}", file=sys.stderr)
     return 2
 
 

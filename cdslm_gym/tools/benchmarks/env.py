@@ -12,6 +12,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
+from cdslm_gym.tools.cliutil import HelpFormatter, plain
+
 CASES = [
     ("cdslm_gym/TipFollow-v0", {"backend": "kinematic"}, "Reacher-v5"),
     ("cdslm_gym/TipFollow-v0", {"backend": "mujoco"}, "Ant-v5"),
@@ -222,7 +224,8 @@ def paired(ours, peer, rounds: int) -> tuple[float, float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="cdslm-gym bench env", description=__doc__)
+    ap = argparse.ArgumentParser(prog="cdslm-gym bench env", description=plain(__doc__),
+                                 formatter_class=HelpFormatter)
     ap.add_argument("--steps", type=int, default=2000, help="steps per measurement")
     ap.add_argument("--rounds", type=int, default=3,
                     help="alternating measurements of ours and the peer per row (medians)")

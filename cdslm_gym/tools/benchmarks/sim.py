@@ -23,6 +23,8 @@ import time
 import mujoco
 import numpy as np
 
+from cdslm_gym.tools.cliutil import HelpFormatter, plain
+
 __all__ = ["main"]
 
 
@@ -106,11 +108,13 @@ def _ant_row(n: int, repeats: int, seed: int):
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print the table. Returns the exit status (0)."""
-    parser = argparse.ArgumentParser(prog="cdslm-gym bench sim", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="cdslm-gym bench sim",
+                                     description=plain(__doc__.split("\n")[0]),
+                                     formatter_class=HelpFormatter)
     parser.add_argument("--periods", type=int, default=2000,
-                        help="control periods (and Ant-v5 steps) per timing, default 2000")
+                        help="control periods (and Ant-v5 steps) per timing")
     parser.add_argument("--repeats", type=int, default=3, help="timings per row, best kept")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random targets")
     parser.add_argument("--implicitfast", action="store_true",
                         help="also time the control period with the implicitfast integrator "
                              "(it differentiates the fluid forces: about 5x dearer in water)")

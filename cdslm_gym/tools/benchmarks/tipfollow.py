@@ -10,6 +10,7 @@ import numpy as np
 from cdslm_gym.core.paths import spiral_path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.tipfollow import follow_path
+from cdslm_gym.tools.cliutil import HelpFormatter, plain
 
 METHODS_TIMED = ("exact", "yardstick", "yardstick-interp", "bisection", "optimization")
 
@@ -36,10 +37,11 @@ def measure(*, repeats: int = 7, n_steps: int = 125, opt_steps: int = 25, step: 
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="cdslm-gym bench tipfollow", description=__doc__)
-    ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats (default 7)")
+    ap = argparse.ArgumentParser(prog="cdslm-gym bench tipfollow", description=plain(__doc__),
+                                 formatter_class=HelpFormatter)
+    ap.add_argument("--repeats", type=int, default=7, help="interleaved repeats")
     ap.add_argument("--tol", type=float, default=1e-9,
-                    help="chord tolerance of exact and bisection, m (default 1e-9)")
+                    help="chord tolerance of exact and bisection, m")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error(f"--repeats must be >= 1, got {args.repeats}")
