@@ -363,12 +363,11 @@ def _plots(out: Path, logs_by_method: dict) -> list[Path]:
     fig = plt.figure(figsize=(5.0 * cols, 4.6 * rows))
     for i, lg in enumerate(firsts):
         ax = fig.add_subplot(rows, cols, i + 1, projection="3d")
-        plot_robot_3d(ax, lg.path, lg.key_points, every=max(1, lg.length // 5))
         tip = lg.key_points[:, -1] * 1e3
-        ax.plot(tip[:, 0], tip[:, 1], tip[:, 2], "r-", lw=1.5, label="tip")
+        ax.plot(tip[:, 0], tip[:, 1], tip[:, 2], "r-", lw=1.5, label="tip trajectory")
+        plot_robot_3d(ax, lg.path, lg.key_points, every=max(1, lg.length // 5))
         ax.set_aspect("equal")
         ax.set_title(f"{lg.method}\nseed {lg.seed}", fontsize=9)
-        ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     p3 = out / "trajectory_3d.png"
     fig.savefig(p3, dpi=110)

@@ -75,11 +75,11 @@ def course_frames(seeds, *, backend: str = "mujoco", at: float = 0.6, width: int
 def course_gallery(seeds, out, *, columns: int = 3, **kwargs) -> list[CourseFrame]:
     """:func:`course_frames` of ``seeds`` in one PNG figure at ``out``, ``columns`` panels a
     row, each titled with its kind, seed and obstacles; returns the frames."""
-    from cdslm_gym.tools.plotting import _plt
+    from cdslm_gym.tools.plotting import pyplot
 
     columns = check_int("columns", columns, low=1, high=9)
     frames = course_frames(seeds, **kwargs)
-    plt = _plt()
+    plt = pyplot()
     rows = -(-len(frames) // columns)
     cols = min(columns, len(frames))
     h, w = frames[0].image.shape[:2]

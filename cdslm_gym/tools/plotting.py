@@ -7,10 +7,11 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-__all__ = ["reproduce_figures", "plot_robot_3d"]
+__all__ = ["reproduce_figures", "plot_robot_3d", "pyplot"]
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (files only, no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -19,17 +20,28 @@ def _plt():
     return plt
 
 
-def plot_robot_3d(ax, path, key_points_seq, *, every: int = 25, label_path: str = "path"):
-    """Draw the path and the arm (key points as a polyline) every ``every`` steps on a 3-D axis."""
+def plot_robot_3d(ax, path, key_points_seq, *, every: int = 25, label_path: str = "path",
+                  colorbar: bool = True):
+    """Draw the path (``path.vertices``, m) and the arm every ``every`` steps on a 3-D axis:
+    the key points ``key_points_seq`` ``(T+1, n+1, 3)`` (m) as a polyline, coloured by step
+    (a colour bar says which), with a legend for path and arm. Axes in mm."""
+    plt = pyplot()
     pv = path.vertices * 1e3
     ax.plot(pv[:, 0], pv[:, 1], pv[:, 2], "k--", lw=1, label=label_path)
+    last = len(key_points_seq) - 1
     idx = list(range(0, len(key_points_seq), every))
-    if idx[-1] != len(key_points_seq) - 1:
-        idx.append(len(key_points_seq) - 1)
-    cmap = _plt().get_cmap("viridis")
+    if idx[-1] != last:
+        idx.append(last)
+    cmap = plt.get_cmap("viridis")
+    norm = plt.Normalize(0, max(1, last))
     for n, i in enumerate(idx):
         k = key_points_seq[i] * 1e3
-        ax.plot(k[:, 0], k[:, 1], k[:, 2], "o-", ms=3, lw=2, color=cmap(n / max(1, len(idx) - 1)))
+        ax.plot(k[:, 0], k[:, 1], k[:, 2], "o-", ms=3, lw=2, color=cmap(norm(i)),
+                label="arm (key points K0..Kn)" if n == 0 else None)
+    if colorbar:
+        sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+        ax.figure.colorbar(sm, ax=ax, shrink=0.55, pad=0.2, label="arm drawn at step")
+    ax.legend(fontsize=8, loc="upper left")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
@@ -38,7 +50,7 @@ def plot_robot_3d(ax, path, key_points_seq, *, every: int = 25, label_path: str 
 def reproduce_figures(out: FsPath, results: dict, path) -> list[str]:
     """Write fig12_robot_3d.png, fig14_tip_position.png, fig15_cable_lengths.png and
     fig16_tracking_error.png into ``out``; return their paths."""
-    plt = _plt()
+    plt = pyplot()
     out = FsPath(out)
     ref = results["exact"]
     files = []
@@ -68,7 +80,9 @@ def reproduce_figures(out: FsPath, results: dict, path) -> list[str]:
     ax.set_xlabel("step")
     ax.set_ylabel("tip error (mm)")
     ax.set_title("Fig. 16 analogue: distance of K8 to the continuous path")
-    ax.legend(fontsize=8)
+    # below the axes: inside, the legend covers the exact and bisection curves
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2,
+              frameon=False)
     ax.grid(alpha=0.3, which="both")
     f = out / "fig16_tracking_error.png"
     fig.savefig(f, dpi=110, bbox_inches="tight")
