@@ -19,6 +19,8 @@ the link direction in the previous link's frame is
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cdslm_gym.core import cable_kernels
@@ -32,6 +34,8 @@ __all__ = [
     "key_points",
     "section_rotation",
     "section_angles",
+    "section_inverse",
+    "section_frame",
     "inverse_kinematics",
     "cable_length_change",
     "cable_length_change_inverse",
@@ -179,6 +183,43 @@ def section_rotation(theta_odd, theta_even) -> np.ndarray:
     return q
 
 
+def section_inverse(dx: float, dy: float, dz: float, r_prev) -> tuple[float, float, float]:
+    """Eq. 10-11 for one section, in floats: the one implementation of the one-section
+    inverse, which :func:`section_angles`, :func:`inverse_kinematics` and the tip-following
+    solvers all call.
+
+    With ``d = (dx, dy, dz)`` the link's vector in the world (m, non-zero) and ``R_prev``
+    the previous link frame's world rotation, ``u = R_prev^T d / |d| = [a, b, c]`` and
+
+        theta_(2k-1) = atan2(b, a),   theta_(2k) = arcsin(c)
+
+    (see :func:`section_angles` for the paper's signs).
+
+    Args:
+        dx, dy, dz: the link vector, m.
+        r_prev: ``R_prev`` as three rows of three floats (``ndarray.tolist()``).
+
+    Returns:
+        ``(theta_odd, theta_even, |d|)``: rad, rad, m.
+    """
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r_prev
+    ux = (r00 * dx + r10 * dy + r20 * dz) / dist
+    uy = (r01 * dx + r11 * dy + r21 * dz) / dist
+    uz = (r02 * dx + r12 * dy + r22 * dz) / dist
+    return math.atan2(uy, ux), math.asin(min(max(uz, -1.0), 1.0)), dist
+
+
+def section_frame(r_prev, theta_odd: float, theta_even: float) -> list[list[float]]:
+    """The world rotation ``R_prev Q`` of a section's link frame, in floats, with ``Q`` of
+    :func:`section_rotation` (Eq. 6, Table 1): three rows of three floats; its first column
+    is the link's direction. ``r_prev`` as in :func:`section_inverse`."""
+    c1, s1 = math.cos(theta_odd), math.sin(theta_odd)
+    c2, s2 = math.cos(theta_even), math.sin(theta_even)
+    q0, q1, q2 = (c1 * c2, -s1, -c1 * s2), (s1 * c2, c1, -s1 * s2), (s2, 0.0, c2)
+    return [[r[0] * q0[j] + r[1] * q1[j] + r[2] * q2[j] for j in range(3)] for r in r_prev]
+
+
 def section_angles(direction, previous_rotation=None) -> np.ndarray:
     """Inverse resolution of one section (Eq. 10-11).
 
@@ -204,17 +245,22 @@ def section_angles(direction, previous_rotation=None) -> np.ndarray:
         ``(..., 2)`` rad, ``[theta_(2k-1), theta_(2k)]``.
     """
     u = as_float_array("direction", direction, last_dim=3)
-    norm = np.linalg.norm(u, axis=-1, keepdims=True)
+    norm = np.linalg.norm(u, axis=-1)
     if np.any(norm == 0.0):
         raise ValueError("direction must be non-zero")
-    u = u / norm
-    if previous_rotation is not None:
+    batch = u.shape[:-1]
+    if previous_rotation is None:
+        rp = np.broadcast_to(np.eye(3), batch + (3, 3))
+    else:
         rp = as_float_array("previous_rotation", previous_rotation, last_dim=3, min_ndim=2)
-        u = np.einsum("...ji,...j->...i", rp, u)
-    t1 = np.arctan2(u[..., 1], u[..., 0])
-    # |u_z| <= 1 up to rounding of the normalisation above.
-    t2 = np.arcsin(np.clip(u[..., 2], -1.0, 1.0))
-    return np.stack([t1, t2], axis=-1)
+        batch = np.broadcast_shapes(batch, rp.shape[:-2])
+        rp = np.broadcast_to(rp, batch + (3, 3))
+    u = np.broadcast_to(u, batch + (3,))
+    out = np.empty(batch + (2,))
+    for i in np.ndindex(batch):
+        dx, dy, dz = u[i].tolist()
+        out[i] = section_inverse(dx, dy, dz, rp[i].tolist())[:2]
+    return out
 
 
 def inverse_kinematics(points, robot: RobotConfig | None = None) -> np.ndarray:
@@ -242,12 +288,13 @@ def inverse_kinematics(points, robot: RobotConfig | None = None) -> np.ndarray:
             f"every link must have length link_length={robot.link_length} m; "
             f"got lengths from {lengths.min()} to {lengths.max()} m")
     batch = pts.shape[:-2]
-    r = np.broadcast_to(np.eye(3), batch + (3, 3))
     out = np.empty(batch + (robot.n_joints,))
-    for k in range(robot.n_sections):
-        ang = section_angles(links[..., k, :], r)
-        out[..., 2 * k: 2 * k + 2] = ang
-        r = r @ section_rotation(ang[..., 0], ang[..., 1])
+    for i in np.ndindex(batch):
+        r = np.eye(3).tolist()
+        for k, (dx, dy, dz) in enumerate(links[i].tolist()):
+            t1, t2, _ = section_inverse(dx, dy, dz, r)
+            out[i + (2 * k,)], out[i + (2 * k + 1,)] = t1, t2
+            r = section_frame(r, t1, t2)
     return out
 
 

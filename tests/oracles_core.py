@@ -1,0 +1,33 @@
+"""Independent numpy implementations of core formulas whose production home is elsewhere:
+test oracles only (issue #12, "each formula once")."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cdslm_gym.core import kinematics as K
+
+
+def section_angles_np(direction, previous_rotation=None) -> np.ndarray:
+    """Eq. 10-11 batched in numpy (the production one is the scalar
+    :func:`cdslm_gym.core.kinematics.section_inverse`): ``(..., 3)`` -> ``(..., 2)`` rad."""
+    u = np.asarray(direction, dtype=np.float64)
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    if previous_rotation is not None:
+        u = np.einsum("...ji,...j->...i", np.asarray(previous_rotation, dtype=np.float64), u)
+    return np.stack([np.arctan2(u[..., 1], u[..., 0]),
+                     np.arcsin(np.clip(u[..., 2], -1.0, 1.0))], axis=-1)
+
+
+def inverse_kinematics_np(points, robot) -> np.ndarray:
+    """Eq. 10-11 section by section, batched in numpy, with the rotation chain of
+    :func:`cdslm_gym.core.kinematics.section_rotation`: ``(..., n+1, 3)`` -> ``(..., 2n)``."""
+    links = np.diff(np.asarray(points, dtype=np.float64), axis=-2)
+    batch = links.shape[:-2]
+    r = np.broadcast_to(np.eye(3), batch + (3, 3))
+    out = np.empty(batch + (robot.n_joints,))
+    for k in range(robot.n_sections):
+        ang = section_angles_np(links[..., k, :], r)
+        out[..., 2 * k: 2 * k + 2] = ang
+        r = r @ K.section_rotation(ang[..., 0], ang[..., 1])
+    return out

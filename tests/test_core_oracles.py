@@ -1,0 +1,36 @@
+"""Production core formulas against their independent oracles in tests/oracles_core.py."""
+
+import numpy as np
+import pytest
+from oracles_core import inverse_kinematics_np, section_angles_np
+
+from cdslm_gym.core import kinematics as K
+from cdslm_gym.core.robot import RobotConfig
+
+R = RobotConfig()
+
+
+def test_section_inverse_equals_the_numpy_oracle():
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(200, 3))
+    q = K.section_rotation(*rng.uniform(-0.5, 0.5, (2, 200)))
+    np.testing.assert_allclose(K.section_angles(d, q), section_angles_np(d, q), rtol=0,
+                               atol=1e-14)
+    np.testing.assert_allclose(K.section_angles(d), section_angles_np(d), rtol=0, atol=1e-14)
+
+
+def test_section_frame_is_r_prev_times_section_rotation():
+    rng = np.random.default_rng(1)
+    for t1, t2 in rng.uniform(-0.7, 0.7, (20, 2)):
+        r = K.section_rotation(*rng.uniform(-0.5, 0.5, 2))
+        np.testing.assert_allclose(K.section_frame(r.tolist(), t1, t2),
+                                   r @ K.section_rotation(t1, t2), rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_inverse_kinematics_equals_the_numpy_oracle(seed):
+    theta = np.random.default_rng(seed).uniform(-0.4, 0.4, (5, R.n_joints))
+    kp = K.key_points(theta, R)
+    got = K.inverse_kinematics(kp, R)
+    np.testing.assert_allclose(got, inverse_kinematics_np(kp, R), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got, theta, rtol=0, atol=1e-10)
