@@ -34,3 +34,19 @@ def test_inverse_kinematics_equals_the_numpy_oracle(seed):
     got = K.inverse_kinematics(kp, R)
     np.testing.assert_allclose(got, inverse_kinematics_np(kp, R), rtol=0, atol=1e-12)
     np.testing.assert_allclose(got, theta, rtol=0, atol=1e-10)
+
+
+def test_pair_drive_kernel_is_eq_2_4_on_the_pulling_cable():
+    """The compiled pair drive (the drive's slack and kinematics.pair_drive call it) against
+    the numpy Eq. 2-4 of cable_length_change: the pulling cable shortens by exactly it."""
+    from cdslm_gym.core.cable_kernels import pair_drive
+
+    th = np.random.default_rng(3).uniform(-R.joint_limit, R.joint_limit, 500)
+    a, b, c = K.cable_coefficients(R)
+    got = np.array([pair_drive(t, R.disc_spacing, a, b, c) for t in th.tolist()])
+    np.testing.assert_allclose(got, np.sign(th) * -K.cable_length_change(-np.abs(th), R),
+                               rtol=0, atol=1e-16)
+    np.testing.assert_array_equal(K.pair_drive(th, R), got)
+    assert pair_drive(0.0, R.disc_spacing, a, b, c) == 0.0
+    with pytest.raises(ValueError, match="theta"):
+        K.pair_drive(1.6, R)

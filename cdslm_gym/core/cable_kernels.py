@@ -1,15 +1,18 @@
-"""Compiled (numba) kernel of a section's four cable lengths in closed form (Eq. 2-4 for
-the universal joint), the one implementation of the formula of
-:func:`cdslm_gym.core.kinematics.section_cable_lengths`.
+"""Compiled (numba) kernels of the cables: a section's four cable lengths in closed form
+(Eq. 2-4 for the universal joint), the one implementation of the formula of
+:func:`cdslm_gym.core.kinematics.section_cable_lengths`, and the antagonistic pair drive's
+rack displacement (Eq. 2-4), the one implementation behind
+:func:`cdslm_gym.core.kinematics.pair_drive` and the drive's slack
+(:func:`cdslm_gym.sim.drive_kernels.geometric_slack`).
 """
 
 from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import njit, vectorize
 
-__all__ = ['cable_lengths4']
+__all__ = ['cable_lengths4', 'pair_drive', 'pair_drive_ufunc']
 
 
 @njit(cache=True)
@@ -29,3 +32,20 @@ def cable_lengths4(t1, t2, h, r):
     u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)
     b1, b2 = base - 2.0 * r * r * c1, base - 2.0 * r * r * c2
     return math.sqrt(b1 - u1), math.sqrt(b2 - u2), math.sqrt(b1 + u1), math.sqrt(b2 + u2)
+
+
+@njit(cache=True)
+def pair_drive(theta, h, cab_a, cab_b, cab_c):
+    """Rack displacement (m) of the pair drive that sets a joint to ``theta`` (rad), the
+    pulling cable exact by Eq. 2-4: ``sign(theta) (h - sqrt(A + B cos|theta| - C sin|theta|))``
+    with ``(A, B, C)`` = ``cab_a, cab_b, cab_c`` of
+    :func:`cdslm_gym.core.kinematics.cable_coefficients` (m^2) and disc spacing ``h`` (m);
+    0 at theta = 0. Odd and strictly increasing in theta for |theta| < pi/2."""
+    d = h - math.sqrt(cab_a + cab_b * math.cos(abs(theta)) - cab_c * math.sin(abs(theta)))
+    return 0.0 if theta == 0.0 else (d if theta > 0.0 else -d)
+
+
+@vectorize(["float64(float64, float64, float64, float64, float64)"], cache=True)
+def pair_drive_ufunc(theta, h, cab_a, cab_b, cab_c):
+    """:func:`pair_drive` as a numpy ufunc: ``theta`` any shape (rad), the rest broadcast."""
+    return pair_drive(theta, h, cab_a, cab_b, cab_c)

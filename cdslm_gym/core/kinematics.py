@@ -388,11 +388,21 @@ def pair_drive(theta, robot: RobotConfig | None = None) -> np.ndarray:
 
         delta(theta) = sign(theta) * (-Delta L(-|theta|)).
 
-    Odd and strictly increasing in theta.
+    Odd and strictly increasing in theta. Computed by the compiled kernel
+    :func:`cdslm_gym.core.cable_kernels.pair_drive` (the drive's slack uses the same one).
+
+    Args:
+        theta: any shape, rad, in (-pi/2, pi/2).
+
+    Returns:
+        same shape, m.
     """
     robot = _robot(robot)
     th = as_float_array("theta", theta)
-    return np.sign(th) * -cable_length_change(-np.abs(th), robot)
+    if np.any(np.abs(th) >= np.pi / 2):
+        raise ValueError(f"theta must lie in (-pi/2, pi/2) rad, got max |theta| {np.abs(th).max()}")
+    a, b, c = cable_coefficients(robot)
+    return cable_kernels.pair_drive_ufunc(th, robot.disc_spacing, a, b, c)
 
 
 def pair_drive_inverse(delta, robot: RobotConfig | None = None) -> np.ndarray:

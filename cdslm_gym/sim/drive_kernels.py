@@ -9,7 +9,7 @@ import math
 
 from numba import njit
 
-from cdslm_gym.core.cable_kernels import cable_lengths4
+from cdslm_gym.core.cable_kernels import cable_lengths4, pair_drive
 
 __all__ = [
     "geometric_slack",
@@ -28,7 +28,8 @@ def geometric_slack(t1, t2, h, r, ideal, universal, cab_a, cab_b, cab_c, out):
     of :func:`cdslm_gym.core.kinematics.section_cable_lengths`), >= 0. ``ideal``: every cable
     exact (no slack); else the pair drive, which shortens the pulling cable of each pair
     by d and lets the other out by as much, d exact for the universal joint's pulling
-    cable (``universal``) or Eq. 2-4 for each angle alone (L^2 = A + B cos - C sin)."""
+    cable (``universal``) or Eq. 2-4 for each angle alone
+    (:func:`cdslm_gym.core.cable_kernels.pair_drive`)."""
     if ideal:
         for c in range(4):
             out[c] = 0.0
@@ -37,11 +38,11 @@ def geometric_slack(t1, t2, h, r, ideal, universal, cab_a, cab_b, cab_c, out):
     if universal:
         d1 = h - (l0 if t1 >= 0.0 else l2)
         d2 = h - (l1 if t2 >= 0.0 else l3)
-    else:
-        d1 = h - math.sqrt(cab_a + cab_b * math.cos(abs(t1)) - cab_c * math.sin(abs(t1)))
-        d2 = h - math.sqrt(cab_a + cab_b * math.cos(abs(t2)) - cab_c * math.sin(abs(t2)))
-    d1 = 0.0 if t1 == 0.0 else (d1 if t1 > 0.0 else -d1)
-    d2 = 0.0 if t2 == 0.0 else (d2 if t2 > 0.0 else -d2)
+        d1 = 0.0 if t1 == 0.0 else (d1 if t1 > 0.0 else -d1)
+        d2 = 0.0 if t2 == 0.0 else (d2 if t2 > 0.0 else -d2)
+    else:  # Eq. 2-4 per angle: core's pair drive (kinematics.pair_drive)
+        d1 = pair_drive(t1, h, cab_a, cab_b, cab_c)
+        d2 = pair_drive(t2, h, cab_a, cab_b, cab_c)
     out[0] = max(h - d1 - l0, 0.0)
     out[1] = max(h - d2 - l1, 0.0)
     out[2] = max(h + d1 - l2, 0.0)
