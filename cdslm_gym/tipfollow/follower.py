@@ -333,25 +333,33 @@ class TipFollower:
         w_t = (t_final - params[j - 1]) / (params[j] - params[j - 1])
         arc = arcs[j - 1] + w_t * (arcs[j] - arcs[j - 1])
         self.finder_time += time.perf_counter() - t_start
-        # Eq. 10-11 per row, the scalar solver's (section_inverse, section_frame)
-        rows = []
+        # Eq. 10-11 per row, vectorised: kinematics.section_inverse / section_frame's operations
+        # in their order (bitwise equal; a Python loop over them doubles a table's build time)
+        d = target - centre
+        dist = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+        r = r_prev
+        ux = (r[:, 0, 0] * d[:, 0] + r[:, 1, 0] * d[:, 1] + r[:, 2, 0] * d[:, 2]) / dist
+        uy = (r[:, 0, 1] * d[:, 0] + r[:, 1, 1] * d[:, 1] + r[:, 2, 1] * d[:, 2]) / dist
+        uz = (r[:, 0, 2] * d[:, 0] + r[:, 1, 2] * d[:, 1] + r[:, 2, 2] * d[:, 2]) / dist
+        t1, t2 = np.arctan2(uy, ux), np.arcsin(np.minimum(np.maximum(uz, -1.0), 1.0))
         lim = self.robot.joint_limit
-        for row in range(n_k):
-            cx, cy, cz = centre[row].tolist()
-            tx, ty, tz = target[row].tolist()
-            r_rows = r_prev[row].tolist()
-            t1, t2, dist = section_inverse(tx - cx, ty - cy, tz - cz, r_rows)
-            if self.check_limits and (abs(t1) > lim or abs(t2) > lim):
-                for key in keys:  # raises the scalar solver's ValueError at the first feed
-                    self._solve_key(key)
-                return
-            rot = section_frame(r_rows, t1, t2)
-            tip = np.array([cx + L * rot[0][0], cy + L * rot[1][0], cz + L * rot[2][0]])
-            rows.append((np.array([t1, t2]), np.array(rot), tip, abs(dist - L)))
+        if self.check_limits and (np.any(np.abs(t1) > lim) or np.any(np.abs(t2) > lim)):
+            for key in keys:  # raises the scalar solver's ValueError at the first feed
+                self._solve_key(key)
+            return
+        c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+        zero = np.zeros(n_k)
+        q = np.stack([np.stack([c1 * c2, -s1, -c1 * s2], axis=-1),
+                      np.stack([s1 * c2, c1, -s1 * s2], axis=-1),
+                      np.stack([s2, zero, c2], axis=-1)], axis=1)  # section_rotation
+        rot = (r[:, :, 0, None] * q[:, None, 0] + r[:, :, 1, None] * q[:, None, 1]
+               + r[:, :, 2, None] * q[:, None, 2])  # R_prev Q, summed as the scalar one
+        tip = centre + L * rot[:, :, 0]
+        angles = np.stack([t1, t2], axis=-1)
+        chord = np.abs(dist - L)
         for row, key in enumerate(keys):
-            angles, rot, tip, chord = rows[row]
-            records[key] = TerminalRecord(float(feed[row]), angles, rot, tip, target[row],
-                                          chord, float(arc[row]), -1)
+            records[key] = TerminalRecord(float(feed[row]), angles[row], rot[row], tip[row],
+                                          target[row], float(chord[row]), float(arc[row]), -1)
 
 
     # ------------------------------------------------------------------ target finders
