@@ -33,6 +33,7 @@ __all__ = [
     "link_frames",
     "key_points",
     "section_rotation",
+    "section_rotation_rows",
     "section_angles",
     "section_inverse",
     "section_frame",
@@ -168,19 +169,20 @@ def section_rotation(theta_odd, theta_even) -> np.ndarray:
     """
     t1 = np.asarray(theta_odd, dtype=np.float64)
     t2 = np.asarray(theta_even, dtype=np.float64)
-    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    rows = section_rotation_rows(np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2))
     shape = np.broadcast_shapes(t1.shape, t2.shape)
     q = np.empty(shape + (3, 3))
-    q[..., 0, 0] = c1 * c2
-    q[..., 0, 1] = -s1
-    q[..., 0, 2] = -c1 * s2
-    q[..., 1, 0] = s1 * c2
-    q[..., 1, 1] = c1
-    q[..., 1, 2] = -s1 * s2
-    q[..., 2, 0] = s2
-    q[..., 2, 1] = 0.0
-    q[..., 2, 2] = c2
+    for i, row in enumerate(rows):
+        for j, v in enumerate(row):
+            q[..., i, j] = v
     return q
+
+
+def section_rotation_rows(c1, s1, c2, s2):
+    """The rows of :func:`section_rotation`'s ``Q`` (Eq. 6, Table 1) from the cosines and
+    sines of theta_odd and theta_even (floats or broadcasting arrays): the one place its
+    entries are written, for the numpy, float and batched-solver forms."""
+    return (c1 * c2, -s1, -c1 * s2), (s1 * c2, c1, -s1 * s2), (s2, 0.0, c2)
 
 
 def section_inverse(dx: float, dy: float, dz: float, r_prev) -> tuple[float, float, float]:
@@ -216,7 +218,7 @@ def section_frame(r_prev, theta_odd: float, theta_even: float) -> list[list[floa
     is the link's direction. ``r_prev`` as in :func:`section_inverse`."""
     c1, s1 = math.cos(theta_odd), math.sin(theta_odd)
     c2, s2 = math.cos(theta_even), math.sin(theta_even)
-    q0, q1, q2 = (c1 * c2, -s1, -c1 * s2), (s1 * c2, c1, -s1 * s2), (s2, 0.0, c2)
+    q0, q1, q2 = section_rotation_rows(c1, s1, c2, s2)
     return [[r[0] * q0[j] + r[1] * q1[j] + r[2] * q2[j] for j in range(3)] for r in r_prev]
 
 

@@ -38,7 +38,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cdslm_gym.core.kinematics import key_points, section_frame, section_inverse
+from cdslm_gym.core.kinematics import (
+    key_points,
+    section_frame,
+    section_inverse,
+    section_rotation_rows,
+)
 from cdslm_gym.core.paths import Path, as_path
 from cdslm_gym.core.robot import RobotConfig, as_robot
 from cdslm_gym.core.validation import check_real
@@ -247,8 +252,7 @@ class TipFollower:
         solver's. A block with a joint beyond its limit (with ``check_limits``) or past the
         path's end is solved one at a time instead, which raises as :meth:`solve` does."""
         t_start = time.perf_counter()
-        path, L = self.path, self._L
-        L2 = L * L
+        L = self._L
         records = self._records
         n_k = len(keys)
         feed = np.array(keys, dtype=float) * FEED_QUANTUM
@@ -263,6 +267,19 @@ class TipFollower:
                 prev = records[prev_key]
                 centre[row], r_prev[row] = prev.tip, prev.rotation
                 arc_lo[row] = prev.arc + L
+        found = self._block_targets(centre, arc_lo)
+        self.finder_time += time.perf_counter() - t_start
+        if found is None or not self._block_records(keys, feed, centre, r_prev, *found):
+            for key in keys:  # raises the scalar solver's error at the first such feed
+                self._solve_key(key)
+
+    def _block_targets(self, centre: np.ndarray, arc_lo: np.ndarray):
+        """:meth:`_exact` for rows, elementwise in numpy: the targets ``(K, 3)`` m and their
+        arcs ``(K,)`` m on the path for sphere centres ``centre`` ``(K, 3)`` and arcs
+        ``arc_lo`` ``(K,)``; None when a row's sphere reaches past the path's end."""
+        path, L = self.path, self._L
+        L2 = L * L
+        n_k = len(arc_lo)
         arcs, params, verts = path.vertex_arcs, path.vertex_params, path.vertices
         n_v = len(arcs)
         # sphere tracing (see _exact), every row at once until each has its first vertex
@@ -280,10 +297,7 @@ class TipFollower:
             k = np.searchsorted(arcs, arcs[ia] + gap, side="right") - 1
             i[active] = np.where(k > ia, k, ia + 1)
             if np.any(i[active] >= n_v):
-                self.finder_time += time.perf_counter() - t_start
-                for key in keys:  # raises PathTooShortError at the first such feed
-                    self._solve_key(key)
-                return
+                return None
         j = np.maximum(j, 1)
         # closed-form sphere-segment root on [V_(j-1), V_j], then the secant iteration
         a, b = verts[j - 1], verts[j]
@@ -331,8 +345,12 @@ class TipFollower:
         else:  # rows the 60 steps left unconverged: the scalar solver's last t
             t_final[active] = t[active]
         w_t = (t_final - params[j - 1]) / (params[j] - params[j - 1])
-        arc = arcs[j - 1] + w_t * (arcs[j] - arcs[j - 1])
-        self.finder_time += time.perf_counter() - t_start
+        return target, arcs[j - 1] + w_t * (arcs[j] - arcs[j - 1])
+
+    def _block_records(self, keys, feed, centre, r_prev, target, arc) -> bool:
+        """Eq. 10-11 for the rows of a block and their records (False, recording nothing,
+        when a joint is beyond its limit with ``check_limits``)."""
+        L = self._L
         # Eq. 10-11 per row, vectorised: kinematics.section_inverse / section_frame's operations
         # in their order (bitwise equal; a Python loop over them doubles a table's build time)
         d = target - centre
@@ -344,22 +362,19 @@ class TipFollower:
         t1, t2 = np.arctan2(uy, ux), np.arcsin(np.minimum(np.maximum(uz, -1.0), 1.0))
         lim = self.robot.joint_limit
         if self.check_limits and (np.any(np.abs(t1) > lim) or np.any(np.abs(t2) > lim)):
-            for key in keys:  # raises the scalar solver's ValueError at the first feed
-                self._solve_key(key)
-            return
-        c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
-        zero = np.zeros(n_k)
-        q = np.stack([np.stack([c1 * c2, -s1, -c1 * s2], axis=-1),
-                      np.stack([s1 * c2, c1, -s1 * s2], axis=-1),
-                      np.stack([s2, zero, c2], axis=-1)], axis=1)  # section_rotation
+            return False
+        rows = section_rotation_rows(np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2))
+        q = np.stack([np.stack(np.broadcast_arrays(*row), axis=-1) for row in rows], axis=1)
         rot = (r[:, :, 0, None] * q[:, None, 0] + r[:, :, 1, None] * q[:, None, 1]
                + r[:, :, 2, None] * q[:, None, 2])  # R_prev Q, summed as the scalar one
         tip = centre + L * rot[:, :, 0]
         angles = np.stack([t1, t2], axis=-1)
         chord = np.abs(dist - L)
+        records = self._records
         for row, key in enumerate(keys):
             records[key] = TerminalRecord(float(feed[row]), angles[row], rot[row], tip[row],
                                           target[row], float(chord[row]), float(arc[row]), -1)
+        return True
 
 
     # ------------------------------------------------------------------ target finders
