@@ -31,3 +31,13 @@ def inverse_kinematics_np(points, robot) -> np.ndarray:
         out[..., 2 * k: 2 * k + 2] = ang
         r = r @ K.section_rotation(ang[..., 0], ang[..., 1])
     return out
+
+
+def reference_at_np(ref, feed):
+    """:meth:`ReferenceTable.at` in numpy (the production one calls the environments'
+    interpolation kernel): key points ``(n+1, 3)`` m and tip arc (m), linear in feed."""
+    x = min(max(feed, 0.0), float(ref.feeds[-1])) / ref.spacing
+    k = min(int(x), len(ref.feeds) - 2)
+    w = x - k
+    kp = ref.key_points[k] + w * (ref.key_points[k + 1] - ref.key_points[k])
+    return kp, float(ref.tip_arcs[k] + w * (ref.tip_arcs[k + 1] - ref.tip_arcs[k]))

@@ -50,3 +50,20 @@ def test_pair_drive_kernel_is_eq_2_4_on_the_pulling_cable():
     assert pair_drive(0.0, R.disc_spacing, a, b, c) == 0.0
     with pytest.raises(ValueError, match="theta"):
         K.pair_drive(1.6, R)
+
+
+def test_reference_at_equals_the_numpy_oracle():
+    from oracles_core import reference_at_np
+
+    from cdslm_gym.core.paths import spiral_path
+    from cdslm_gym.tipfollow import ReferenceTable
+
+    ref = ReferenceTable(spiral_path(), max_feed=0.3)
+    feeds = np.concatenate([np.random.default_rng(4).uniform(-0.05, 0.35, 300), ref.feeds])
+    for f in feeds.tolist():
+        kp, arc = ref.at(f)
+        kp_np, arc_np = reference_at_np(ref, f)
+        np.testing.assert_array_equal(kp, kp_np)
+        assert arc == arc_np
+    with pytest.raises(ValueError, match="feed"):
+        ref.at(float("nan"))

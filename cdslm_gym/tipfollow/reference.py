@@ -13,6 +13,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_real
 from cdslm_gym.tipfollow.follower import TipFollower, feed_key
+from cdslm_gym.tipfollow.record_kernels import reference_deviation
 
 __all__ = ["ReferenceTable"]
 
@@ -97,6 +98,8 @@ class ReferenceTable:
         self.tip_arcs = np.array([max(r.arc, 0.0) for r in recs])
         self.tip_arcs[0] = 0.0
         self._tip_errors: np.ndarray | None = None
+        self._kernel_tables: tuple | None = None
+        self._arc_table: np.ndarray | None = None
 
     @property
     def tip_errors(self) -> np.ndarray:
@@ -114,6 +117,7 @@ class ReferenceTable:
     def tip_errors(self, value) -> None:
         # kept for the environment's older ``ref.tip_errors = ..`` of the same quantity
         self._tip_errors = np.asarray(value, dtype=np.float64)
+        self._kernel_tables = None
 
     @property
     def goal_arc(self) -> float:
@@ -125,13 +129,31 @@ class ReferenceTable:
         k = min(int(x), len(self.feeds) - 2)
         return k, x - k
 
+    @property
+    def kernel_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """The arguments of :func:`~cdslm_gym.tipfollow.record_kernels.reference_deviation`
+        (the environments' per-step interpolation): key points ``(N+1, n+1, 3)`` m, their
+        differences between grid feeds ``(N, n+1, 3)`` m, :attr:`tip_errors` ``(N+1,)`` m
+        (contiguous float64) and the last grid feed (m); built on first use."""
+        if self._kernel_tables is None:
+            self._kernel_tables = (
+                np.ascontiguousarray(self.key_points), np.diff(self.key_points, axis=0),
+                np.ascontiguousarray(self.tip_errors, dtype=np.float64), float(self.feeds[-1]))
+        return self._kernel_tables
+
     def at(self, feed: float) -> tuple[np.ndarray, float]:
-        """Key points ``(n+1, 3)`` m and tip arc (m) of the reference at ``feed``
-        (clamped to the table's range)."""
-        k, w = self._locate(feed)
-        kp = self.key_points[k] + w * (self.key_points[k + 1] - self.key_points[k])
-        arc = self.tip_arcs[k] + w * (self.tip_arcs[k + 1] - self.tip_arcs[k])
-        return kp, float(arc)
+        """Key points ``(n+1, 3)`` m and tip arc (m) of the reference at ``feed`` (m,
+        clamped to the table's range), by the environments' interpolation kernel
+        (:func:`~cdslm_gym.tipfollow.record_kernels.reference_deviation`, with the tip arcs
+        in place of the tip errors)."""
+        feed = check_real("feed", feed)
+        kp, dkp, _, last = self.kernel_tables
+        if self._arc_table is None:
+            self._arc_table = np.ascontiguousarray(self.tip_arcs, dtype=np.float64)
+        out = np.empty(kp.shape[1:])
+        arc, _, _ = reference_deviation(kp, dkp, self._arc_table, self.spacing, last, feed,
+                                        out, out)
+        return out, float(arc)
 
     def joint_angles_at(self, feed: float) -> np.ndarray:
         """The reference joint angles at ``feed``, ``(2n,)`` rad (interpolated)."""
