@@ -202,11 +202,12 @@ def test_sweep_reads_the_reference(courses):
     """The sweep's key points (read off the course's table) are the lazily made reference's
     (follow_feeds on the sweep feeds, max_feed last); a course read back from its dict
     makes the same reference; one made with neither reference nor table is refused."""
-    from cdslm_gym.courses.design import Course, _sweep_key_points
+    from cdslm_gym.courses.design import Course
+    from cdslm_gym.courses.sweeps import sweep_key_points
 
     for seed in (1, 2, 3):
         course = courses[seed]
-        kp = _sweep_key_points(course.reference_table, course.max_feed)
+        kp = sweep_key_points(course.reference_table, course.max_feed)
         assert course.reference.feeds[-1] == course.max_feed
         np.testing.assert_allclose(kp, course.reference.key_points, rtol=0, atol=1e-12)
         assert course.reference is course.reference  # made once
@@ -480,25 +481,27 @@ def test_course_kernels_equal_the_numpy_geometry(courses):
     """The numba design kernels compute what courses' numpy geometry does: segment
     distances (random, parallel and degenerate segments), the blocked axis distance
     against the brute-force minimum over every swept segment, and the radial need of a
-    sweep against _line_window's windows."""
-    from cdslm_gym.courses import design as cm
+    sweep against the numpy oracle's windows (tests/oracles_sim.py)."""
+    import oracles_sim as oracle
+
     from cdslm_gym.courses import kernels as ck
+    from cdslm_gym.courses import sweeps as cm
 
     rng = np.random.default_rng(3)
     p = rng.normal(size=(400, 4, 3)) * 0.1
     p[:50, 1] = p[:50, 0]  # a point
     p[50:100, 3] = p[50:100, 2] + (p[50:100, 1] - p[50:100, 0]) * 0.7  # parallel
-    want = cm._segment_distance(p[:, 0], p[:, 1], p[:, 2], p[:, 3])
+    want = oracle.segment_distance(p[:, 0], p[:, 1], p[:, 2], p[:, 3])
     got = [ck.segment_distance(*row) for row in p]
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
     course = courses[3]
-    kp = cm._sweep_key_points(course.reference_table, course.max_feed)
-    for sw in cm._sweeps(kp, R):
+    kp = cm.sweep_key_points(course.reference_table, course.max_feed)
+    for sw in cm.body_sweeps(kp, R):
         assert sorted(sw.order.tolist()) == list(range(len(sw.a)))
         for _ in range(20):
             c = sw.a[rng.integers(len(sw.a))] + rng.normal(size=3) * 0.05
             half = rng.normal(size=3) * 0.1
-            brute = float(cm._segment_distance(c - half, c + half, sw.a, sw.b).min())
+            brute = float(oracle.segment_distance(c - half, c + half, sw.a, sw.b).min())
             for bound in (0.02, 0.2):
                 assert sw.axis_distance(c - half, c + half, bound) == \
                     pytest.approx(min(brute, bound), abs=1e-14)
@@ -512,7 +515,7 @@ def test_course_kernels_equal_the_numpy_geometry(courses):
             g = np.array([gap, 0.8 * gap, 0.8 * gap])
             za, zb = (sw.a - o) @ u, (sw.b - o) @ u
             keep = (np.maximum(za, zb) >= lo - gap) & (np.minimum(za, zb) <= hi + gap)
-            inside, rmax, rmin = cm._line_window(sw.a[keep], sw.b[keep], o, u, w_lo, w_hi)
+            inside, rmax, rmin = oracle.line_window(sw.a[keep], sw.b[keep], o, u, w_lo, w_hi)
             near = inside & (rmin < (outer + g)[:, None])
             ref = float((rmax + g[:, None])[near].max()) if near.any() else 0.0
             got = ck.radial_need(sw.a, sw.b, o, u, lo - gap, hi + gap, w_lo, w_hi, g, outer)
@@ -526,7 +529,8 @@ def test_course_clearance_counts_every_contact(courses, shrink):
     pipe course as made and with its bore narrowed into the reference body."""
     import dataclasses
 
-    from cdslm_gym.courses.design import _grid_feeds, course_clearance
+    from cdslm_gym.courses import course_clearance
+    from cdslm_gym.courses.sweeps import grid_feeds
     from cdslm_gym.sim import ModelIndex, Scene, build_model
 
     course = courses[1]
@@ -540,7 +544,7 @@ def test_course_clearance_counts_every_contact(courses, shrink):
     d = mujoco.MjData(m)
     robot, world = set(ix.robot_geoms.tolist()), set(ix.world_geoms.tolist())
     best, n = 0.06, 0
-    for f in _grid_feeds(table, course.max_feed, 0.003):
+    for f in grid_feeds(table, course.max_feed, 0.003):
         d.qpos[ix.feed_qpos] = f
         d.qpos[ix.joint_qpos] = table.follower.joint_angles(f)
         mujoco.mj_kinematics(m, d)

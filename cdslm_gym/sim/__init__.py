@@ -37,6 +37,7 @@ from cdslm_gym.sim.model import (
 from cdslm_gym.sim.options import DEFAULT_WATER, RobotPhysics, SolverOptions, WaterOptions
 from cdslm_gym.sim.render import add_path
 from cdslm_gym.sim.scene import (
+    OBSTACLE_KINDS,
     Box,
     Cylinder,
     PipeSection,
@@ -44,6 +45,8 @@ from cdslm_gym.sim.scene import (
     Scene,
     Sphere,
     obstacle_from_dict,
+    obstacle_kind,
+    obstacle_to_dict,
 )
 from cdslm_gym.sim.simulator import CDSLMSim, Clearance, Contact, SimulationDiverged
 
@@ -69,6 +72,9 @@ __all__ = [
     "PlateWithHole",
     "PipeSection",
     "obstacle_from_dict",
+    "obstacle_to_dict",
+    "obstacle_kind",
+    "OBSTACLE_KINDS",
     "motors_to_ctrl",
     "joints_to_ctrl",
     "universal_joint_to_motor",

@@ -15,7 +15,9 @@ gravity along -z. Each obstacle becomes one static body of its name holding its 
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -33,6 +35,10 @@ __all__ = [
     "Obstacle",
     "Scene",
     "obstacle_from_dict",
+    "obstacle_to_dict",
+    "obstacle_kind",
+    "OBSTACLE_KINDS",
+    "to_plain",
 ]
 
 _MAX_SIZE = 100.0  # m, the largest obstacle dimension accepted
@@ -103,7 +109,52 @@ def _perpendicular(axis: np.ndarray) -> np.ndarray:
 
 _DEFAULT_RGBA = (0.55, 0.45, 0.35, 1.0)
 
+#: The obstacle kinds, by their ``"type"`` name in a dict (:func:`obstacle_from_dict`),
+#: in the order registered: each kind is one class, registered once with
+#: :func:`obstacle_kind` beside its code.
+OBSTACLE_KINDS: dict[str, type] = {}
 
+
+def obstacle_kind(name: str):
+    """Class decorator: register an obstacle kind as ``name`` (its dict ``"type"``).
+
+    The class is a frozen dataclass with ``name`` and ``rgba`` fields and ``shapes()`` (its
+    MuJoCo geoms, :class:`GeomShape`); a classmethod ``from_fields(**fields)`` may take the
+    dict's other entries where they are not just the dataclass's fields (``PipeSection``'s
+    ``straight`` and ``bend``). The registry gives :func:`obstacle_from_dict`,
+    :func:`obstacle_to_dict`, :class:`Scene`'s type check and the ``Obstacle`` union.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"obstacle kind name must be a non-empty str, got {name!r}")
+
+    def register(cls: type) -> type:
+        if name in OBSTACLE_KINDS:
+            raise ValueError(f"obstacle kind {name!r} is registered twice "
+                             f"({OBSTACLE_KINDS[name].__name__}, {cls.__name__})")
+        OBSTACLE_KINDS[name] = cls
+        cls.kind = name
+        return cls
+
+    return register
+
+
+def to_plain(obj):
+    """Tuples -> lists and numpy scalars/arrays -> Python floats/lists, recursively (a plain,
+    YAML- and JSON-friendly value)."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_plain(obj.tolist())
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    return obj
+
+
+@obstacle_kind("sphere")
 @dataclass(frozen=True)
 class Sphere:
     """A sphere. ``center`` (3,) m; ``radius`` m."""
@@ -125,6 +176,7 @@ class Sphere:
                           np.array(self.center), np.array([1.0, 0.0, 0.0, 0.0]))]
 
 
+@obstacle_kind("box")
 @dataclass(frozen=True)
 class Box:
     """A box. ``center`` (3,) m; ``half_size`` (3,) m, half the side lengths along the box's
@@ -155,6 +207,7 @@ class Box:
                           np.array(self.center), np.array(self.quat))]
 
 
+@obstacle_kind("cylinder")
 @dataclass(frozen=True)
 class Cylinder:
     """A solid cylinder. ``center`` (3,) m; ``radius`` m; ``length`` m (full length);
@@ -182,6 +235,7 @@ class Cylinder:
                           np.array(self.center), _quat_z_to(self.axis))]
 
 
+@obstacle_kind("plate_with_hole")
 @dataclass(frozen=True)
 class PlateWithHole:
     """A flat rectangular plate (a wall) with a circular hole through its centre.
@@ -292,6 +346,7 @@ class PlateWithHole:
         return out
 
 
+@obstacle_kind("pipe_section")
 @dataclass(frozen=True)
 class PipeSection:
     """A pipe along a polyline centre line, straight or bent, built from wall staves.
@@ -356,6 +411,17 @@ class PipeSection:
         turn = float(np.arccos(np.clip(np.sum(dirs[1:] * dirs[:-1], axis=1), -1, 1)).max())
         r, t = self.inner_radius, self.wall_thickness
         return r * (1 - math.cos(turn)) + (r + t) * math.tan(turn / 2) * math.sin(turn)
+
+    @classmethod
+    def from_fields(cls, **fields) -> PipeSection:
+        """From a dict's entries (:func:`obstacle_from_dict`): the dataclass's fields, or
+        ``straight={start, end}`` (:meth:`straight`) or ``bend={...}`` (:meth:`bend`) with
+        the other fields."""
+        if "straight" in fields:
+            return cls.straight(**fields.pop("straight"), **fields)
+        if "bend" in fields:
+            return cls.bend(**fields.pop("bend"), **fields)
+        return cls(**fields)
 
     @classmethod
     def straight(cls, start, end, *, inner_radius: float, wall_thickness: float,
@@ -459,31 +525,36 @@ class PipeSection:
         return out
 
 
-Obstacle = Sphere | Box | Cylinder | PlateWithHole | PipeSection
-
-_TYPES = {"sphere": Sphere, "box": Box, "cylinder": Cylinder,
-          "plate_with_hole": PlateWithHole, "pipe_section": PipeSection}
+Obstacle = Sphere | Box | Cylinder | PlateWithHole | PipeSection  # the type hint
 
 
 def obstacle_from_dict(spec: dict) -> Obstacle:
-    """An obstacle from a plain dict: ``{"type": "sphere" | "box" | "cylinder" |
-    "plate_with_hole" | "pipe_section", <the dataclass's fields>}``. A pipe may instead give
-    ``"straight": {start, end}`` or ``"bend": {<PipeSection.bend's arguments>}``."""
+    """An obstacle from a plain dict: ``{"type": <a name of OBSTACLE_KINDS: "sphere" |
+    "box" | "cylinder" | "plate_with_hole" | "pipe_section">, <the dataclass's fields>}``. A
+    pipe may instead give ``"straight": {start, end}`` or ``"bend": {<PipeSection.bend's
+    arguments>}``."""
     if not isinstance(spec, dict):
         raise TypeError(f"an obstacle must be a dataclass or a dict, got {type(spec).__name__}")
     spec = dict(spec)
     kind = spec.pop("type", None)
-    if kind not in _TYPES:
-        raise ValueError(f"obstacle type must be one of {sorted(_TYPES)}, got {kind!r}")
-    cls = _TYPES[kind]
+    if kind not in OBSTACLE_KINDS:
+        raise ValueError(f"obstacle type must be one of {sorted(OBSTACLE_KINDS)}, got "
+                         f"{kind!r}")
+    cls = OBSTACLE_KINDS[kind]
     try:
-        if cls is PipeSection and "straight" in spec:
-            return PipeSection.straight(**spec.pop("straight"), **spec)
-        if cls is PipeSection and "bend" in spec:
-            return PipeSection.bend(**spec.pop("bend"), **spec)
-        return cls(**spec)
+        return getattr(cls, "from_fields", cls)(**spec)
     except TypeError as exc:
         raise TypeError(f"bad fields for obstacle type {kind!r}: {exc}") from exc
+
+
+def obstacle_to_dict(obstacle) -> dict:
+    """An obstacle as a plain YAML-friendly dict with a ``"type"`` key, the inverse of
+    :func:`obstacle_from_dict`."""
+    if not isinstance(obstacle, tuple(OBSTACLE_KINDS.values())):
+        raise TypeError(f"obstacle must be one of "
+                        f"{[c.__name__ for c in OBSTACLE_KINDS.values()]}, "
+                        f"got {type(obstacle).__name__}")
+    return {"type": obstacle.kind, **to_plain(dataclasses.asdict(obstacle))}
 
 
 @dataclass(frozen=True)
@@ -510,7 +581,7 @@ class Scene:
         for i, o in enumerate(self.obstacles):
             if isinstance(o, dict):
                 o = obstacle_from_dict(o)
-            elif not isinstance(o, Sphere | Box | Cylinder | PlateWithHole | PipeSection):
+            elif not isinstance(o, tuple(OBSTACLE_KINDS.values())):
                 raise TypeError(f"Scene.obstacles[{i}] must be an obstacle or a dict, "
                                 f"got {type(o).__name__}")
             if o.name is None:
