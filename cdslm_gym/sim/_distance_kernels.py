@@ -32,11 +32,44 @@ at the address ``fn``, on the ``mjModel`` and ``mjData`` at the addresses ``mode
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
+
+
+class Geometry(NamedTuple):
+    """A query's fixed arrays (layouts above), built once per model: ``moving`` ``(A,)`` and
+    ``static`` ``(B,)`` int64 model geom ids, then the covering spheres, the static boxes
+    and the axial groups."""
+
+    moving: np.ndarray
+    static: np.ndarray
+    sph: np.ndarray
+    sph_start: np.ndarray
+    outer: np.ndarray
+    box: np.ndarray
+    is_plane: np.ndarray
+    grp: np.ndarray
+    grp_start: np.ndarray
+    members: np.ndarray
+    single: np.ndarray
+
+
+class Scratch(NamedTuple):
+    """A query's working arrays, built once: ``centres`` ``(S, 3)`` and ``ring`` ``(S,)``
+    (per call), the memo ``memo_centre`` ``(A, 3)`` and ``memo_low`` ``(A, G +
+    len(single))`` (kept from call to call, :func:`candidates`), and the candidates' outputs
+    ``out_bound`` ``(A B,)`` and ``out_pair`` ``(A B, 2)`` int64."""
+
+    centres: np.ndarray
+    ring: np.ndarray
+    memo_centre: np.ndarray
+    memo_low: np.ndarray
+    out_bound: np.ndarray
+    out_pair: np.ndarray
 
 
 @intrinsic
@@ -115,24 +148,28 @@ def _ring_bound(grp, gi, px, py, pz, radius):
 
 
 @njit(cache=True)
-def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, grp,
-               grp_start, members, single, cutoff, centres, ring, memo_centre, memo_low,
-               out_bound, out_pair):
+def _candidates(xpos, xmat, rows, geo, cutoff, scr):
     """Every (moving, static) pair of the moving geoms ``rows`` whose lower bound is below
     ``max(cutoff, 0)`` (a negative bound says nothing about the depth of a penetration, so
     such pairs are always candidates): their bounds ``out_bound[:n]`` (m, ascending) and
     pairs ``out_pair[:n]`` (index into moving, index into static). Returns n.
 
-    ``centres`` ``(S, 3)`` and ``ring`` ``(S,)`` are scratch; ``out_*`` hold A B entries.
-
-    ``memo_centre`` ``(A, 3)`` and ``memo_low`` ``(A, G + len(single))`` carry over from
-    call to call (any state of the same model; NaN centres: none yet): moving geom i's
+    ``geo``: the :class:`Geometry`; ``scr``: the :class:`Scratch`, whose ``centres`` and
+    ``ring`` are per call and whose ``out_*`` hold A B entries. ``memo_centre`` ``(A, 3)``
+    and ``memo_low`` ``(A, G + len(single))`` carry over from call to call (any state of
+    the same model; NaN centres: none yet): moving geom i's
     bounding-sphere bound to each group and each single box, computed with the sphere at
     ``memo_centre[i]``. A bound is 1-Lipschitz in the sphere's centre, so once the centre
     has moved by ``e`` the memo less ``e`` is still a lower bound, and a group or box whose
     memo less ``e`` reaches the cutoff is skipped: the same pairs as computing every bound
     afresh, for one test per pair. The memo is renewed once the centre has moved 10 mm.
     """
+    moving, sph, sph_start, outer = geo.moving, geo.sph, geo.sph_start, geo.outer
+    box, is_plane, grp, grp_start = geo.box, geo.is_plane, geo.grp, geo.grp_start
+    members, single = geo.members, geo.single
+    centres, ring, memo_centre, memo_low = scr.centres, scr.ring, scr.memo_centre, \
+        scr.memo_low
+    out_bound, out_pair = scr.out_bound, scr.out_pair
     _sphere_centres(xpos, xmat, moving, rows, sph, sph_start, centres)
     thr = max(cutoff, 0.0)
     n = 0
@@ -221,22 +258,20 @@ def candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, g
 
 
 @njit(cache=True)
-def _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_start, outer,
-                  box, is_plane, grp, grp_start, members, single, distmax, centres, ring,
-                  memo_centre, memo_low, out_bound, out_pair, hint_i, hint_j):
+def _nearest_rows(fn, model, data, xpos, xmat, rows, geo, distmax, scr, hint_i, hint_j):
     """The smallest ``mj_geomDistance`` (m) between the moving geoms ``rows`` and the static
     geoms below ``distmax``: the hint pair ``(hint_i, hint_j)`` (indices into moving and
-    static; ``hint_i < 0``: none) first, then the :func:`candidates` below the best so far,
+    static; ``hint_i < 0``: none) first, then the :func:`_candidates` below the best so far,
     nearest bound first, until a bound reaches it (negative bounds: all of them). Returns
     ``(distance, i, j)``, the pair that gave it, or ``(distmax, -1, -1)``."""
+    moving, static = geo.moving, geo.static
     best, bi, bj = distmax, -1, -1
     if hint_i >= 0:
         d = geom_distance(fn, model, data, moving[hint_i], static[hint_j], best)
         if d < best:
             best, bi, bj = d, hint_i, hint_j
-    n = candidates(xpos, xmat, moving, rows, sph, sph_start, outer, box, is_plane, grp,
-                   grp_start, members, single, best, centres, ring, memo_centre, memo_low,
-                   out_bound, out_pair)
+    n = _candidates(xpos, xmat, rows, geo, best, scr)
+    out_bound, out_pair = scr.out_bound, scr.out_pair
     for k in range(n):
         b = out_bound[k]
         if b >= best and b >= 0.0:
@@ -251,38 +286,72 @@ def _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_st
 
 
 @njit(cache=True)
-def nearest(fn, model, data, xpos, xmat, moving, static, rows, sph, sph_start, outer, box,
-            is_plane, grp, grp_start, members, single, distmax, centres, ring, memo_centre,
-            memo_low, out_bound, out_pair, hint):
+def _nearest(fn, model, data, xpos, xmat, rows, geo, distmax, scr, hint):
     """:func:`_nearest_rows` with the hint pair ``hint`` ``(2,)`` int (``-1``: none), which
     becomes the pair found (unchanged if none is below ``distmax``): the distance (m)."""
-    best, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows, sph,
-                               sph_start, outer, box, is_plane, grp, grp_start, members,
-                               single, distmax, centres, ring, memo_centre, memo_low,
-                               out_bound, out_pair, hint[0], hint[1])
+    best, i, j = _nearest_rows(fn, model, data, xpos, xmat, rows, geo, distmax, scr, hint[0],
+                               hint[1])
     if i >= 0:
         hint[0], hint[1] = i, j
     return best
 
 
 @njit(cache=True)
-def nearest_two(fn, model, data, xpos, xmat, moving, static, rows_a, rows_b, sph, sph_start,
-                outer, box, is_plane, grp, grp_start, members, single, distmax, centres, ring,
-                memo_centre, memo_low, out_bound, out_pair, hints):
-    """:func:`nearest` of ``rows_a`` below ``distmax``, then of ``rows_b`` below what that
+def _nearest_two(fn, model, data, xpos, xmat, rows_a, rows_b, geo, distmax, scr, hints):
+    """:func:`_nearest` of ``rows_a`` below ``distmax``, then of ``rows_b`` below what that
     found, with the hint pairs ``hints`` ``(2, 2)`` int (row 0 for ``rows_a``, row 1 for
     ``rows_b``; ``-1``: none), each replaced by the pair found: ``(d_a, d_b)`` (m; ``d_b``
     is ``min(d_a, distmax)`` if no pair of ``rows_b`` is nearer)."""
-    d_a, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows_a, sph,
-                              sph_start, outer, box, is_plane, grp, grp_start, members,
-                              single, distmax, centres, ring, memo_centre, memo_low,
-                              out_bound, out_pair, hints[0, 0], hints[0, 1])
+    d_a, i, j = _nearest_rows(fn, model, data, xpos, xmat, rows_a, geo, distmax, scr,
+                              hints[0, 0], hints[0, 1])
     if i >= 0:
         hints[0, 0], hints[0, 1] = i, j
-    d_b, i, j = _nearest_rows(fn, model, data, xpos, xmat, moving, static, rows_b, sph,
-                              sph_start, outer, box, is_plane, grp, grp_start, members,
-                              single, min(d_a, distmax), centres, ring, memo_centre,
-                              memo_low, out_bound, out_pair, hints[1, 0], hints[1, 1])
+    d_b, i, j = _nearest_rows(fn, model, data, xpos, xmat, rows_b, geo, min(d_a, distmax),
+                              scr, hints[1, 0], hints[1, 1])
     if i >= 0:
         hints[1, 0], hints[1, 1] = i, j
     return d_a, d_b
+
+
+# The entry points from Python take the arrays of a Geometry and a Scratch one by one, in
+# the order of their fields (DistanceQuery passes ``*geometry, *scratch``; a test checks the
+# names agree), and build the named structures inside compiled code: a NamedTuple argument
+# from Python costs numba's dispatcher a typeof per field per call (5.2 -> 7.6 us per step
+# of an ObstacleCourse's clearance, measured), 11 plain arrays cost their fast path.
+
+
+@njit(cache=True)
+def candidates(xpos, xmat, rows, cutoff, moving, static, sph, sph_start, outer, box,
+               is_plane, grp, grp_start, members, single, centres, ring, memo_centre,
+               memo_low, out_bound, out_pair):
+    """:func:`_candidates` of the :class:`Geometry` and :class:`Scratch` whose fields follow
+    ``cutoff``: the number n of candidate pairs in ``out_bound[:n]``, ``out_pair[:n]``."""
+    geo = Geometry(moving, static, sph, sph_start, outer, box, is_plane, grp, grp_start,
+                   members, single)
+    scr = Scratch(centres, ring, memo_centre, memo_low, out_bound, out_pair)
+    return _candidates(xpos, xmat, rows, geo, cutoff, scr)
+
+
+@njit(cache=True)
+def nearest(fn, model, data, xpos, xmat, rows, distmax, hint, moving, static, sph,
+            sph_start, outer, box, is_plane, grp, grp_start, members, single, centres, ring,
+            memo_centre, memo_low, out_bound, out_pair):
+    """:func:`_nearest` of the :class:`Geometry` and :class:`Scratch` whose fields follow
+    ``hint``: the distance (m)."""
+    geo = Geometry(moving, static, sph, sph_start, outer, box, is_plane, grp, grp_start,
+                   members, single)
+    scr = Scratch(centres, ring, memo_centre, memo_low, out_bound, out_pair)
+    return _nearest(fn, model, data, xpos, xmat, rows, geo, distmax, scr, hint)
+
+
+@njit(cache=True)
+def nearest_two(fn, model, data, xpos, xmat, rows_a, rows_b, distmax, hints, moving, static,
+                sph, sph_start, outer, box, is_plane, grp, grp_start, members, single,
+                centres, ring, memo_centre, memo_low, out_bound, out_pair):
+    """:func:`_nearest_two` of the :class:`Geometry` and :class:`Scratch` whose fields
+    follow ``hints``: ``(d_a, d_b)`` (m)."""
+    geo = Geometry(moving, static, sph, sph_start, outer, box, is_plane, grp, grp_start,
+                   members, single)
+    scr = Scratch(centres, ring, memo_centre, memo_low, out_bound, out_pair)
+    return _nearest_two(fn, model, data, xpos, xmat, rows_a, rows_b, geo, distmax, scr,
+                        hints)

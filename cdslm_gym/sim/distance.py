@@ -339,12 +339,13 @@ class DistanceQuery:
         # the kernels' memo of each moving geom's bounds to the groups and single boxes
         self._memo_centre = np.full((self.moving.size, 3), np.nan)
         self._memo_low = np.zeros((self.moving.size, self._grp.shape[0] + self._single.size))
-        # the kernels' arguments after the rows, before and after the cutoff (layouts there)
-        self._geometry = (self._sph, self._sph_start, self._outer, self._box,
-                          self._plane_flags, self._grp, self._grp_start, self._members,
-                          self._single)
-        self._scratch = (self._centres, self._ring_scratch, self._memo_centre, self._memo_low,
-                         self._out_bound, self._out_pair)
+        #: the kernels' fixed arrays and their working arrays, as named structures
+        self.geometry = _k.Geometry(self._moving64, self._static64, self._sph,
+                                    self._sph_start, self._outer, self._box,
+                                    self._plane_flags, self._grp, self._grp_start,
+                                    self._members, self._single)
+        self._scratch = _k.Scratch(self._centres, self._ring_scratch, self._memo_centre,
+                                   self._memo_low, self._out_bound, self._out_pair)
         self._hint = np.full(2, -1, dtype=np.int64)
 
     def candidates(self, data: mujoco.MjData, rows: np.ndarray | None, cutoff: float):
@@ -355,9 +356,9 @@ class DistanceQuery:
         call). The bounds are :meth:`bounds`'s; an axial group (a pipe segment's staves, a
         plate) is first bounded as a whole, from the solid of revolution around its axis
         that holds its boxes, and its boxes only where that bound is below the cutoff."""
-        n = _k.candidates(data.geom_xpos, data.geom_xmat, self._moving64,
-                          self._all_rows if rows is None else rows, *self._geometry,
-                          float(cutoff), *self._scratch)
+        n = _k.candidates(data.geom_xpos, data.geom_xmat,
+                          self._all_rows if rows is None else rows, float(cutoff),
+                          *self.geometry, *self._scratch)
         return self._out_bound[:n], self._out_pair[:n]
 
     def nearest(self, data: mujoco.MjData, rows: np.ndarray | None, distmax: float,
@@ -377,8 +378,8 @@ class DistanceQuery:
         fn = c_geom_distance()
         if fn:
             best = _k.nearest(fn, self.model._address, data._address, data.geom_xpos,
-                              data.geom_xmat, self._moving64, self._static64, rows,
-                              *self._geometry, float(distmax), *self._scratch, h)
+                              data.geom_xmat, rows, float(distmax), h, *self.geometry,
+                              *self._scratch)
         else:
             best = self._nearest_py(data, rows, float(distmax), h)
         return (best, (int(h[0]), int(h[1]))) if best < distmax else (distmax, None)
@@ -394,9 +395,8 @@ class DistanceQuery:
         fn = c_geom_distance()
         if fn:
             return _k.nearest_two(fn, self.model._address, data._address, data.geom_xpos,
-                                  data.geom_xmat, self._moving64, self._static64, rows_a,
-                                  rows_b, *self._geometry, float(distmax), *self._scratch,
-                                  hints)
+                                  data.geom_xmat, rows_a, rows_b, float(distmax), hints,
+                                  *self.geometry, *self._scratch)
         d_a = self._nearest_py(data, rows_a, float(distmax), hints[0])
         return d_a, self._nearest_py(data, rows_b, min(d_a, float(distmax)), hints[1])
 
