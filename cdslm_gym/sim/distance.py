@@ -498,13 +498,15 @@ class DistanceQuery:
         return best, pair
 
     def min_distance(self, data: mujoco.MjData, distmax: float):
-        """Smallest signed distance (m) between the moving and the static geoms in ``data``,
-        capped at ``distmax``, as :meth:`ModelIndex.min_distance
-        <cdslm_gym.sim.model.ModelIndex.min_distance>`: ``(distance, moving geom id, static
-        geom id, fromto (6,))``, or ``(distmax, -1, -1, None)`` if no pair is nearer."""
+        """Smallest signed distance (m) between the moving and the static geoms in ``data``
+        (after ``mj_kinematics``), capped at ``distmax``, penetration depth included (the
+        brute-force minimum of ``mj_geomDistance`` over all pairs, by :meth:`nearest`):
+        ``(distance, moving geom id, static geom id, fromto (6,))`` (fromto: the nearest
+        points on the moving geom, then on the static one, world m), or ``(distmax, -1,
+        -1, None)`` if no pair is nearer."""
         if self.moving.size == 0 or self.static.size == 0:
             return distmax, -1, -1, None
-        best, pair = self.search(data, self.bounds(data), None, distmax)
+        best, pair = self.nearest(data, None, distmax)
         if pair is None:
             return distmax, -1, -1, None
         ga, gb = self._moving_list[pair[0]], self._static_list[pair[1]]

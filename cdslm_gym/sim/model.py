@@ -46,6 +46,7 @@ import numpy as np
 from cdslm_gym.core import kinematics
 from cdslm_gym.core.kinematics import CABLE_ANGLES
 from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.sim.distance import DistanceQuery
 from cdslm_gym.sim.options import (
     DEFAULT_WATER,
     GRAVITY,
@@ -731,61 +732,28 @@ class ModelIndex:
 
     def min_distance(self, model: mujoco.MjModel, data: mujoco.MjData, geoms_a: np.ndarray,
                      geoms_b: np.ndarray, distmax: float):
-        """Smallest signed distance between any geom of ``geoms_a`` and any of ``geoms_b``.
-
-        Pairs are visited in the order of a lower bound on their distance and the search
-        stops once that bound exceeds the best distance found, so only near pairs reach
-        ``mujoco.mj_geomDistance``. The bound is the distance from each ``a`` geom's
-        bounding sphere to each ``b`` geom's oriented bounding box (``model.geom_aabb``), or
-        the signed distance to the plane where either geom is a plane: tighter than
-        sphere-to-sphere for long boxes (pipe staves). The bound is a lower bound on a
-        non-negative distance only (a sphere and a box that overlap have a negative bound
-        however deep the geoms penetrate), so every pair whose bound is negative is
-        measured as well: the result is the brute-force minimum over all pairs, penetration
-        depth included.
-        Returns ``(distance, ga, gb, fromto (6,))``, or ``(distmax, -1, -1, None)`` when no
-        pair is closer than ``distmax`` (m).
-        """
+        """Smallest signed distance (m) between any geom of ``geoms_a`` and any of
+        ``geoms_b`` in ``data`` (after ``mj_forward`` or ``mj_kinematics``), penetration
+        depth included, by :class:`~cdslm_gym.sim.distance.DistanceQuery` (the one home of
+        geom clearance; one side must be welded to the world, the other hold no plane).
+        Returns ``(distance, ga, gb, fromto (6,))`` (fromto: nearest points on ga, then on
+        gb, world m), or ``(distmax, -1, -1, None)`` when no pair is closer than
+        ``distmax`` (m). For many states of one model, build one ``DistanceQuery``."""
+        geoms_a = np.asarray(geoms_a, dtype=int).reshape(-1)
+        geoms_b = np.asarray(geoms_b, dtype=int).reshape(-1)
         if geoms_a.size == 0 or geoms_b.size == 0:
             return distmax, -1, -1, None
-        pa, ra = data.geom_xpos[geoms_a], model.geom_rbound[geoms_a]
-        box = model.geom_aabb[geoms_b]
-        rot = data.geom_xmat[geoms_b].reshape(-1, 3, 3)
-        centre = data.geom_xpos[geoms_b] + np.einsum("bij,bj->bi", rot, box[:, :3])
-        local = np.einsum("bji,abj->abi", rot, pa[:, None, :] - centre[None])
-        outside = np.maximum(np.abs(local) - box[None, :, 3:], 0.0)
-        bound = np.linalg.norm(outside, axis=-1) - ra[:, None]
-        plane = mujoco.mjtGeom.mjGEOM_PLANE
-        for jb, g in enumerate(geoms_b):
-            if model.geom_type[g] == plane:
-                normal = data.geom_xmat[g].reshape(3, 3)[:, 2]
-                bound[:, jb] = (pa - data.geom_xpos[g]) @ normal - ra
-        for ia, g in enumerate(geoms_a):
-            if model.geom_type[g] == plane:
-                normal = data.geom_xmat[g].reshape(3, 3)[:, 2]
-                bound[ia, :] = ((data.geom_xpos[geoms_b] - data.geom_xpos[g]) @ normal
-                                - model.geom_rbound[geoms_b])
-        bound = bound.ravel()
-        cand = np.flatnonzero((bound < distmax) | (bound < 0.0))
-        cand = cand[np.argsort(bound[cand], kind="stable")]
-        nb = geoms_b.size
-        best, best_pair, best_ft = distmax, (-1, -1), None
-        fromto = np.zeros(6)
-        for k in cand.tolist():
-            if bound[k] >= best and bound[k] >= 0.0:
-                break
-            ga, gb = int(geoms_a[k // nb]), int(geoms_b[k % nb])
-            d = mujoco.mj_geomDistance(model, data, ga, gb, best, fromto)
-            if d < best:
-                best, best_pair, best_ft = d, (ga, gb), fromto.copy()
-        return best, best_pair[0], best_pair[1], best_ft
+        if np.all(model.body_weldid[model.geom_bodyid[geoms_b]] == 0):
+            return DistanceQuery(model, geoms_a, geoms_b).min_distance(data, distmax)
+        d, gb, ga, ft = DistanceQuery(model, geoms_b, geoms_a).min_distance(data, distmax)
+        return d, ga, gb, None if ft is None else np.concatenate([ft[3:], ft[:3]])
 
     def check_no_overlap(self, model, data, *, what: str, include_guide: bool) -> None:
         """Raise ``ValueError`` if a world geom (floor, obstacle) penetrates the arm or, with
         ``include_guide``, the guide tube in the current ``data`` (after ``mj_forward``)."""
         targets = np.concatenate([self.robot_geoms, self.guide_geoms]) if include_guide \
             else self.robot_geoms
-        d, wg, gb, _ = self.min_distance(model, data, self.world_geoms, targets, 1.0)
+        d, gb, wg, _ = DistanceQuery(model, targets, self.world_geoms).min_distance(data, 1.0)
         if d < 0.0:
             owner = self.world_geom_owner[int(np.flatnonzero(self.world_geoms == wg)[0])]
             field_ = "Scene.floor" if owner == "floor" else f"obstacle {owner!r}"

@@ -16,6 +16,7 @@ import numpy as np
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.sim import drive_kernels
+from cdslm_gym.sim.distance import DistanceQuery
 from cdslm_gym.sim.drive import (
     CableState,
     cable_state,
@@ -150,6 +151,7 @@ class CDSLMSim:
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
         self.data = mujoco.MjData(self.model)
         self.index = ModelIndex.from_model(self.model, self.robot, self.scene)
+        self._distance = None  # the DistanceQuery of clearance(), made on first use
         self.motor_limit = motor_limit(self.robot)
         self._section_offsets = np.arange(self.robot.n_sections, dtype=np.float64)
         self._renderer: mujoco.Renderer | None = None
@@ -429,7 +431,9 @@ class CDSLMSim:
         """
         distmax = check_real("distmax", distmax, low=0.0, high=1e3, low_open=True)
         m, d, ix = self.model, self.data, self.index
-        dist, rg, wg, ft = ix.min_distance(m, d, ix.robot_geoms, ix.world_geoms, distmax)
+        if self._distance is None:  # built once per model: the static geoms' boxes, groups
+            self._distance = DistanceQuery.for_scene(m, ix, self.scene)
+        dist, rg, wg, ft = self._distance.min_distance(d, distmax)
         if rg < 0:
             return Clearance(dist, None, None, None, None, None)
         owner = ix.world_geom_owner[int(np.flatnonzero(ix.world_geoms == wg)[0])]
