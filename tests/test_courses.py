@@ -11,6 +11,7 @@ import pickle
 
 import mujoco
 import numpy as np
+import oracles_sim
 import pytest
 import yaml
 
@@ -317,7 +318,8 @@ def test_distance_query_equals_min_distance_and_brute_force(courses):
         hint = None
         for i, f in enumerate(np.linspace(0.05, course.max_feed, 12)):
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * (0.01 * (i % 3)))
-            new, hint = query.search(d, query.bounds(d), None, 0.05, hint)
+            bound = oracles_sim.distance_bounds(query, d)
+            new, hint = oracles_sim.distance_search(query, d, bound, None, 0.05, hint)
             brute = min(mujoco.mj_geomDistance(m, d, int(a), int(b), 0.05, None)
                         for a in ix.robot_geoms for b in ix.world_geoms)
             assert new == pytest.approx(brute, abs=1e-9), (course.kind, f)
@@ -375,7 +377,7 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses, c
                                                                       monkeypatch):
     """DistanceQuery.for_scene bounds a pipe segment's staves and a plate as a whole
     (axial groups) before their boxes: its candidates below a cutoff are exactly the pairs
-    whose pairwise bound (DistanceQuery.bounds) is below it, with the same bounds, nearest
+    whose pairwise bound (the numpy oracle's) is below it, with the same bounds, nearest
     first; the ring of every group holds its boxes; and nearest() is the brute-force
     mj_geomDistance minimum over all pairs, and its pair gives that distance, on random
     and penetrating poses of all three kinds; with MuJoCo called from the compiled search
@@ -395,12 +397,13 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses, c
         obstacles = course.scene.obstacles
         n_groups = (len(obstacles[0].centerline) - 1 if course.kind == "pipe" else
                     len(obstacles) if course.kind == "plates" else 0)
-        assert query._grp.shape[0] == n_groups
+        geo = query.geometry
+        assert geo.grp.shape[0] == n_groups
         # every box corner of a group lies inside its ring (z0..z1, r0..r1 about the axis)
         for g in range(n_groups):
-            o, u, (z0, z1, r0, r1) = query._grp[g, :3], query._grp[g, 3:6], query._grp[g, 6:]
-            for j in query._members[query._grp_start[g]:query._grp_start[g + 1]]:
-                box = query._box[j]
+            o, u, (z0, z1, r0, r1) = geo.grp[g, :3], geo.grp[g, 3:6], geo.grp[g, 6:]
+            for j in geo.members[geo.grp_start[g]:geo.grp_start[g + 1]]:
+                box = geo.box[j]
                 axes, h = box[3:12].reshape(3, 3), box[12:]
                 pts = box[:3] + rng.uniform(-1, 1, (200, 3)) * h @ axes
                 z = (pts - o) @ u
@@ -409,7 +412,7 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses, c
         hint = None
         for i, f in enumerate(np.linspace(0.03, course.max_feed, 16)):
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * (0.03 * (i % 3)))
-            bound = plain.bounds(d)
+            bound = oracles_sim.distance_bounds(plain, d)
             for cut in (0.05, 0.01, -0.01):
                 b, pairs = query.candidates(d, None, cut)
                 want = np.flatnonzero(bound.reshape(-1) < max(cut, 0.0))
@@ -452,13 +455,13 @@ def test_candidates_memo_gives_the_pairs_of_fresh_bounds(courses):
         skipped = 0
         for f in np.arange(0.02, min(course.max_feed, 0.3), 1e-3):
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * 0.002)
-            bound = plain.bounds(d)
+            bound = oracles_sim.distance_bounds(plain, d)
             for cut in (0.03, 0.01):
                 _, pairs = query.candidates(d, None, cut)
                 want = np.flatnonzero(bound.reshape(-1) < cut)
                 got = pairs[:, 0] * bound.shape[1] + pairs[:, 1]
                 assert sorted(got.tolist()) == want.tolist(), (course.kind, f, cut)
-            moved = np.linalg.norm(d.geom_xpos[query.moving] - query._memo_centre, axis=1)
+            moved = np.linalg.norm(d.geom_xpos[query.moving] - query.scratch.memo_centre, axis=1)
             skipped += int(np.count_nonzero(moved > 0))  # memos kept from earlier poses
         assert skipped > 0
 

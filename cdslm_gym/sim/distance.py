@@ -143,6 +143,109 @@ def _axial_ring(box: np.ndarray, o: np.ndarray, u: np.ndarray):
     rho = np.linalg.norm(corners - cz[..., None] * u[:, None], axis=-1)
     return zc - ext, zc + ext, r0, rho.max(axis=1), sin_t <= 1e-6
 
+
+def _spheres(model: mujoco.MjModel, moving: np.ndarray, pieces_per_radius: float):
+    """The covering spheres of the ``moving`` geoms (:func:`_cover`): ``sph`` ``(S, 4)``
+    (centre in its geom's frame, radius; m), ``sph_start`` ``(A + 1,)`` int64 and
+    ``outer`` ``(A, 4)``: each geom's bounding sphere, its covering sphere or, for a
+    cylinder cut in several, the sphere about its centre through its rims."""
+    centres, radii, counts = [np.zeros((0, 3))], [np.zeros(0)], []
+    for g in moving.tolist():
+        c, r = _cover(model, g, pieces_per_radius)
+        centres.append(c)
+        radii.append(r)
+        counts.append(len(r))
+    sph = np.ascontiguousarray(np.column_stack([np.concatenate(centres),
+                                                np.concatenate(radii)]))
+    sph_start = np.concatenate([[0], np.cumsum(counts, dtype=int)]).astype(np.int64)
+    outer = np.zeros((moving.size, 4))
+    for i, gid in enumerate(moving.tolist()):
+        if counts[i] == 1:
+            outer[i] = sph[sph_start[i]]
+        else:
+            r, h = float(model.geom_size[gid, 0]), float(model.geom_size[gid, 1])
+            outer[i, 3] = math.sqrt(r * r + h * h)
+    return sph, sph_start, outer
+
+
+def _static_boxes(model: mujoco.MjModel, data: mujoco.MjData, static: np.ndarray):
+    """The ``static`` geoms' oriented bounding boxes in ``data``'s poses: ``box``
+    ``(B, 15)`` (centre, axes as rows, half sizes; a plane's point and normal) and
+    ``is_plane`` ``(B,)`` bool (layouts: :mod:`cdslm_gym.sim._distance_kernels`)."""
+    g, nb = static, static.size
+    rot = data.geom_xmat[g].reshape(-1, 3, 3)  # columns: box axes in world
+    half = np.asarray(model.geom_aabb[g, 3:], dtype=float)
+    centre = data.geom_xpos[g] + np.einsum("bij,bj->bi", rot, model.geom_aabb[g, :3])
+    box = np.zeros((nb, 15))
+    box[:, :3] = centre
+    box[:, 3:12] = np.transpose(rot, (0, 2, 1)).reshape(nb, 9)  # rows: box axes
+    box[:, 12:] = half
+    plane = model.geom_type[g] == _PLANE
+    box[plane, :3] = data.geom_xpos[g[plane]]
+    box[plane, 3:6] = rot[plane, :, 2]
+    return box, plane.astype(np.bool_)
+
+
+def _group_rows(groups, nb: int):
+    """``groups`` (:class:`DistanceQuery`'s argument) checked: ``[(origin (3,), unit
+    direction (3,), positions into static (int))]``; TypeError/ValueError naming the
+    group on a malformed one, a position outside ``[0, nb)`` or a repeated geom."""
+    seen = np.zeros(nb, dtype=bool)
+    out = []
+    for k, item in enumerate(groups):
+        try:
+            origin, direction, pos = item
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"groups[{k}] must be (origin (3,), direction (3,), static "
+                            f"positions), got {item!r}") from exc
+        o = np.asarray(origin, dtype=float).reshape(-1)
+        u = np.asarray(direction, dtype=float).reshape(-1)
+        pos = np.asarray(pos, dtype=int).reshape(-1)
+        if o.shape != (3,) or u.shape != (3,) or not np.all(np.isfinite(o)) or \
+                not np.isfinite(u).all() or np.linalg.norm(u) < 1e-12:
+            raise ValueError(f"groups[{k}] needs a finite origin (3,) and a non-zero "
+                             f"direction (3,), got {o.tolist()}, {u.tolist()}")
+        if pos.size and (pos.min() < 0 or pos.max() >= nb):
+            raise ValueError(f"groups[{k}] positions must be in [0, {nb}), got "
+                             f"{pos.tolist()}")
+        if np.any(seen[pos]) or np.unique(pos).size != pos.size:
+            raise ValueError(f"groups[{k}] repeats a static geom: {pos.tolist()}")
+        seen[pos] = True
+        out.append((o, u / np.linalg.norm(u), pos))
+    return out
+
+
+def _group_rings(box: np.ndarray, plane: np.ndarray, group_rows):
+    """The axial groups' rings (:func:`_axial_ring` over their boxes, widened by 1e-12 m):
+    ``(grp (G, 10), grp_start (G + 1,), members, single)`` (layouts:
+    :mod:`cdslm_gym.sim._distance_kernels`). A group with a plane or a box not along its
+    axis is left out: its boxes are bounded one by one (in ``single``)."""
+    in_group = np.zeros(box.shape[0], dtype=bool)
+    grp, starts, members = [], [0], []
+    if group_rows:
+        sizes = np.array([p.size for _, _, p in group_rows])
+        allpos = np.concatenate([p for _, _, p in group_rows])
+        o_b = np.repeat(np.array([o for o, _, _ in group_rows]), sizes, axis=0)
+        u_b = np.repeat(np.array([u for _, u, _ in group_rows]), sizes, axis=0)
+        z0, z1, r0, r1, aligned = _axial_ring(box[allpos], o_b, u_b)
+        aligned &= ~plane[allpos]
+        tol = 1e-12
+        at = 0
+        for o, u, pos in group_rows:
+            sl = slice(at, at + pos.size)
+            at += pos.size
+            if pos.size == 0 or not aligned[sl].all():
+                continue
+            in_group[pos] = True
+            grp.append(np.concatenate([o, u, [z0[sl].min() - tol, z1[sl].max() + tol,
+                                              max(float(r0[sl].min()) - tol, 0.0),
+                                              float(r1[sl].max()) + tol]]))
+            members.extend(pos.tolist())
+            starts.append(len(members))
+    return (np.array(grp, dtype=float).reshape(-1, 10), np.array(starts, dtype=np.int64),
+            np.array(members, dtype=np.int64), np.flatnonzero(~in_group).astype(np.int64))
+
+
 class DistanceQuery:
     """Smallest signed distance between any of ``moving`` geoms and any of ``static``
     geoms, by ``mujoco.mj_geomDistance``, for one model and many states.
@@ -186,40 +289,11 @@ class DistanceQuery:
         self.model = model
         self.moving = moving
         self.static = static
-        centres, radii, owner = [], [], []
-        for i, g in enumerate(moving.tolist()):
-            c, r = _cover(model, g, pieces_per_radius)
-            centres.append(c)
-            radii.append(r)
-            owner += [i] * len(r)
-        self._local = np.concatenate(centres) if centres else np.zeros((0, 3))  # (S, 3)
-        self._radius = np.concatenate(radii) if radii else np.zeros(0)  # (S,)
-        owner = np.asarray(owner, dtype=int)
-        self._owner = owner
-        self._starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]]) if owner.size \
-            else np.zeros(0, dtype=int)
-        self._is_plane = model.geom_type[static] == _PLANE
-        data0 = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data0)
-        self._prepare_static(data0)
         self._moving_list = moving.tolist()
         self._static_list = static.tolist()
-        self._fromto = np.zeros(6)
-        self._kernel_arrays(data0, [] if groups is None else groups)
-
-    def _prepare_static(self, data: mujoco.MjData) -> None:
-        m = self.model
-        g = self.static
-        rot = data.geom_xmat[g].reshape(-1, 3, 3)  # columns: box axes in world
-        box = m.geom_aabb[g]
-        centre = data.geom_xpos[g] + np.einsum("bij,bj->bi", rot, box[:, :3])
-        rt = np.transpose(rot, (0, 2, 1))  # rows: box axes
-        # (3, 3B), coordinate-major: p @ axes -> [local x of every box | y | z]
-        self._axes = np.concatenate([rot[:, :, k].T for k in range(3)], axis=1)
-        self._offset = np.einsum("bij,bj->bi", rt, centre).T.reshape(-1)  # (3B,)
-        self._half = box[:, 3:].T.reshape(-1)  # (3B,)
-        self._plane_n = rot[:, :, 2]  # (B, 3) plane normals (z)
-        self._plane_p = data.geom_xpos[g].copy()
+        data0 = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data0)
+        self._kernel_arrays(data0, [] if groups is None else groups, pieces_per_radius)
 
     @classmethod
     def for_scene(cls, model: mujoco.MjModel, index, scene, **kwargs) -> DistanceQuery:
@@ -247,105 +321,28 @@ class DistanceQuery:
                     groups.append((origin, direction, first + shapes))
         return cls(model, index.robot_geoms, static, groups=groups, **kwargs)
 
-    def _kernel_arrays(self, data: mujoco.MjData, groups) -> None:
-        """The flat arrays of :mod:`cdslm_gym.sim._distance_kernels` (layouts there)."""
-        m, g = self.model, self.static
-        nb = g.size
-        self._sph = np.ascontiguousarray(np.column_stack([self._local, self._radius]))
-        counts = np.bincount(self._owner, minlength=self.moving.size) if self._owner.size \
-            else np.zeros(self.moving.size, dtype=int)
-        self._sph_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        # each moving geom's bounding sphere: its covering sphere, or for a cylinder cut in
-        # several, the sphere about its centre through its rims
-        outer = np.zeros((self.moving.size, 4))
-        for i, gid in enumerate(self.moving.tolist()):
-            if counts[i] == 1:
-                outer[i] = self._sph[self._sph_start[i]]
-            else:
-                r, h = float(m.geom_size[gid, 0]), float(m.geom_size[gid, 1])
-                outer[i, 3] = math.sqrt(r * r + h * h)
-        self._outer = outer
-        rot = data.geom_xmat[g].reshape(-1, 3, 3)
-        half = np.asarray(m.geom_aabb[g, 3:], dtype=float)
-        centre = data.geom_xpos[g] + np.einsum("bij,bj->bi", rot, m.geom_aabb[g, :3])
-        box = np.zeros((nb, 15))
-        box[:, :3] = centre
-        box[:, 3:12] = np.transpose(rot, (0, 2, 1)).reshape(nb, 9)  # rows: box axes
-        box[:, 12:] = half
-        plane = self._is_plane
-        box[plane, :3] = data.geom_xpos[g[plane]]
-        box[plane, 3:6] = rot[plane, :, 2]
-        self._box = box
-        self._plane_flags = plane.astype(np.bool_)
-        in_group = np.zeros(nb, dtype=bool)
-        axes_o, axes_u, group_pos = [], [], []
-        for k, item in enumerate(groups):
-            try:
-                origin, direction, pos = item
-            except (TypeError, ValueError) as exc:
-                raise TypeError(f"groups[{k}] must be (origin (3,), direction (3,), static "
-                                f"positions), got {item!r}") from exc
-            o = np.asarray(origin, dtype=float).reshape(-1)
-            u = np.asarray(direction, dtype=float).reshape(-1)
-            pos = np.asarray(pos, dtype=int).reshape(-1)
-            if o.shape != (3,) or u.shape != (3,) or not np.all(np.isfinite(o)) or \
-                    not np.isfinite(u).all() or np.linalg.norm(u) < 1e-12:
-                raise ValueError(f"groups[{k}] needs a finite origin (3,) and a non-zero "
-                                 f"direction (3,), got {o.tolist()}, {u.tolist()}")
-            if pos.size and (pos.min() < 0 or pos.max() >= nb):
-                raise ValueError(f"groups[{k}] positions must be in [0, {nb}), got "
-                                 f"{pos.tolist()}")
-            if np.any(in_group[pos]) or np.unique(pos).size != pos.size:
-                raise ValueError(f"groups[{k}] repeats a static geom: {pos.tolist()}")
-            in_group[pos] = True
-            axes_o.append(o)
-            axes_u.append(u / np.linalg.norm(u))
-            group_pos.append(pos)
-        in_group[:] = False
-        grp, starts, members = [], [0], []
-        if group_pos:
-            sizes = np.array([p.size for p in group_pos])
-            allpos = np.concatenate(group_pos)
-            o_b = np.repeat(np.array(axes_o), sizes, axis=0)
-            u_b = np.repeat(np.array(axes_u), sizes, axis=0)
-            z0, z1, r0, r1, aligned = _axial_ring(box[allpos], o_b, u_b)
-            aligned &= ~plane[allpos]
-            tol = 1e-12
-            at = 0
-            for k, pos in enumerate(group_pos):
-                sl = slice(at, at + pos.size)
-                at += pos.size
-                # a plane or a box not along the axis: the group's pairs are bounded one by one
-                if pos.size == 0 or not aligned[sl].all():
-                    continue
-                in_group[pos] = True
-                grp.append(np.concatenate([axes_o[k], axes_u[k],
-                                           [z0[sl].min() - tol, z1[sl].max() + tol,
-                                            max(float(r0[sl].min()) - tol, 0.0),
-                                            float(r1[sl].max()) + tol]]))
-                members.extend(pos.tolist())
-                starts.append(len(members))
-        self._grp = np.array(grp, dtype=float).reshape(-1, 10)
-        self._grp_start = np.array(starts, dtype=np.int64)
-        self._members = np.array(members, dtype=np.int64)
-        self._single = np.flatnonzero(~in_group).astype(np.int64)
-        self._moving64 = self.moving.astype(np.int64)
-        self._all_rows = np.arange(self.moving.size, dtype=np.int64)
-        self._centres = np.zeros((self._radius.size, 3))
-        self._ring_scratch = np.zeros(self._radius.size)
-        self._out_bound = np.zeros(max(1, self.moving.size * nb))
-        self._out_pair = np.zeros((max(1, self.moving.size * nb), 2), dtype=np.int64)
-        self._static64 = self.static.astype(np.int64)
-        # the kernels' memo of each moving geom's bounds to the groups and single boxes
-        self._memo_centre = np.full((self.moving.size, 3), np.nan)
-        self._memo_low = np.zeros((self.moving.size, self._grp.shape[0] + self._single.size))
-        #: the kernels' fixed arrays and their working arrays, as named structures
-        self.geometry = _k.Geometry(self._moving64, self._static64, self._sph,
-                                    self._sph_start, self._outer, self._box,
-                                    self._plane_flags, self._grp, self._grp_start,
-                                    self._members, self._single)
-        self._scratch = _k.Scratch(self._centres, self._ring_scratch, self._memo_centre,
-                                   self._memo_low, self._out_bound, self._out_pair)
+    def _kernel_arrays(self, data: mujoco.MjData, groups, pieces_per_radius: float) -> None:
+        """The named structures of :mod:`cdslm_gym.sim._distance_kernels` (layouts there):
+        ``geometry`` (fixed) and ``scratch`` (working arrays), from the static geoms' poses
+        in ``data``."""
+        m = self.model
+        sph, sph_start, outer = _spheres(m, self.moving, pieces_per_radius)
+        box, plane = _static_boxes(m, data, self.static)
+        group_rows = _group_rows(groups, self.static.size)
+        grp, grp_start, members, single = _group_rings(box, plane, group_rows)
+        a, nb, n_sph = self.moving.size, self.static.size, sph.shape[0]
+        self._all_rows = np.arange(a, dtype=np.int64)
+        #: the kernels' fixed arrays, as a named structure (read-only use)
+        self.geometry = _k.Geometry(self.moving.astype(np.int64), self.static.astype(np.int64),
+                                    sph, sph_start, outer, box, plane, grp, grp_start,
+                                    members, single)
+        #: the kernels' working arrays: per call, the memo of each moving geom's bounds to
+        #: the groups and single boxes (kept from call to call), the candidates' outputs
+        self.scratch = _k.Scratch(np.zeros((n_sph, 3)), np.zeros(n_sph),
+                                  np.full((a, 3), np.nan),
+                                  np.zeros((a, grp.shape[0] + single.size)),
+                                  np.zeros(max(1, a * nb)),
+                                  np.zeros((max(1, a * nb), 2), dtype=np.int64))
         self._hint = np.full(2, -1, dtype=np.int64)
 
     def candidates(self, data: mujoco.MjData, rows: np.ndarray | None, cutoff: float):
@@ -353,17 +350,19 @@ class DistanceQuery:
         of the moving geoms ``rows`` (indices into ``moving``, int64; None: all) whose lower
         bound is below ``max(cutoff, 0)``, nearest bound first, as ``(bounds (n,) m, pairs
         (n, 2) indices into moving and static)`` (views of buffers reused by the next
-        call). The bounds are :meth:`bounds`'s; an axial group (a pipe segment's staves, a
-        plate) is first bounded as a whole, from the solid of revolution around its axis
-        that holds its boxes, and its boxes only where that bound is below the cutoff."""
+        call). A pair's bound is the larger of its moving geom's bounding sphere's and its
+        smallest covering sphere's to the static box (``tests/oracles_sim.py`` computes them
+        for all pairs in numpy); an axial group (a pipe segment's staves, a plate) is first
+        bounded as a whole, from the solid of revolution around its axis that holds its
+        boxes, and its boxes only where that bound is below the cutoff."""
         n = _k.candidates(data.geom_xpos, data.geom_xmat,
                           self._all_rows if rows is None else rows, float(cutoff),
-                          *self.geometry, *self._scratch)
-        return self._out_bound[:n], self._out_pair[:n]
+                          *self.geometry, *self.scratch)
+        return self.scratch.out_bound[:n], self.scratch.out_pair[:n]
 
     def nearest(self, data: mujoco.MjData, rows: np.ndarray | None, distmax: float,
                 hint: tuple[int, int] | None = None):
-        """:meth:`search` without a bounds matrix: ``(distance, (i, j))``, the smallest
+        """The best-first search: ``(distance, (i, j))``, the smallest
         ``mj_geomDistance`` (m) between the moving geoms ``rows`` (indices into ``moving``;
         None: all) and the static geoms, or ``(distmax, None)`` if no pair is nearer than
         ``distmax``. The ``hint`` pair (indices into moving and static; a moving geom of
@@ -379,7 +378,7 @@ class DistanceQuery:
         if fn:
             best = _k.nearest(fn, self.model._address, data._address, data.geom_xpos,
                               data.geom_xmat, rows, float(distmax), h, *self.geometry,
-                              *self._scratch)
+                              *self.scratch)
         else:
             best = self._nearest_py(data, rows, float(distmax), h)
         return (best, (int(h[0]), int(h[1]))) if best < distmax else (distmax, None)
@@ -396,7 +395,7 @@ class DistanceQuery:
         if fn:
             return _k.nearest_two(fn, self.model._address, data._address, data.geom_xpos,
                                   data.geom_xmat, rows_a, rows_b, float(distmax), hints,
-                                  *self.geometry, *self._scratch)
+                                  *self.geometry, *self.scratch)
         d_a = self._nearest_py(data, rows_a, float(distmax), hints[0])
         return d_a, self._nearest_py(data, rows_b, min(d_a, float(distmax)), hints[1])
 
@@ -422,80 +421,6 @@ class DistanceQuery:
         if found is not None:
             hint[:] = found
         return best
-
-    def bounds(self, data: mujoco.MjData) -> np.ndarray:
-        """Lower bounds ``(A, B)`` (m) on the distance of every (moving, static) pair in
-        ``data`` (after ``mj_kinematics``): each moving geom's covering spheres to each
-        static geom's oriented bounding box (signed distance for a plane), and at least its
-        bounding sphere's (the kernels' bound)."""
-        rot = data.geom_xmat[self.moving].reshape(-1, 3, 3)  # (A, 3, 3)
-        pos = data.geom_xpos[self.moving]
-        p = pos[self._owner] + np.einsum("sij,sj->si", rot[self._owner], self._local)
-        bound = self._sphere_bounds(p, self._radius)
-        if len(self._starts) == len(self._owner):
-            return bound
-        # several spheres per geom: the smallest of them, and at least the bounding sphere's
-        bound = np.minimum.reduceat(bound, self._starts, axis=0)
-        c = pos + np.einsum("aij,aj->ai", rot, self._outer[:, :3])
-        return np.maximum(bound, self._sphere_bounds(c, self._outer[:, 3]))
-
-    def _sphere_bounds(self, p: np.ndarray, radius: np.ndarray) -> np.ndarray:
-        """``(k, B)`` lower bounds (m) of the spheres about ``p`` ``(k, 3)`` with ``radius``
-        ``(k,)`` to each static geom: distance to its oriented bounding box, signed
-        distance for a plane, less the radius."""
-        nb = self.static.size
-        out = p @ self._axes  # (k, 3B): each centre in each box's frame, by axis
-        out -= self._offset
-        np.abs(out, out=out)
-        out -= self._half
-        np.maximum(out, 0.0, out=out)  # outside the box along each axis
-        out *= out
-        bound = out[:, :nb] + out[:, nb:2 * nb]
-        bound += out[:, 2 * nb:]
-        np.sqrt(bound, out=bound)
-        bound -= radius[:, None]
-        if self._is_plane.any():
-            j = np.flatnonzero(self._is_plane)
-            bound[:, j] = np.einsum("sk,bk->sb", p, self._plane_n[j]) - np.einsum(
-                "bk,bk->b", self._plane_p[j], self._plane_n[j])[None] - radius[:, None]
-        return bound
-
-    def search(self, data: mujoco.MjData, bound: np.ndarray, rows: np.ndarray | None,
-               distmax: float, hint: tuple[int, int] | None = None):
-        """Best-first search over the pairs of ``rows`` (indices into ``moving``; None: all)
-        given their ``bound`` (from :meth:`bounds`). Returns ``(distance, (i, j))``: the
-        smallest ``mj_geomDistance`` (m) and the pair's indices into ``moving`` and
-        ``static``, or ``(distmax, None)`` if no pair is nearer than ``distmax``."""
-        m = self.model
-        best, pair = distmax, None
-        sub = bound if rows is None else bound[rows]
-        nb = self.static.size
-        ml, sl = self._moving_list, self._static_list
-        if hint is not None and (rows is None or hint[0] in rows):
-            i, j = hint
-            if bound[i, j] < best or bound[i, j] < 0.0:
-                d = mujoco.mj_geomDistance(m, data, ml[i], sl[j], best, None)
-                if d < best:
-                    best, pair = d, (i, j)
-        flat = sub.reshape(-1)
-        # a bound is a lower bound on a non-negative distance only: a pair whose bound is
-        # negative may penetrate by more than it says, so every such pair is measured
-        cand = np.flatnonzero((flat < best) | (flat < 0.0))
-        if cand.size == 0:
-            return best, pair
-        cand = cand[np.argsort(flat[cand], kind="stable")]
-        row_ids = None if rows is None else np.asarray(rows)
-        for k in cand.tolist():
-            if flat[k] >= best and flat[k] >= 0.0:
-                break
-            r, j = divmod(k, nb)
-            i = r if row_ids is None else int(row_ids[r])
-            if pair is not None and (i, j) == pair:
-                continue
-            d = mujoco.mj_geomDistance(m, data, ml[i], sl[j], best, None)
-            if d < best:
-                best, pair = d, (i, j)
-        return best, pair
 
     def min_distance(self, data: mujoco.MjData, distmax: float):
         """Smallest signed distance (m) between the moving and the static geoms in ``data``
