@@ -134,14 +134,34 @@ def _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in, also_clear):
     return path, reference, sweeps, design_gap(sweeps, clearance), extra_configs
 
 
-@course_kind("plates", n_obstacles=3)
-def plates_course(rng, robot, clearance, max_feed, *, n_obstacles, lead_in, also_clear):
+def _around_smooth_path(name: str, n_obstacles: int):
+    """Decorator: register ``place(rng, max_feed, n_obstacles, path, sweeps, extra) ->
+    obstacles (list) or a string saying why not`` as course kind ``name``, designed around
+    :func:`_smooth_path_sweeps`'s random smooth path (the designer's signature and
+    result as :func:`~cdslm_gym.courses.course.course_kind` says)."""
+
+    def register(place):
+        def design(rng, robot, clearance, max_feed, *, n_obstacles, lead_in, also_clear):
+            made = _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in, also_clear)
+            if isinstance(made, str):
+                return made
+            path, reference, sweeps, extra, extra_configs = made
+            obstacles = place(rng, max_feed, n_obstacles, path, sweeps, extra)
+            if isinstance(obstacles, str):
+                return obstacles
+            return path, spline_spec(path), obstacles, reference, extra_configs
+
+        design.__name__, design.__qualname__ = place.__name__, place.__qualname__
+        design.__doc__ = place.__doc__
+        return course_kind(name, n_obstacles=n_obstacles)(design)
+
+    return register
+
+
+@_around_smooth_path("plates", n_obstacles=3)
+def plates_course(rng, max_feed, n_obstacles, path, sweeps, extra):
     """Kind ``"plates"``: ``n_obstacles`` plates with holes across a random smooth path."""
     n_plates = n_obstacles
-    made = _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in, also_clear)
-    if isinstance(made, str):
-        return made
-    path, reference, sweeps, extra, extra_configs = made
     thickness = 0.01
     s_lo, s_hi = 0.15, max_feed - 0.05
     if s_hi <= s_lo:
@@ -157,7 +177,7 @@ def plates_course(rng, robot, clearance, max_feed, *, n_obstacles, lead_in, also
                 break
         else:
             return f"no room for plate {k}"
-    return path, spline_spec(path), plates, reference, extra_configs
+    return plates
 
 
 def _plate_frame(normal: np.ndarray) -> np.ndarray:
@@ -227,14 +247,10 @@ def _enclosing_centre(pts: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- forest
 
 
-@course_kind("forest", n_obstacles=10)
-def forest_course(rng, robot, clearance, max_feed, *, n_obstacles, lead_in, also_clear):
+@_around_smooth_path("forest", n_obstacles=10)
+def forest_course(rng, max_feed, n_obstacles, path, sweeps, extra):
     """Kind ``"forest"``: ``n_obstacles`` posts beside a random smooth path."""
     n_posts = n_obstacles
-    made = _smooth_path_sweeps(rng, robot, clearance, max_feed, lead_in, also_clear)
-    if isinstance(made, str):
-        return made
-    path, reference, sweeps, extra, extra_configs = made
     max_offset = 0.3
     posts: list[Cylinder] = []
     axes: list[tuple[np.ndarray, np.ndarray, float]] = []
@@ -279,4 +295,4 @@ def forest_course(rng, robot, clearance, max_feed, *, n_obstacles, lead_in, also
             break
     if len(posts) < max(1, n_posts // 2):
         return f"only {len(posts)} of {n_posts} posts fit"
-    return path, spline_spec(path), posts, reference, extra_configs
+    return posts

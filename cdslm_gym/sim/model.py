@@ -41,6 +41,7 @@ import copy
 import mujoco
 
 from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.sim import robot_spec
 from cdslm_gym.sim.index import ModelIndex
 from cdslm_gym.sim.options import DEFAULT_WATER, RobotPhysics, SolverOptions, WaterOptions
 from cdslm_gym.sim.robot_spec import (  # noqa: F401  (re-exported: this module's names)
@@ -72,26 +73,9 @@ from cdslm_gym.sim.robot_spec import (  # noqa: F401  (re-exported: this module'
 from cdslm_gym.sim.scene import Scene
 from cdslm_gym.sim.world_spec import add_scene
 
-__all__ = [
-    "build_robot_spec",
-    "add_scene",
-    "build_spec",
-    "build_model",
-    "build_mjcf",
-    "ModelIndex",
-    "motor_limit",
-    "motor_cables",
-    "buoyancy_gravcomp",
-    "apply_water",
-    "joint_name",
-    "link_name",
-    "cable_name",
-    "motor_name",
-    "key_site_name",
-    "GUIDE_CLEARANCE",
-    "guide_exit",
-    "guide_front",
-]
+#: the builders here and the names of robot_spec (but its frame helpers), world_spec, index
+__all__ = ["build_spec", "build_model", "build_mjcf", "add_scene", "ModelIndex",
+           *(n for n in robot_spec.__all__ if n not in ("quat_from_axes", "look_at"))]
 
 
 def build_spec(robot: RobotConfig | None = None, scene: Scene | None = None, *,
