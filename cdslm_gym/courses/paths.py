@@ -12,7 +12,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from cdslm_gym.core.paths import ParametricPath, Path, SplinePath, _with_recipe
+from cdslm_gym.core import paths as _core_paths
+from cdslm_gym.core.paths import ParametricPath, Path, SplinePath
 from cdslm_gym.core.robot import RobotConfig, as_robot
 from cdslm_gym.core.validation import as_float_array, check_int, check_real
 from cdslm_gym.sim.scene import to_plain
@@ -225,7 +226,8 @@ def _path_rejection(path: Path, robot: RobotConfig, *, step: float, n_steps: int
         solve_many = getattr(follower, "solve_many", None) or follower._solve_many
         solve_many(feeds)
         for f in feeds:
-            largest = max(largest, float(np.abs(follower._replay(f)).max()))
+            # joint_angles = check_real (f is a float <= max_feed + 1e-9) + the replay: bitwise
+            largest = max(largest, float(np.abs(follower.joint_angles(f)).max()))
     except PathTooShortError:
         return "too short"
     if largest > max_joint_angle:
@@ -280,8 +282,11 @@ def bend_path(lead_in: float, radius: float, angle: float, after: float, *,
     path = ParametricPath(f, (0.0, total), derivative=df, resolution=resolution,
                           name=f"bend R={radius:.3g} angle={math.degrees(angle):.0f} deg")
     # pickles as this call (its curve functions are closures), like paths.py's constructors
-    return _with_recipe(path, bend_path, lead_in=lead_in, radius=radius, angle=angle,
-                        after=after, toward=tuple(t.tolist()), resolution=resolution)
+    # core.paths.with_recipe is public once the core branch is merged (it keeps
+    # _with_recipe as an alias); until then the private name
+    with_recipe = getattr(_core_paths, "with_recipe", None) or _core_paths._with_recipe
+    return with_recipe(path, bend_path, lead_in=lead_in, radius=radius, angle=angle,
+                       after=after, toward=tuple(t.tolist()), resolution=resolution)
 
 
 def path_from_dict(spec: Mapping, *, resolution: float = 2.5e-4) -> Path:

@@ -376,6 +376,8 @@ class DistanceQuery:
         h[:] = (-1, -1) if hint is None else hint
         fn = c_geom_distance()
         if fn:
+            # MjModel._address / MjData._address: the mujoco bindings' pointers to the C
+            # structs (a third-party API, the only way to hand them to the C call)
             best = _k.nearest(fn, self.model._address, data._address, data.geom_xpos,
                               data.geom_xmat, rows, float(distmax), h, *self.geometry,
                               *self.scratch)
