@@ -11,6 +11,7 @@ import pickle
 
 import mujoco
 import numpy as np
+import oracles_sim
 import pytest
 import yaml
 
@@ -202,11 +203,12 @@ def test_sweep_reads_the_reference(courses):
     """The sweep's key points (read off the course's table) are the lazily made reference's
     (follow_feeds on the sweep feeds, max_feed last); a course read back from its dict
     makes the same reference; one made with neither reference nor table is refused."""
-    from cdslm_gym.courses.design import Course, _sweep_key_points
+    from cdslm_gym.courses.design import Course
+    from cdslm_gym.courses.sweeps import sweep_key_points
 
     for seed in (1, 2, 3):
         course = courses[seed]
-        kp = _sweep_key_points(course.reference_table, course.max_feed)
+        kp = sweep_key_points(course.reference_table, course.max_feed)
         assert course.reference.feeds[-1] == course.max_feed
         np.testing.assert_allclose(kp, course.reference.key_points, rtol=0, atol=1e-12)
         assert course.reference is course.reference  # made once
@@ -316,7 +318,8 @@ def test_distance_query_equals_min_distance_and_brute_force(courses):
         hint = None
         for i, f in enumerate(np.linspace(0.05, course.max_feed, 12)):
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * (0.01 * (i % 3)))
-            new, hint = query.search(d, query.bounds(d), None, 0.05, hint)
+            bound = oracles_sim.distance_bounds(query, d)
+            new, hint = oracles_sim.distance_search(query, d, bound, None, 0.05, hint)
             brute = min(mujoco.mj_geomDistance(m, d, int(a), int(b), 0.05, None)
                         for a in ix.robot_geoms for b in ix.world_geoms)
             assert new == pytest.approx(brute, abs=1e-9), (course.kind, f)
@@ -374,7 +377,7 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses, c
                                                                       monkeypatch):
     """DistanceQuery.for_scene bounds a pipe segment's staves and a plate as a whole
     (axial groups) before their boxes: its candidates below a cutoff are exactly the pairs
-    whose pairwise bound (DistanceQuery.bounds) is below it, with the same bounds, nearest
+    whose pairwise bound (the numpy oracle's) is below it, with the same bounds, nearest
     first; the ring of every group holds its boxes; and nearest() is the brute-force
     mj_geomDistance minimum over all pairs, and its pair gives that distance, on random
     and penetrating poses of all three kinds; with MuJoCo called from the compiled search
@@ -394,12 +397,13 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses, c
         obstacles = course.scene.obstacles
         n_groups = (len(obstacles[0].centerline) - 1 if course.kind == "pipe" else
                     len(obstacles) if course.kind == "plates" else 0)
-        assert query._grp.shape[0] == n_groups
+        geo = query.geometry
+        assert geo.grp.shape[0] == n_groups
         # every box corner of a group lies inside its ring (z0..z1, r0..r1 about the axis)
         for g in range(n_groups):
-            o, u, (z0, z1, r0, r1) = query._grp[g, :3], query._grp[g, 3:6], query._grp[g, 6:]
-            for j in query._members[query._grp_start[g]:query._grp_start[g + 1]]:
-                box = query._box[j]
+            o, u, (z0, z1, r0, r1) = geo.grp[g, :3], geo.grp[g, 3:6], geo.grp[g, 6:]
+            for j in geo.members[geo.grp_start[g]:geo.grp_start[g + 1]]:
+                box = geo.box[j]
                 axes, h = box[3:12].reshape(3, 3), box[12:]
                 pts = box[:3] + rng.uniform(-1, 1, (200, 3)) * h @ axes
                 z = (pts - o) @ u
@@ -408,7 +412,7 @@ def test_grouped_candidates_equal_the_pairwise_bounds_and_brute_force(courses, c
         hint = None
         for i, f in enumerate(np.linspace(0.03, course.max_feed, 16)):
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * (0.03 * (i % 3)))
-            bound = plain.bounds(d)
+            bound = oracles_sim.distance_bounds(plain, d)
             for cut in (0.05, 0.01, -0.01):
                 b, pairs = query.candidates(d, None, cut)
                 want = np.flatnonzero(bound.reshape(-1) < max(cut, 0.0))
@@ -451,13 +455,13 @@ def test_candidates_memo_gives_the_pairs_of_fresh_bounds(courses):
         skipped = 0
         for f in np.arange(0.02, min(course.max_feed, 0.3), 1e-3):
             _pose(m, d, ix, follower, f, rng.normal(size=R.n_joints) * 0.002)
-            bound = plain.bounds(d)
+            bound = oracles_sim.distance_bounds(plain, d)
             for cut in (0.03, 0.01):
                 _, pairs = query.candidates(d, None, cut)
                 want = np.flatnonzero(bound.reshape(-1) < cut)
                 got = pairs[:, 0] * bound.shape[1] + pairs[:, 1]
                 assert sorted(got.tolist()) == want.tolist(), (course.kind, f, cut)
-            moved = np.linalg.norm(d.geom_xpos[query.moving] - query._memo_centre, axis=1)
+            moved = np.linalg.norm(d.geom_xpos[query.moving] - query.scratch.memo_centre, axis=1)
             skipped += int(np.count_nonzero(moved > 0))  # memos kept from earlier poses
         assert skipped > 0
 
@@ -480,25 +484,27 @@ def test_course_kernels_equal_the_numpy_geometry(courses):
     """The numba design kernels compute what courses' numpy geometry does: segment
     distances (random, parallel and degenerate segments), the blocked axis distance
     against the brute-force minimum over every swept segment, and the radial need of a
-    sweep against _line_window's windows."""
-    from cdslm_gym.courses import design as cm
+    sweep against the numpy oracle's windows (tests/oracles_sim.py)."""
+    import oracles_sim as oracle
+
     from cdslm_gym.courses import kernels as ck
+    from cdslm_gym.courses import sweeps as cm
 
     rng = np.random.default_rng(3)
     p = rng.normal(size=(400, 4, 3)) * 0.1
     p[:50, 1] = p[:50, 0]  # a point
     p[50:100, 3] = p[50:100, 2] + (p[50:100, 1] - p[50:100, 0]) * 0.7  # parallel
-    want = cm._segment_distance(p[:, 0], p[:, 1], p[:, 2], p[:, 3])
+    want = oracle.segment_distance(p[:, 0], p[:, 1], p[:, 2], p[:, 3])
     got = [ck.segment_distance(*row) for row in p]
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
     course = courses[3]
-    kp = cm._sweep_key_points(course.reference_table, course.max_feed)
-    for sw in cm._sweeps(kp, R):
+    kp = cm.sweep_key_points(course.reference_table, course.max_feed)
+    for sw in cm.body_sweeps(kp, R):
         assert sorted(sw.order.tolist()) == list(range(len(sw.a)))
         for _ in range(20):
             c = sw.a[rng.integers(len(sw.a))] + rng.normal(size=3) * 0.05
             half = rng.normal(size=3) * 0.1
-            brute = float(cm._segment_distance(c - half, c + half, sw.a, sw.b).min())
+            brute = float(oracle.segment_distance(c - half, c + half, sw.a, sw.b).min())
             for bound in (0.02, 0.2):
                 assert sw.axis_distance(c - half, c + half, bound) == \
                     pytest.approx(min(brute, bound), abs=1e-14)
@@ -512,7 +518,7 @@ def test_course_kernels_equal_the_numpy_geometry(courses):
             g = np.array([gap, 0.8 * gap, 0.8 * gap])
             za, zb = (sw.a - o) @ u, (sw.b - o) @ u
             keep = (np.maximum(za, zb) >= lo - gap) & (np.minimum(za, zb) <= hi + gap)
-            inside, rmax, rmin = cm._line_window(sw.a[keep], sw.b[keep], o, u, w_lo, w_hi)
+            inside, rmax, rmin = oracle.line_window(sw.a[keep], sw.b[keep], o, u, w_lo, w_hi)
             near = inside & (rmin < (outer + g)[:, None])
             ref = float((rmax + g[:, None])[near].max()) if near.any() else 0.0
             got = ck.radial_need(sw.a, sw.b, o, u, lo - gap, hi + gap, w_lo, w_hi, g, outer)
@@ -526,7 +532,8 @@ def test_course_clearance_counts_every_contact(courses, shrink):
     pipe course as made and with its bore narrowed into the reference body."""
     import dataclasses
 
-    from cdslm_gym.courses.design import _grid_feeds, course_clearance
+    from cdslm_gym.courses import course_clearance
+    from cdslm_gym.courses.sweeps import grid_feeds
     from cdslm_gym.sim import ModelIndex, Scene, build_model
 
     course = courses[1]
@@ -540,7 +547,7 @@ def test_course_clearance_counts_every_contact(courses, shrink):
     d = mujoco.MjData(m)
     robot, world = set(ix.robot_geoms.tolist()), set(ix.world_geoms.tolist())
     best, n = 0.06, 0
-    for f in _grid_feeds(table, course.max_feed, 0.003):
+    for f in grid_feeds(table, course.max_feed, 0.003):
         d.qpos[ix.feed_qpos] = f
         d.qpos[ix.joint_qpos] = table.follower.joint_angles(f)
         mujoco.mj_kinematics(m, d)
