@@ -12,8 +12,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from cdslm_gym.core import paths as _core_paths
-from cdslm_gym.core.paths import ParametricPath, Path, SplinePath
+from cdslm_gym.core.paths import ParametricPath, Path, SplinePath, with_recipe
 from cdslm_gym.core.robot import RobotConfig, as_robot
 from cdslm_gym.core.validation import as_float_array, check_int, check_real
 from cdslm_gym.sim.scene import to_plain
@@ -221,10 +220,7 @@ def _path_rejection(path: Path, robot: RobotConfig, *, step: float, n_steps: int
     largest = 0.0
     feeds = [i * step for i in range(1, n_steps + 1)]
     try:
-        # the records f, f - L, .. in blocks of a link length (TipFollower.solve_many, the
-        # public name of _solve_many, once the tipfollow branch that adds it is merged)
-        solve_many = getattr(follower, "solve_many", None) or follower._solve_many
-        solve_many(feeds)
+        follower.solve_many(feeds)  # the records f, f - L, .. in blocks of a link length
         for f in feeds:
             # joint_angles = check_real (f is a float <= max_feed + 1e-9) + the replay: bitwise
             largest = max(largest, float(np.abs(follower.joint_angles(f)).max()))
@@ -282,9 +278,6 @@ def bend_path(lead_in: float, radius: float, angle: float, after: float, *,
     path = ParametricPath(f, (0.0, total), derivative=df, resolution=resolution,
                           name=f"bend R={radius:.3g} angle={math.degrees(angle):.0f} deg")
     # pickles as this call (its curve functions are closures), like paths.py's constructors
-    # core.paths.with_recipe is public once the core branch is merged (it keeps
-    # _with_recipe as an alias); until then the private name
-    with_recipe = getattr(_core_paths, "with_recipe", None) or _core_paths._with_recipe
     return with_recipe(path, bend_path, lead_in=lead_in, radius=radius, angle=angle,
                        after=after, toward=tuple(t.tolist()), resolution=resolution)
 
