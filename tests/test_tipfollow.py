@@ -225,6 +225,29 @@ def test_batched_exact_solver_equals_the_scalar_one(which):
                                    rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("which", ["spiral", "helix", "random1"])
+def test_solve_and_solve_many_are_bitwise_equal(which):
+    """solve (one feed) and solve_many (blocks) run the same exact kernels: every field of
+    every record is the same float, at random off-grid feeds asked in random order (their
+    chains f - L, f - 2 L, .. solved one by one and in blocks respectively). Among these
+    feeds are ones where the solvers' earlier formulas (x ** 2 in solve, x * x in the
+    block) gave records a few ulp apart."""
+    from cdslm_gym.courses import random_smooth_path
+
+    path = {"spiral": SPIRAL, "helix": helix_path(),
+            "random1": random_smooth_path(np.random.default_rng(1))}[which]
+    top = min(R.total_length, path.length - 1.2 * R.link_length)
+    feeds = np.random.default_rng(11).uniform(0.0, top, 1200)
+    scalar = TipFollower(path, R, check_limits=False)
+    one = [scalar.solve(f) for f in feeds.tolist()]
+    many = TipFollower(path, R, check_limits=False).solve_many(feeds)
+    for a, b in zip(one, many, strict=True):
+        for name in ("angles", "rotation", "tip", "target"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert (a.feed, a.chord_error, a.arc, a.index) == (b.feed, b.chord_error, b.arc,
+                                                           b.index)
+
+
 def test_batched_exact_solver_raises_as_the_scalar_one():
     """A joint beyond its limit or the path's end: the same error as the scalar solver."""
     tight = RobotConfig(joint_limit=math.radians(5.0))

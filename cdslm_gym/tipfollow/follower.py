@@ -20,8 +20,10 @@ Target finders (``method=``):
 * ``"yardstick"`` - the paper's discrete search over equal-arc-length points (Fig. 8);
 * ``"yardstick-interp"`` - the same plus the interpolation of Eq. 8-9;
 * ``"exact"`` - the sphere-path intersection on the continuous path: a closed-form
-  sphere-segment root on the path's dense polyline, polished by safeguarded Newton
-  on the path itself (chord error below ``tol``);
+  sphere-segment root on the path's dense polyline, polished by a safeguarded secant
+  iteration on the path itself (chord error below ``tol``; compiled kernels in
+  :mod:`~cdslm_gym.tipfollow.exact_kernels`, shared by :meth:`TipFollower.solve` and
+  :meth:`TipFollower.solve_many`);
 * ``"bisection"`` - bracketing by marching along the path and bisection on the curve
   parameter to ``tol`` (in the manner of Niu et al. 2014 / Andersson 2008);
 * ``"optimization"`` - SQP (scipy SLSQP) over all 2n joint variables per feed step,
@@ -47,6 +49,14 @@ from cdslm_gym.core.kinematics import (
 from cdslm_gym.core.paths import Path, as_path
 from cdslm_gym.core.robot import RobotConfig, as_robot
 from cdslm_gym.core.validation import check_real
+from cdslm_gym.tipfollow.exact_kernels import (
+    N_STATE,
+    secant_step,
+    secant_step_many,
+    segment_arc,
+    sphere_bracket,
+    sphere_bracket_many,
+)
 
 __all__ = [
     "METHODS",
@@ -134,6 +144,7 @@ class TipFollower:
         self._L = self.robot.link_length
         self._key_L = feed_key(self._L)
         self._records: dict[int, TerminalRecord] = {}
+        self._exact_tab = None
         #: Wall time (s) spent finding target points on the path so far: the quantity of
         #: the paper's Table 2 ("finding the discrete points").
         self.finder_time = 0.0
@@ -151,7 +162,16 @@ class TipFollower:
         return self.robot.total_length
 
     def solve(self, feed: float) -> TerminalRecord:
-        """The terminal section's record at ``feed`` (m, in [0, n L]), solving it if needed."""
+        """The terminal section's record at ``feed`` (m, in [0, n L]), solving it if needed.
+
+        With ``"exact"`` the record equals :meth:`solve_many`'s to the bit: both run the
+        kernels of :mod:`~cdslm_gym.tipfollow.exact_kernels`. Before they did (releases up
+        to issue #12) this scalar solver squared with CPython's ``x ** 2`` (libm ``pow``)
+        where the block solver and now both compute ``x * x``; its records therefore differ
+        from the previous release's by a few ulp at about 1 feed in 1000 (8 of 18,000
+        random feeds on five paths moved the target, by at most 1.7e-16 m; the records
+        replayed from those by up to 1e-15 rad in the joint angles), where they now equal
+        the block solver's, which did not change."""
         feed = check_real("feed", feed, low=0.0, high=self.max_feed + FEED_QUANTUM)
         return self._solve(feed)
 
@@ -223,7 +243,8 @@ class TipFollower:
         held yet. ``"exact"`` solves the missing ones in blocks of one link length of feed
         (:meth:`_solve_block`): a record at feed f needs only the one at f - L, so every
         feed of ``[f0, f0 + L)`` is solved at once, in numpy, once those below f0 are
-        known; the other methods solve one at a time. The records equal :meth:`solve`'s."""
+        known; the other methods solve one at a time. The records equal :meth:`solve`'s
+        to the bit (the same kernels, row by row)."""
         keys = [feed_key(f) for f in feeds]
         records = self._records
         if self.method == "exact":
@@ -247,10 +268,11 @@ class TipFollower:
     def _solve_block(self, keys: list[int]) -> None:
         """Solve the terminal records at ``keys`` (increasing, within one link length of
         feed of each other, so each one's record at f - L is held or on the feed line) as
-        one batch: the sphere tracing and secant iteration of :meth:`_exact` and Eq. 10-11
-        of :meth:`_solve_terminal`, elementwise in numpy, the same operations as the scalar
-        solver's. A block with a joint beyond its limit (with ``check_limits``) or past the
-        path's end is solved one at a time instead, which raises as :meth:`solve` does."""
+        one batch: the sphere tracing and secant iteration of :meth:`_exact` (its kernels,
+        row by row) and Eq. 10-11 of :meth:`_solve_terminal` (elementwise in numpy, the
+        same operations as the scalar solver's). A block with a joint beyond its limit
+        (with ``check_limits``) or past the path's end is solved one at a time instead,
+        which raises as :meth:`solve` does."""
         t_start = time.perf_counter()
         L = self._L
         records = self._records
@@ -274,78 +296,29 @@ class TipFollower:
                 self._solve_key(key)
 
     def _block_targets(self, centre: np.ndarray, arc_lo: np.ndarray):
-        """:meth:`_exact` for rows, elementwise in numpy: the targets ``(K, 3)`` m and their
-        arcs ``(K,)`` m on the path for sphere centres ``centre`` ``(K, 3)`` and arcs
-        ``arc_lo`` ``(K,)``; None when a row's sphere reaches past the path's end."""
-        path, L = self.path, self._L
-        L2 = L * L
+        """:meth:`_exact` for rows: the targets ``(K, 3)`` m and their arcs ``(K,)`` m on the
+        path for sphere centres ``centre`` ``(K, 3)`` m and arcs ``arc_lo`` ``(K,)`` m; None
+        when a row's sphere reaches past the path's end. The same kernels as the scalar
+        solver's (:mod:`~cdslm_gym.tipfollow.exact_kernels`), row by row; the path's points
+        are evaluated for all active rows at once."""
         n_k = len(arc_lo)
-        arcs, params, verts = path.vertex_arcs, path.vertex_params, path.vertices
-        n_v = len(arcs)
-        # sphere tracing (see _exact), every row at once until each has its first vertex
-        # outside the sphere
-        i = np.maximum(np.searchsorted(arcs, arc_lo - 1e-6, side="left") - 1, 0)
-        j = np.zeros(n_k, dtype=np.int64)
-        active = np.arange(n_k)
-        while active.size:
-            ia = i[active]
-            d = verts[ia] - centre[active]
-            gap = L - np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2)
-            out = gap <= 0.0
-            j[active[out]] = ia[out]
-            active, ia, gap = active[~out], ia[~out], gap[~out]
-            k = np.searchsorted(arcs, arcs[ia] + gap, side="right") - 1
-            i[active] = np.where(k > ia, k, ia + 1)
-            if np.any(i[active] >= n_v):
-                return None
-        j = np.maximum(j, 1)
-        # closed-form sphere-segment root on [V_(j-1), V_j], then the secant iteration
-        a, b = verts[j - 1], verts[j]
-        e, w = b - a, a - centre
-        qa = e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2]
-        qb = e[:, 0] * w[:, 0] + e[:, 1] * w[:, 1] + e[:, 2] * w[:, 2]
-        ga = w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1] + w[:, 2] * w[:, 2] - L2
-        db = b - centre
-        gb = db[:, 0] ** 2 + db[:, 1] ** 2 + db[:, 2] ** 2 - L2
-        u = np.minimum(np.maximum((-qb + np.sqrt(np.maximum(qb * qb - qa * ga, 0.0))) / qa,
-                                  0.0), 1.0)
-        ta, tb = params[j - 1], params[j]
-        t = ta + u * (tb - ta)
-        low = u < 0.5
-        t_prev, g_prev = np.where(low, ta, tb), np.where(low, ga, gb)
+        verts, arcs, params = self._exact_tables()
+        seg = np.empty(n_k, dtype=np.int64)
+        state = np.empty((n_k, N_STATE))
+        sphere_bracket_many(verts, arcs, params, centre, self._L, arc_lo, seg, state)
+        if np.any(seg < 0):
+            return None
         target = np.empty((n_k, 3))
-        t_final = t.copy()
         active = np.arange(n_k)
-        tol = self.tol
-        for _ in range(60):
-            p = path.evaluate(t[active])
-            d = p - centre[active]
-            gr = d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2 - L2
-            target[active], t_final[active] = p, t[active]
-            conv = np.abs(np.sqrt(gr + L2) - L) <= tol
-            keep = ~conv
-            active, gr, ta_, tb_ = active[keep], gr[keep], ta[active[keep]], tb[active[keep]]
+        done = np.empty(n_k, dtype=np.bool_)
+        for _ in range(60):  # rows left unconverged keep the scalar solver's last t and point
+            p = self.path.evaluate(state[active, 0])
+            target[active] = p
+            secant_step_many(p, centre, self._L, self.tol, active, state, done)
+            active = active[~done[:active.size]]
             if not active.size:
                 break
-            ga_, gb_, tc = ga[active], gb[active], t[active]
-            inner = gr < 0.0
-            ta_ = np.where(inner, tc, ta_)
-            ga_ = np.where(inner, gr, ga_)
-            tb_ = np.where(inner, tb_, tc)
-            gb_ = np.where(inner, gb_, gr)
-            tp, gp = t_prev[active], g_prev[active]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t_new = np.where(gr != gp, tc - gr * (tc - tp) / (gr - gp), np.nan)
-                bad = ~((ta_ < t_new) & (t_new < tb_))
-                t_new = np.where(bad, ta_ - ga_ * (tb_ - ta_) / (gb_ - ga_), t_new)
-            bad = ~((ta_ < t_new) & (t_new < tb_))
-            t_new = np.where(bad, 0.5 * (ta_ + tb_), t_new)
-            ta[active], tb[active], ga[active], gb[active] = ta_, tb_, ga_, gb_
-            t_prev[active], g_prev[active], t[active] = tc, gr, t_new
-        else:  # rows the 60 steps left unconverged: the scalar solver's last t
-            t_final[active] = t[active]
-        w_t = (t_final - params[j - 1]) / (params[j] - params[j - 1])
-        return target, arcs[j - 1] + w_t * (arcs[j] - arcs[j - 1])
+        return target, segment_arc(arcs, params, seg, state[:, 0])
 
     def _block_records(self, keys, feed, centre, r_prev, target, arc) -> bool:
         """Eq. 10-11 for the rows of a block and their records (False, recording nothing,
@@ -385,68 +358,32 @@ class TipFollower:
             "fewer steps")
 
     def _exact(self, c: np.ndarray, arc_lo: float, feed: float):
-        """First forward crossing of the sphere |P - c| = L beyond arc length ``arc_lo``."""
-        path = self.path
-        arcs, params = path.arc_list, path.param_list
-        L = self._L
-        L2 = L * L
-        # arc_lo comes from a record's arc, interpolated within a polyline segment: start a
-        # margin earlier (any vertex before the true arc_lo lies strictly inside the sphere).
-        n_v = len(arcs)
-        i = max(bisect.bisect_left(arcs, arc_lo - 1e-6) - 1, 0)
+        """First forward crossing of the sphere |P - c| = L beyond arc length ``arc_lo``: the
+        bracket by sphere tracing and the closed-form segment root, then the secant
+        iteration on the path itself (:mod:`~cdslm_gym.tipfollow.exact_kernels`, the block
+        solver's kernels)."""
+        path, L, tol = self.path, self._L, self.tol
+        verts, arcs, params = self._exact_tables()
         cx, cy, cz = c.tolist()
-        vl = path.vertex_list
-        # Sphere tracing: from a vertex at distance d < L every point within arc L - d
-        # further on is still inside (triangle inequality), so jump to the last vertex
-        # there; where that is no further, step one vertex. The first vertex found outside
-        # ends the walk, and the crossing lies on the segment before it.
-        while True:
-            vx, vy, vz = vl[i]
-            gap = L - math.sqrt((vx - cx) ** 2 + (vy - cy) ** 2 + (vz - cz) ** 2)
-            if gap <= 0.0:
-                j = i
-                break
-            k = bisect.bisect_right(arcs, arcs[i] + gap) - 1
-            i = k if k > i else i + 1
-            if i >= n_v:
-                raise self._too_short(feed)
-        j = max(j, 1)
-        # Closed-form sphere-segment root on [V_(j-1), V_j] (inside -> outside), in floats.
-        ax, ay, az = path.vertex_list[j - 1]
-        bx, by, bz = path.vertex_list[j]
-        ex, ey, ez = bx - ax, by - ay, bz - az
-        wx, wy, wz = ax - cx, ay - cy, az - cz
-        qa = ex * ex + ey * ey + ez * ez
-        qb = ex * wx + ey * wy + ez * wz
-        ga = wx * wx + wy * wy + wz * wz - L2
-        gb = (bx - cx) ** 2 + (by - cy) ** 2 + (bz - cz) ** 2 - L2
-        u = min(max((-qb + math.sqrt(max(qb * qb - qa * ga, 0.0))) / qa, 0.0), 1.0)
-        # Secant iteration on g(t) = |P(t) - c|^2 - L^2 on the path itself, inside the
-        # bracket [t_(j-1), t_j] whose end values are known; regula falsi when a secant step
-        # leaves the bracket. From the closed-form start (position error about h^2 kappa / 8
-        # for vertex spacing h) one or two evaluations of P reach tol.
-        ta, tb = params[j - 1], params[j]
-        t = ta + u * (tb - ta)
-        t_prev, g_prev = (ta, ga) if u < 0.5 else (tb, gb)
-        tol = self.tol
+        j, *state = sphere_bracket(verts, arcs, params, cx, cy, cz, L, arc_lo)
+        if j < 0:
+            raise self._too_short(feed)
         for _ in range(60):
-            p = path.evaluate(np.array([t]))[0]
+            p = path.evaluate(np.array([state[0]]))[0]
             px, py, pz = p.tolist()
-            gr = (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2 - L2
-            if abs(math.sqrt(gr + L2) - L) <= tol:
+            done, *state = secant_step(px, py, pz, cx, cy, cz, L, tol, *state)
+            if done:
                 break
-            if gr < 0.0:
-                ta, ga = t, gr
-            else:
-                tb, gb = t, gr
-            t_new = t - gr * (t - t_prev) / (gr - g_prev) if gr != g_prev else math.nan
-            if not ta < t_new < tb:
-                t_new = ta - ga * (tb - ta) / (gb - ga)
-                if not ta < t_new < tb:
-                    t_new = 0.5 * (ta + tb)
-            t_prev, g_prev, t = t, gr, t_new
-        w_t = (t - params[j - 1]) / (params[j] - params[j - 1])
-        return p, arcs[j - 1] + w_t * (arcs[j] - arcs[j - 1]), -1
+        return p, float(segment_arc(arcs, params, j, state[0])), -1
+
+    def _exact_tables(self):
+        """The path's dense polyline for the exact kernels: vertices ``(N, 3)`` m, their arcs
+        ``(N,)`` m and curve parameters ``(N,)``, contiguous float64, built on first use."""
+        if self._exact_tab is None:
+            path = self.path
+            self._exact_tab = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in
+                                    (path.vertices, path.vertex_arcs, path.vertex_params))
+        return self._exact_tab
 
     def _bisection(self, c: np.ndarray, arc_lo: float, feed: float):
         """March along the path by L/8 from ``arc_lo`` until outside the sphere, then bisect
