@@ -162,6 +162,22 @@ def test_section_cable_lengths_closed_form_equals_hole_to_hole(t1, t2):
                                rtol=0, atol=1e-14)
 
 
+def test_cable_lengths_and_the_compiled_closed_form_agree_to_1e_15_m():
+    """kinematics.cable_lengths (hole positions; MuJoCo's rest lengths) and
+    cable_kernels.cable_lengths4 (closed form; the drive's kernels) are two implementations
+    kept on purpose (not bitwise equal, see their comments): within 1e-15 m everywhere in
+    the joint limits."""
+    from cdslm_gym.core.cable_kernels import cable_lengths4
+
+    th = np.random.default_rng(5).uniform(-LIM, LIM, (500, R.n_joints))
+    th[:4] = [[LIM] * 14, [-LIM] * 14, [0.0] * 14, [LIM, -LIM] * 7]
+    want = K.cable_lengths(th, R)
+    h, r = R.disc_spacing, R.cable_radius
+    got = np.array([[cable_lengths4(t[2 * k], t[2 * k + 1], h, r) for k in range(R.n_sections)]
+                    for t in th.tolist()])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-15)
+
+
 @pytest.mark.parametrize("call", [
     lambda: K.key_points(np.zeros(13), R),
     lambda: K.key_points(np.full(14, np.nan), R),

@@ -27,6 +27,10 @@ def cable_lengths4(t1, t2, h, r):
 
     (c_i, s_i the cosine and sine of t1, t2); for one rotation alone the in-plane pair is
     Eq. 2-4. Returns ``(L0, L1, L2, L3)``."""
+    # Kept beside kinematics.cable_lengths (hole positions, numpy), not merged with it: the
+    # two agree to ~2e-16 m but not bitwise, that one sets MuJoCo's tendon rest lengths and
+    # this one the drive's per-step slack, so either switch would move the rollouts; they
+    # are compared to 1e-15 m in tests/test_kinematics.py.
     c1, s1, c2, s2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
     base = 0.5 * h * h * (1.0 + c1 * c2) + 2.0 * r * r
     u1, u2 = h * r * s1 * (1.0 + c2), h * r * s2 * (1.0 + c1)

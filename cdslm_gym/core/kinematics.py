@@ -447,6 +447,11 @@ def cable_lengths(theta, robot: RobotConfig | None = None) -> np.ndarray:
     Returns:
         ``(..., n, 4)`` m, cables ordered as :data:`CABLE_ANGLES`.
     """
+    # Two implementations on purpose: this one (hole positions, numpy's norm) and the
+    # closed form cable_kernels.cable_lengths4 (the drive's per-step kernels). They agree to
+    # ~2e-16 m, not bitwise (62% of entries differ in the last bit), and this one sets the
+    # MuJoCo model's tendon rest lengths, so switching it would move every rollout; the
+    # two are compared to 1e-15 m in tests/test_kinematics.py.
     holes_a, holes_b = cable_hole_positions(theta, robot)
     return np.linalg.norm(holes_b - holes_a, axis=-1)
 
