@@ -26,9 +26,11 @@ _TABLE_RULE = re.compile(r"^\s*\|(\s*:?-{3,}:?\s*\|)+\s*$")
 
 
 def _cells(row: str) -> list[str]:
-    """The cells of a Markdown table row (``\\|`` is a literal bar)."""
+    """The cells of a Markdown table row, split at the bars outside inline literals
+    (``| m, ``|a - b|`` |`` is one cell; ``\\|`` is a literal bar)."""
     body = row.strip()[1:-1]
-    cells = re.split(r"(?<!\\)\|", body)
+    cuts = [-1, *_scan_bars(body, [None]), len(body)]
+    cells = [body[a + 1:b] for a, b in zip(cuts, cuts[1:], strict=False)]
     return [c.strip().replace("\\|", "|") for c in cells]
 
 
@@ -88,7 +90,7 @@ def _list_table(header: list[str] | None, rows: list[list[str]], indent: str = "
     return out
 
 
-_LITERAL = re.compile(r"(``.*?``|`[^`]*`)")
+_GRID_RULE = re.compile(r"^\s*\+[-=+]+\+\s*$")
 _VERBATIM_DIRECTIVES = (".. code", ".. sourcecode", ".. doctest", ".. math", ".. testcode",
                         ".. parsed-literal")
 
@@ -112,15 +114,48 @@ def literal_mask(lines: list[str]) -> list[bool]:
     return mask
 
 
+def _scan_bars(text: str, state: list[str | None]) -> list[int]:
+    """Positions of the bars of ``text`` outside inline literals (````x````) and interpreted
+    text (```x```) and not escaped; ``state[0]`` carries an open span (``"``"`` or
+    ``"`"``) from one line to the next, as inline markup may wrap within a paragraph."""
+    bars: list[int] = []
+    i = 0
+    while i < len(text):
+        if text.startswith("``", i) and state[0] != "`":
+            state[0] = None if state[0] == "``" else "``"
+            i += 2
+            continue
+        c = text[i]
+        if c == "\\" and state[0] is None:
+            i += 2
+            continue
+        if c == "`" and state[0] != "``":
+            state[0] = None if state[0] == "`" else "`"
+        elif c == "|" and state[0] is None:
+            bars.append(i)
+        i += 1
+    return bars
+
+
 def escape_bars(lines: list[str]) -> list[str]:
     """Escape ``|`` in running text (``|action|^2``, ``|theta|``): reST would read it as a
-    substitution reference. Inline literals, verbatim lines (:func:`literal_mask`) and
-    lines that start with ``|`` (grid tables, line blocks) are left as they are."""
+    substitution reference. Inline literals (also across lines), verbatim lines
+    (:func:`literal_mask`) and grid tables (a paragraph opened by ``+---+``) are left as
+    they are."""
     out: list[str] = []
+    state: list[str | None] = [None]
+    grid = False
     for line, verbatim in zip(lines, literal_mask(lines), strict=True):
-        if "|" in line and not verbatim and not line.lstrip().startswith(("|", "+")):
-            parts = _LITERAL.split(line)
-            line = "".join(p if i % 2 else p.replace("|", "\\|") for i, p in enumerate(parts))
+        if not line.strip() or verbatim:
+            state[0] = None  # inline markup ends with its paragraph
+            grid = False
+            out.append(line)
+            continue
+        grid = grid or bool(_GRID_RULE.match(line))
+        bars = _scan_bars(line, state)
+        if bars and not grid:
+            for pos in reversed(bars):
+                line = line[:pos] + "\\" + line[pos:]
         out.append(line)
     return out
 
