@@ -41,3 +41,14 @@ def reference_at_np(ref, feed):
     w = x - k
     kp = ref.key_points[k] + w * (ref.key_points[k + 1] - ref.key_points[k])
     return kp, float(ref.tip_arcs[k] + w * (ref.tip_arcs[k + 1] - ref.tip_arcs[k]))
+
+
+def reference_joint_angles_np(ref, feed):
+    """The reference joint angles ``(2n,)`` rad at ``feed`` (m, clamped to the table), linear
+    in feed between the table's grid feeds: the old ``ReferenceTable.joint_angles_at``,
+    which no production code called (the production replay is
+    :meth:`TipFollower.joint_angles`)."""
+    x = min(max(feed, 0.0), float(ref.feeds[-1])) / ref.spacing
+    k = min(int(x), len(ref.feeds) - 2)
+    w = x - k
+    return ref.joint_angles[k] + w * (ref.joint_angles[k + 1] - ref.joint_angles[k])

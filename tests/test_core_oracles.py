@@ -67,3 +67,21 @@ def test_reference_at_equals_the_numpy_oracle():
         assert arc == arc_np
     with pytest.raises(ValueError, match="feed"):
         ref.at(float("nan"))
+
+
+def test_reference_joint_angles_oracle_is_the_replay_on_the_grid():
+    """The table's joint angles interpolated in feed (tests/oracles_core.py) are the
+    follower's replayed angles bitwise at grid feeds and within 1e-5 rad between them (the
+    spiral's angles are smooth in feed on a 0.5 mm grid)."""
+    from oracles_core import reference_joint_angles_np
+
+    from cdslm_gym.core.paths import spiral_path
+    from cdslm_gym.tipfollow import ReferenceTable
+
+    ref = ReferenceTable(spiral_path(), max_feed=0.3)
+    for f in ref.feeds.tolist():
+        np.testing.assert_array_equal(reference_joint_angles_np(ref, f),
+                                      ref.follower.joint_angles(f))
+    for f in np.random.default_rng(5).uniform(0.0, 0.3, 200).tolist():
+        np.testing.assert_allclose(reference_joint_angles_np(ref, f),
+                                   ref.follower.joint_angles(f), rtol=0, atol=1e-5)

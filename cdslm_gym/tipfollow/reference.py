@@ -124,11 +124,6 @@ class ReferenceTable:
         """Arc length (m) of the reference tip at ``max_feed``."""
         return float(self.tip_arcs[-1])
 
-    def _locate(self, feed: float) -> tuple[int, float]:
-        x = min(max(feed, 0.0), float(self.feeds[-1])) / self.spacing
-        k = min(int(x), len(self.feeds) - 2)
-        return k, x - k
-
     @property
     def kernel_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
         """The arguments of :func:`~cdslm_gym.tipfollow.record_kernels.reference_deviation`
@@ -154,8 +149,3 @@ class ReferenceTable:
         arc, _, _ = reference_deviation(kp, dkp, self._arc_table, self.spacing, last, feed,
                                         out, out)
         return out, float(arc)
-
-    def joint_angles_at(self, feed: float) -> np.ndarray:
-        """The reference joint angles at ``feed``, ``(2n,)`` rad (interpolated)."""
-        k, w = self._locate(feed)
-        return self.joint_angles[k] + w * (self.joint_angles[k + 1] - self.joint_angles[k])
