@@ -13,7 +13,12 @@ the model's drive (its text element ``drive``):
   ``cable_rest_straight`` the rest length at motor angle 0 (``h - pretension / stiffness``);
 * ``"ideal"``: every cable is set to its exact hole-to-hole length at the commanded joint
   angles (:func:`kinematics.cable_lengths`) minus the pretension stretch, as four
-  independent drives per section would; no Eq. 5 approximation, no slack.
+  independent drives per section would; no Eq. 5 approximation, no slack;
+* ``"tensioned"``: the pair unit with a preloaded spring in series with every cable
+  (:mod:`cdslm_gym.sim.tensioned`); motor i's rack sets its pair's rest lengths
+  ``rest0_k -+ Delta l`` (Eq. 1, per section ``rest0_k``: numeric ``cable_rest_straight``
+  holds n values), joint commands go through the torque balance (here without load;
+  ``CDSLMSim`` adds the load feed-forward and the motor limits).
 """
 
 from __future__ import annotations
@@ -28,12 +33,14 @@ from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import as_float_array, check_real
 from cdslm_gym.sim import drive_kernels
 from cdslm_gym.sim.model import ModelIndex
+from cdslm_gym.sim.tensioned import tensioned_consts
 
 __all__ = [
     "CHAINS",
     "motors_to_ctrl",
     "joints_to_ctrl",
     "universal_joint_to_motor",
+    "balanced_rest",
     "CableState",
     "cable_state",
 ]
@@ -94,6 +101,14 @@ def _write(model, index, rest: np.ndarray, feed, out) -> np.ndarray:
     return ctrl
 
 
+def write_rest(model: mujoco.MjModel, index: ModelIndex, rest: np.ndarray, feed,
+               out: np.ndarray | None) -> np.ndarray:
+    """Feed (m) and ``(n, 4)`` rest lengths (m) into the control vector ``out`` (``(nu,)``,
+    or a new one), each range-checked against its actuator's ctrlrange (ValueError naming
+    the cable otherwise: MuJoCo would clamp silently)."""
+    return _write(model, index, rest, feed, out)
+
+
 def motors_to_ctrl(model: mujoco.MjModel, motor_angles, feed, *,
                    robot: RobotConfig | None = None, index: ModelIndex | None = None,
                    out: np.ndarray | None = None) -> np.ndarray:
@@ -131,6 +146,9 @@ def motors_to_ctrl(model: mujoco.MjModel, motor_angles, feed, *,
     if idx.drive == "ideal":
         return _write(model, idx, _exact_rest(idx, robot, kinematics.motor_to_joint(ma, robot)),
                       feed, out)
+    if idx.drive == "tensioned":  # each section's own straight rest length
+        rest = (idx.motor_gain @ ma).reshape(idx.n_sections, 4)
+        return _write(model, idx, rest + idx.section_rest_straight[:, None], feed, out)
     return _write(model, idx, _pair_rest(idx, ma), feed, out)
 
 
@@ -147,12 +165,15 @@ def _exact_rest(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray) -> np.nd
     return kinematics.cable_lengths(theta, robot) - idx.pretension_offset
 
 
-def _checked_rest(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray,
+def _checked_rest(model, idx: ModelIndex, robot: RobotConfig, theta: np.ndarray,
                   chain: str) -> np.ndarray:
     """``(n, 4)`` rest lengths that command checked joint angles ``theta`` (2n,) rad: the
-    ideal drive's exact lengths, or the pair drive's through the ``chain``'s motors."""
+    ideal drive's exact lengths, the tensioned drive's torque balance without load, or the
+    pair drive's through the ``chain``'s motors."""
     if idx.drive == "ideal":
         return _exact_rest(idx, robot, theta)
+    if idx.drive == "tensioned":
+        return balanced_rest(model, idx, robot, theta)
     return _pair_rest(idx, kinematics.joint_to_motor(theta, robot) if chain == "paper"
                       else _universal_motor(theta, robot))
 
@@ -161,16 +182,32 @@ def ctrl_from_checked_joints(model: mujoco.MjModel, idx: ModelIndex, robot: Robo
                              theta: np.ndarray, feed, chain: str, out) -> np.ndarray:
     """:func:`joints_to_ctrl` for ``theta`` already checked (shape, finite, range) and a
     valid ``chain``: the fast path of ``CDSLMSim.set_joint_targets``."""
-    return _write(model, idx, _checked_rest(idx, robot, theta, chain), feed, out)
+    return _write(model, idx, _checked_rest(model, idx, robot, theta, chain), feed, out)
 
 
 def write_checked_joints(idx: ModelIndex, robot: RobotConfig, theta: np.ndarray, feed: float,
-                         chain: str, ctrl: np.ndarray) -> None:
+                         chain: str, ctrl: np.ndarray, model=None) -> None:
     """Write the controls for checked joint angles ``theta`` (2n,) rad and feed (m) into
     ``ctrl`` without the range guard of :func:`ctrl_from_checked_joints` (which cannot fire
     for checked input): the per-step path of the environments."""
     ctrl[idx.feed_actuator] = feed
-    ctrl[idx.cable_actuators] = _checked_rest(idx, robot, theta, chain)
+    ctrl[idx.cable_actuators] = _checked_rest(model, idx, robot, theta, chain)
+
+
+def balanced_rest(model: mujoco.MjModel, idx: ModelIndex, robot: RobotConfig,
+                  theta: np.ndarray, tau: np.ndarray | None = None) -> np.ndarray:
+    """``(n, 4)`` rest lengths (m) of the tensioned drive for checked joint angles
+    ``theta`` (2n,) rad: the torque balance of
+    :func:`~cdslm_gym.sim.drive_kernels.tensioned_chain` against the static joint load
+    ``tau`` (2n,) N m (default none), no motor limits, nothing saturated (the range guard
+    of the caller refuses a rack beyond its travel)."""
+    consts = tensioned_consts(model, idx, robot)
+    theta = np.ascontiguousarray(theta, dtype=np.float64)
+    load = np.zeros(theta.size) if tau is None else np.ascontiguousarray(tau, dtype=np.float64)
+    rest, rack = np.empty(2 * theta.size), np.zeros(theta.size)
+    drive_kernels.tensioned_chain(theta, load, consts, rack, False, False, rest, rack,
+                                  np.zeros(len(drive_kernels.LIMIT_NAMES), dtype=np.int64))
+    return rest.reshape(idx.n_sections, 4)
 
 
 def universal_joint_to_motor(joint_angles, robot: RobotConfig | None = None) -> np.ndarray:
@@ -222,7 +259,8 @@ def joints_to_ctrl(model: mujoco.MjModel, joint_angles, feed, *,
     ``chain="paper"`` :func:`kinematics.joint_to_motor` (Eq. 2-4 per rotation, Eq. 1) or
     ``chain="universal"`` :func:`universal_joint_to_motor`; then :func:`motors_to_ctrl`.
     ``"ideal"`` drive: every cable at its exact length for ``joint_angles`` (``chain`` is
-    not used).
+    not used). ``"tensioned"`` drive: the torque balance without load
+    (:func:`balanced_rest`; ``chain`` is not used).
 
     Args:
         joint_angles: ``(2n,)`` rad within +-joint_limit.

@@ -42,8 +42,8 @@ class ModelIndex:
     motor_cells: np.ndarray  # (2n, 2) the same cables as flat indices into an (n, 4) array
     motor_rest_per_rad: np.ndarray  # (2n, 2) m/rad, from the tuples
     motor_gain: np.ndarray  # (4n, 2n) m/rad: the same as one linear map, motors -> cells
-    drive: str  # "pair" or "ideal", the model's text element "drive"
-    rest_straight: float  # m, numeric "cable_rest_straight"
+    drive: str  # "pair", "ideal" or "tensioned", the model's text element "drive"
+    rest_straight: float  # m, numeric "cable_rest_straight" (section 1's for "tensioned")
     pretension_offset: float  # m, h - rest_straight
     motor_limit: float  # rad, motor_limit(robot)
     cable_ctrl_low: np.ndarray  # (n, 4) m, the cable actuators' ctrlrange
@@ -53,6 +53,8 @@ class ModelIndex:
     world_geoms: np.ndarray  # obstacle and floor geoms
     world_geom_owner: tuple[str, ...]  # obstacle name (or "floor") of each world geom
     guide_geoms: np.ndarray
+    section_rest_straight: np.ndarray  # (n,) m, each section's rest length when straight
+    section_stiffness: np.ndarray  # (n,) N/m, the kp of each section's cable actuators
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel, robot: RobotConfig,
@@ -91,7 +93,8 @@ class ModelIndex:
         drive_id = id_(mujoco.mjtObj.mjOBJ_TEXT, "drive")
         adr, size = model.text_adr[drive_id], model.text_size[drive_id]
         drive = bytes(model.text_data[adr:adr + size - 1]).decode()
-        rest_straight = float(model.numeric("cable_rest_straight").data[0])
+        rests = np.asarray(model.numeric("cable_rest_straight").data, dtype=np.float64)
+        rest_straight = float(rests[0])
         # robot geoms: every geom in the subtree of the carriage
         carriage = id_(B, "carriage")
         robot_bodies = [b for b in range(model.nbody) if _in_subtree(model, b, carriage)]
@@ -136,6 +139,8 @@ class ModelIndex:
             world_geoms=np.array(wg, dtype=int),
             world_geom_owner=tuple(owner),
             guide_geoms=np.array(gg, dtype=int),
+            section_rest_straight=np.broadcast_to(rests, (n,)).copy(),
+            section_stiffness=model.actuator_gainprm[cables[:, 0], 0].copy(),
         )
 
     def min_distance(self, model: mujoco.MjModel, data: mujoco.MjData, geoms_a: np.ndarray,

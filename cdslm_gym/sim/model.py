@@ -69,6 +69,7 @@ from cdslm_gym.sim.robot_spec import (  # noqa: F401  (re-exported: this module'
     motor_cables,
     motor_limit,
     motor_name,
+    rack_travel,
 )
 from cdslm_gym.sim.scene import Scene
 from cdslm_gym.sim.world_spec import add_scene
@@ -92,10 +93,12 @@ def build_spec(robot: RobotConfig | None = None, scene: Scene | None = None, *,
             _ROBOT_SPECS.keep(key, spec)
     add_scene(spec, scene, robot)
     physics = RobotPhysics() if physics is None else physics
-    rest0 = robot.disc_spacing - physics.pretension_offset
+    if physics.drive == "tensioned":  # every section its own rest length
+        rests = [float(x) for x in physics.section_rest_straight(robot) for _ in range(4)]
+    else:
+        rests = [robot.disc_spacing - physics.pretension_offset] * (4 * robot.n_sections)
     # actuators: feed, then cable_k_c in (k, c) order
-    spec.add_key(name="home", qpos=[0.0] * (1 + robot.n_joints),
-                 ctrl=[0.0] + [rest0] * (4 * robot.n_sections))
+    spec.add_key(name="home", qpos=[0.0] * (1 + robot.n_joints), ctrl=[0.0] + rests)
     return spec
 
 

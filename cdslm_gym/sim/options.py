@@ -16,6 +16,8 @@ import numpy as np
 from cdslm_gym.core.validation import as_float_array, check_int, check_real
 
 __all__ = [
+    "DRIVES",
+    "PAPER_CONTROL_PERIOD",
     "WaterOptions",
     "DEFAULT_WATER",
     "RobotPhysics",
@@ -95,8 +97,14 @@ class WaterOptions:
 DEFAULT_WATER = WaterOptions()
 
 #: Cable drives: "pair", the paper's gear-rack unit (one motor per antagonistic pair, Eq. 1
-#: and Eq. 5); "ideal", every cable set to its exact length (no Eq. 5 approximation).
-DRIVES = ("pair", "ideal")
+#: and Eq. 5); "ideal", every cable set to its exact length (no Eq. 5 approximation);
+#: "tensioned", the pair unit with a preloaded tension spring in series with every cable.
+DRIVES = ("pair", "ideal", "tensioned")
+#: The paper's control period, s (Sect. 4: one command every 0.16 s); at the default 4 ms
+#: time step, ``control_substeps = 40`` (:func:`cdslm_gym.sim.substeps_for`).
+PAPER_CONTROL_PERIOD = 0.16
+#: The default cable tension of the straight, unloaded arm by drive, N.
+_DEFAULT_PRETENSION = {"pair": 50.0, "ideal": 50.0, "tensioned": 300.0}
 
 
 @dataclass(frozen=True)
@@ -123,7 +131,21 @@ class RobotPhysics:
     * ``"ideal"``: every cable's rest length is its exact hole-to-hole length at the
       commanded joint angles (:func:`kinematics.cable_lengths`) minus the pretension
       stretch, as four independent drives per section would set it: antagonistic, stiff,
-      no slack.
+      no slack;
+    * ``"tensioned"``: the pair unit of ``"pair"`` with a tension spring (``spring_stiffness``,
+      preload ``pretension``) in series with every cable, so that both cables of a pair
+      stay taut and a joint keeps a stiffness (closed forms in
+      :mod:`cdslm_gym.sim.tensioned`). Each cable of section k (1..n) runs from its rack
+      through a sheath of ``sheath_length`` and the k - 1 links before it:
+      ``l_k = sheath_length + (k - 1) L + h / 2``, its own stiffness
+      ``k_cable = cable_modulus * pi * cable_diameter^2 / 4 / l_k``, the series stiffness
+      ``k_eff = 1 / (1 / spring_stiffness + 1 / k_cable)`` (the actuator's kp; 56.8 to
+      49.2 kN/m from section 1 to 7 at the defaults) and the rest length of the straight
+      arm ``h - pretension / k_eff``. The joint command goes through a torque balance
+      (rack displacements such that the tensions hold the joints' static load, with the
+      load feed-forward ``feedforward``), and the motors' limits (rack travel from Eq. 1,
+      ``motor_speed``, ``motor_torque``) are counted where a command meets them
+      (``CDSLMSim.drive_limits``). ``cable_stiffness`` is not used.
 
     Attributes:
         cable_stiffness: axial stiffness of one cable between rack and disc, N/m. Default
@@ -131,8 +153,9 @@ class RobotPhysics:
             sag under load and the larger ``armature`` must be for the time step).
         cable_damping: axial damping of one cable (sheath friction, linearised), N s/m.
             Default 500.
-        pretension: tension of each cable of the straight, unloaded arm, N. Default 50.
-            Range [0, max_tension).
+        pretension: tension of each cable of the straight, unloaded arm, N (with
+            ``"tensioned"`` the spring's preload T0). Default None: 50 for ``"pair"`` and
+            ``"ideal"``, 300 for ``"tensioned"``. Range [0, max_tension).
         max_tension: tension limit of a cable (the force range of its actuator), N.
             Default 1000.
         tube_solidity: fraction of the link tube's envelope (a cylinder of
@@ -153,12 +176,30 @@ class RobotPhysics:
         knuckle_fraction: diameter of the universal joint's cross (a sphere between the
             discs) as a fraction of the gap ``h - disc_thickness`` between the discs.
             Default 0.8. Range (0, 1].
-        drive: ``"pair"`` or ``"ideal"``, see above.
+        drive: ``"pair"``, ``"ideal"`` or ``"tensioned"``, see above.
+        spring_stiffness: ``"tensioned"``: stiffness of the tension spring in series with
+            each cable, N/m. Default 6e4. Range (0, 1e8].
+        cable_diameter: ``"tensioned"``: the cable's diameter, m. Default 2e-3. Range
+            (0, 0.02].
+        cable_modulus: ``"tensioned"``: the cable's effective Young's modulus (metal
+            area), Pa. Default 1.06e11 (a 7x19 steel rope). Range (0, 1e12].
+        sheath_length: ``"tensioned"``: sheath length from the rack to the base, m.
+            Default 0.3. Range [0, 100].
+        motor_speed: ``"tensioned"``: the motors' top speed, rad/s; a command that would
+            move a rack faster than ``motor_speed * D / (2 I)`` (Eq. 1) in one control
+            period is rate-limited to it (and counted). Default None (no limit; 5000 rpm
+            = 523.6 rad/s gives 0.056 m/s at the rack). Range (0, 1e5].
+        motor_torque: ``"tensioned"``: the motors' torque limit, N m; commands whose
+            balanced tensions need more, ``|T_pulled - T_released| D / (2 I) >
+            motor_torque``, are counted. Default None (no limit). Range (0, 1e3].
+        feedforward: ``"tensioned"``: add the static load (weight minus buoyancy at the
+            commanded configuration, every section, ``mj_rne``) to the torque balance.
+            Default True; False for ablations.
     """
 
     cable_stiffness: float = 2.0e6
     cable_damping: float = 500.0
-    pretension: float = 50.0
+    pretension: float | None = None
     max_tension: float = 1000.0
     tube_solidity: float = 0.2
     joint_damping: float = 1.0
@@ -168,9 +209,20 @@ class RobotPhysics:
     feed_max_force: float = 500.0
     knuckle_fraction: float = 0.8
     drive: str = "pair"
+    spring_stiffness: float = 6.0e4
+    cable_diameter: float = 2.0e-3
+    cable_modulus: float = 1.06e11
+    sheath_length: float = 0.3
+    motor_speed: float | None = None
+    motor_torque: float | None = None
+    feedforward: bool = True
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        if self.drive not in DRIVES:
+            raise ValueError(f"RobotPhysics.drive must be one of {DRIVES}, got {self.drive!r}")
+        if self.pretension is None:
+            set_(self, "pretension", _DEFAULT_PRETENSION[self.drive])
 
         def real(name, **kw):
             set_(self, name, check_real(f"RobotPhysics.{name}", getattr(self, name), **kw))
@@ -186,13 +238,42 @@ class RobotPhysics:
         real("feed_damping", low=0.0, high=1e7)
         real("feed_max_force", low=0.0, high=1e7, low_open=True)
         real("knuckle_fraction", low=0.0, high=1.0, low_open=True)
-        if self.drive not in DRIVES:
-            raise ValueError(f"RobotPhysics.drive must be one of {DRIVES}, got {self.drive!r}")
+        real("spring_stiffness", low=0.0, high=1e8, low_open=True)
+        real("cable_diameter", low=0.0, high=0.02, low_open=True)
+        real("cable_modulus", low=0.0, high=1e12, low_open=True)
+        real("sheath_length", low=0.0, high=100.0)
+        for name, high in (("motor_speed", 1e5), ("motor_torque", 1e3)):
+            if getattr(self, name) is not None:
+                real(name, low=0.0, high=high, low_open=True)
+        set_(self, "feedforward", _check_bool("RobotPhysics.feedforward", self.feedforward))
 
     @property
     def pretension_offset(self) -> float:
-        """How much shorter than ``h`` a cable's rest length is on the straight arm, m."""
+        """How much shorter than ``h`` a cable's rest length is on the straight arm, m
+        (``"pair"`` and ``"ideal"``; per section for ``"tensioned"``:
+        :meth:`section_rest_straight`)."""
         return self.pretension / self.cable_stiffness
+
+    def section_stiffness(self, robot) -> np.ndarray:
+        """``(n,)`` axial stiffness of the cables of sections 1..n (the actuators' kp), N/m:
+        ``cable_stiffness`` for ``"pair"`` and ``"ideal"``; for ``"tensioned"`` the spring
+        in series with the cable, ``1 / (1 / spring_stiffness + 1 / k_cable)``,
+        ``k_cable = cable_modulus * pi * cable_diameter^2 / 4 / l_k``,
+        ``l_k = sheath_length + (k - 1) L + h / 2``."""
+        n = robot.n_sections
+        if self.drive != "tensioned":
+            return np.full(n, self.cable_stiffness)
+        length = (self.sheath_length + robot.link_length * np.arange(n)
+                  + 0.5 * robot.disc_spacing)
+        k_cable = self.cable_modulus * np.pi * self.cable_diameter ** 2 / 4.0 / length
+        return 1.0 / (1.0 / self.spring_stiffness + 1.0 / k_cable)
+
+    def section_rest_straight(self, robot) -> np.ndarray:
+        """``(n,)`` rest length of every cable of sections 1..n on the straight, unloaded
+        arm, ``h - pretension / k``, m (k: :meth:`section_stiffness`)."""
+        if self.drive != "tensioned":
+            return np.full(robot.n_sections, robot.disc_spacing - self.pretension_offset)
+        return robot.disc_spacing - self.pretension / self.section_stiffness(robot)
 
 
 _INTEGRATORS = {"euler", "implicit", "implicitfast", "rk4"}

@@ -26,6 +26,7 @@ __all__ = [
     "build_robot_spec",
     "motor_limit",
     "motor_cables",
+    "rack_travel",
     "buoyancy_gravcomp",
     "apply_water",
     "joint_name",
@@ -100,6 +101,18 @@ def motor_limit(robot: RobotConfig) -> float:
     """Motor angle (rad) that sets a joint to its limit (Eq. 1 of ``pair_drive(joint_limit)``)."""
     return float(kinematics.cable_to_motor(kinematics.pair_drive(robot.joint_limit, robot),
                                            robot))
+
+
+def rack_travel(robot: RobotConfig, physics: RobotPhysics) -> np.ndarray:
+    """``(n,)`` largest rack displacement of each section's motors, m: the pair drive's
+    displacement at the joint limit (Eq. 2-4, 29.0 mm for the default arm; Eq. 1: 270.8
+    motor rad), and for ``"tensioned"`` the preload stretch ``pretension / k_eff`` on top,
+    room for the torque balance and the load feed-forward. The cable actuators' ctrlrange
+    is the straight rest length +- this."""
+    stroke = float(kinematics.pair_drive(robot.joint_limit, robot))
+    if physics.drive != "tensioned":
+        return np.full(robot.n_sections, stroke)
+    return stroke + physics.pretension / physics.section_stiffness(robot)
 
 
 def buoyancy_gravcomp(material_density: float, water: WaterOptions | None) -> float:
@@ -412,9 +425,14 @@ def _add_drive(spec: mujoco.MjSpec, robot: RobotConfig, physics: RobotPhysics) -
     ``cable_rest_straight``, the text ``drive`` and the tip sensors."""
     n, h = robot.n_sections, robot.disc_spacing
     L = robot.link_length
+    tensioned = physics.drive == "tensioned"
     rest0 = h - physics.pretension_offset
     per_rad = float(kinematics.motor_to_cable(1.0, robot))  # Eq. 1: m of rack per motor rad
     stroke = float(kinematics.pair_drive(robot.joint_limit, robot))  # largest displacement
+    if tensioned:  # per section: the spring in series with a cable of the section's length
+        stiffness = physics.section_stiffness(robot)
+        rests = physics.section_rest_straight(robot)
+        travel = rack_travel(robot, physics)
     for k in range(1, n + 1):
         for c in range(4):
             name = cable_name(k, c)
@@ -437,8 +455,13 @@ def _add_drive(spec: mujoco.MjSpec, robot: RobotConfig, physics: RobotPhysics) -
             # ctrl = rest length: force = kp (rest - length) - kv d(length)/dt; a negative
             # force pulls (shortens) the tendon, so the force range [-max_tension, 0] makes
             # the cable pull-only
-            act.set_to_position(kp=physics.cable_stiffness, kv=physics.cable_damping)
-            act.ctrlrange = [rest0 - stroke, rest0 + stroke]
+            if tensioned:
+                act.set_to_position(kp=float(stiffness[k - 1]), kv=physics.cable_damping)
+                r0, reach = float(rests[k - 1]), float(travel[k - 1])
+                act.ctrlrange = [r0 - reach, r0 + reach]
+            else:
+                act.set_to_position(kp=physics.cable_stiffness, kv=physics.cable_damping)
+                act.ctrlrange = [rest0 - stroke, rest0 + stroke]
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.forcerange = [-physics.max_tension, 0.0]
             act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -448,7 +471,8 @@ def _add_drive(spec: mujoco.MjSpec, robot: RobotConfig, physics: RobotPhysics) -
         tup.objtype = [mujoco.mjtObj.mjOBJ_ACTUATOR] * 2
         tup.objname = [cable_name(k, pulled), cable_name(k, released)]
         tup.objprm = [-per_rad, per_rad]  # rest-length change per motor radian, m/rad
-    spec.add_numeric(name="cable_rest_straight", data=[rest0])
+    spec.add_numeric(name="cable_rest_straight",
+                     data=[float(x) for x in rests] if tensioned else [rest0])
     spec.add_text(name="drive", data=physics.drive)
 
     tip = key_site_name(n + 1)

@@ -8,7 +8,7 @@ automatic reset is switched off so a diverged state is never silently replaced.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -25,13 +25,22 @@ from cdslm_gym.sim.drive import (
     ctrl_from_checked_joints,
     motors_to_ctrl,
     write_checked_joints,
+    write_rest,
 )
 from cdslm_gym.sim.model import ModelIndex, build_model, guide_exit, motor_limit
-from cdslm_gym.sim.options import DEFAULT_WATER, RobotPhysics, SolverOptions, WaterOptions
+from cdslm_gym.sim.options import (
+    DEFAULT_WATER,
+    PAPER_CONTROL_PERIOD,
+    RobotPhysics,
+    SolverOptions,
+    WaterOptions,
+)
 from cdslm_gym.sim.render import add_path
 from cdslm_gym.sim.scene import Scene
+from cdslm_gym.sim.tensioned import LIMIT_NAMES, TensionedCommand
 
-__all__ = ["CDSLMSim", "SimulationDiverged", "Contact", "Clearance"]
+__all__ = ["CDSLMSim", "SimulationDiverged", "Contact", "Clearance", "substeps_for",
+           "PAPER_CONTROL_PERIOD"]
 
 #: How far behind the guide exit (m) a joint centre may be and still count as free: the feed
 #: servo settles a fraction of a millimetre short of its target, and the guide tube ends
@@ -45,6 +54,19 @@ _WATCHED_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_
 _WATCHED_INDEX = np.array([int(w) for w in _WATCHED_WARNINGS])
 #: What :meth:`CDSLMSim.save_state` keeps.
 _SAVED_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def substeps_for(period: float, timestep: float = SolverOptions().timestep) -> int:
+    """MuJoCo steps per control period for a period (s) at a time step (s): ``period /
+    timestep``, which must be a whole number to 1e-9 (``substeps_for(PAPER_CONTROL_PERIOD)``
+    is 40 at the default 4 ms)."""
+    period = check_real("period", period, low=0.0, high=3600.0, low_open=True)
+    timestep = check_real("timestep", timestep, low=0.0, high=0.05, low_open=True)
+    n = round(period / timestep)
+    if n < 1 or abs(n * timestep - period) > 1e-9 * max(period, 1.0):
+        raise ValueError(f"period must be a whole number of time steps of {timestep} s, "
+                         f"got {period} s ({period / timestep:.6g} steps)")
+    return int(n)
 
 
 class SimulationDiverged(RuntimeError):
@@ -118,7 +140,11 @@ class CDSLMSim:
         solver: default ``SolverOptions()`` (control period ``timestep * n_substeps``).
         chain: inverse chain of :meth:`set_joint_targets` for the pair drive, ``"paper"``
             (:func:`kinematics.joint_to_motor`) or ``"universal"``
-            (:func:`~cdslm_gym.sim.drive.universal_joint_to_motor`).
+            (:func:`~cdslm_gym.sim.drive.universal_joint_to_motor`); the tensioned drive
+            has its own (:mod:`~cdslm_gym.sim.tensioned`).
+        control_substeps: MuJoCo steps per control period (one :meth:`step`, one
+            command), int in [1, 10000]; default None: ``solver.n_substeps`` (5, 20 ms).
+            The paper's 0.16 s: ``substeps_for(PAPER_CONTROL_PERIOD, solver.timestep)``.
 
     Attributes:
         model, data: the ``mujoco.MjModel`` and ``mujoco.MjData``.
@@ -139,13 +165,17 @@ class CDSLMSim:
     def __init__(self, robot: RobotConfig | None = None, scene: Scene | None = None, *,
                  water: WaterOptions | None = DEFAULT_WATER,
                  physics: RobotPhysics | None = None,
-                 solver: SolverOptions | None = None, chain: str = "paper") -> None:
+                 solver: SolverOptions | None = None, chain: str = "paper",
+                 control_substeps: int | None = None) -> None:
         self.chain = check_chain(chain)
         self.robot = RobotConfig() if robot is None else robot
         self.scene = Scene() if scene is None else scene
         self.water = water
         self.physics = RobotPhysics() if physics is None else physics
         self.solver = SolverOptions() if solver is None else solver
+        if control_substeps is not None:
+            self.solver = replace(self.solver, n_substeps=check_int(
+                "control_substeps", control_substeps, low=1, high=10000))
         self.model = build_model(self.robot, self.scene, water=water, physics=self.physics,
                                  solver=self.solver)
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
@@ -159,6 +189,10 @@ class CDSLMSim:
         self._warnings = self._warning_counts()
         self._state_views = None
         self._pair_map = None
+        self._tensioned = (TensionedCommand(self.model, self.index, self.robot, self.physics,
+                                            self.control_period)
+                           if self.index.drive == "tensioned" else None)
+        self._tension_view = None
         self.trajectory: list | None = None
         self.reset()
 
@@ -229,7 +263,11 @@ class CDSLMSim:
         mujoco.mj_resetData(m, d)
         d.qpos[self.index.feed_qpos] = f
         d.qpos[self.index.joint_qpos] = th
-        ctrl_from_checked_joints(m, self.index, r, th, f, self.chain, d.ctrl)
+        if self._tensioned is None:
+            ctrl_from_checked_joints(m, self.index, r, th, f, self.chain, d.ctrl)
+        else:  # the same chain as every command, feed-forward included; no rate limit
+            self._write_tensioned(th, f, rate_limit=False)
+            self._tensioned.sync(d.ctrl)
         mujoco.mj_forward(m, d)
         if check_overlap:
             self.index.check_no_overlap(m, d, what=f"the reset configuration (feed {f} m)",
@@ -261,6 +299,8 @@ class CDSLMSim:
         mujoco.mj_resetData(m, d)
         mujoco.mj_setState(m, d, state, _SAVED_STATE)
         mujoco.mj_forward(m, d)
+        if self._tensioned is not None:
+            self._tensioned.sync(d.ctrl)
         self._diverged = False
         self._warnings = self._warning_counts()
 
@@ -272,6 +312,8 @@ class CDSLMSim:
         """
         motors_to_ctrl(self.model, motor_angles, feed, robot=self.robot, index=self.index,
                        out=self.data.ctrl)
+        if self._tensioned is not None:
+            self._tensioned.sync(self.data.ctrl)
 
     def set_joint_targets(self, joint_angles, feed: float, *, in_guide: str = "zero") -> np.ndarray:
         """Command joint angles through the inverse chain (``kinematics.joint_to_motor``, or
@@ -302,15 +344,37 @@ class CDSLMSim:
                 raise ValueError(f"section {k} is in the guide tube at feed {f} m; its joint "
                                  f"angles must be 0, got {sec[k - 1].tolist()} rad")
             th = np.where(np.repeat(inside, 2), 0.0, th)
-        ctrl_from_checked_joints(self.model, self.index, r, th, f, self.chain, self.data.ctrl)
+        if self._tensioned is None:
+            ctrl_from_checked_joints(self.model, self.index, r, th, f, self.chain,
+                                     self.data.ctrl)
+        else:
+            self._write_tensioned(th, f, rate_limit=True)
         return inside
+
+    def _write_tensioned(self, theta: np.ndarray, feed: float, *, rate_limit: bool) -> None:
+        """The tensioned chain's rest lengths through the range guard: a rack beyond its
+        travel refuses the command (ValueError) and leaves the last one in place."""
+        ten = self._tensioned
+        rack, counts = ten.rack.copy(), ten.counts.copy()
+        rest = ten.rest_lengths(theta, feed, rate_limit=rate_limit, saturate=False)
+        try:
+            ctrl_rest = rest.reshape(self.robot.n_sections, 4)
+            write_rest(self.model, self.index, ctrl_rest, feed, self.data.ctrl)
+        except ValueError:
+            ten.rack[:], ten.counts[:] = rack, counts
+            raise
 
     def command_checked(self, joint_angles: np.ndarray, feed: float) -> None:
         """:meth:`set_joint_targets` without its checks, for a caller that guarantees them:
         ``joint_angles`` a float ``(2n,)`` array within +-joint_limit and zero for the
         sections in the guide tube, ``feed`` within [0, n L] (the environments' per-step
-        path, whose actions are checked and clamped before this)."""
+        path, whose actions are checked and clamped before this). With the tensioned
+        drive a rack beyond its travel stops there and the command is counted
+        (:meth:`drive_limits`) instead of refused."""
         idx = self.index
+        if self._tensioned is not None:  # balance, feed-forward, limits (counted)
+            self._tensioned.write(joint_angles, feed, self.data.ctrl)
+            return
         if idx.drive != "pair" or self.chain != "universal":
             write_checked_joints(idx, self.robot, joint_angles, feed, self.chain,
                                  self.data.ctrl)
@@ -389,6 +453,41 @@ class CDSLMSim:
     def key_points(self) -> np.ndarray:
         """``(n+1, 3)`` K1..K(n+1) from the sites of those names, world, m."""
         return self.data.site_xpos[self.index.key_sites].copy()
+
+    def cable_tensions(self, out: np.ndarray | None = None) -> np.ndarray:
+        """``(n, 4)`` tension of every cable, N (``[k - 1, c]``), after a step or
+        ``mj_forward``: minus the pull-only actuators' force, >= 0 (no copy of the state
+        beyond the result; ``out`` an optional ``(n, 4)`` float64 array to fill)."""
+        view = self._tension_view
+        if view is None or view[0] is not self.data:
+            cables = np.asarray(self.index.cable_actuators)
+            flat = cables.ravel()
+            force = self.data.actuator_force
+            rows = (force[int(flat[0]):int(flat[-1]) + 1].reshape(cables.shape)
+                    if np.all(np.diff(flat) == 1) else None)
+            view = self._tension_view = (self.data, rows, cables)
+        rows = view[1] if view[1] is not None else self.data.actuator_force[view[2]]
+        return np.negative(rows, out=out)
+
+    def rack_displacements(self) -> np.ndarray:
+        """``(2n,)`` m: motor i's rack displacement of the last command (Eq. 1: times
+        ``2 I / D`` for the motor angle), the tensioned drive only (ValueError else)."""
+        if self._tensioned is None:
+            raise ValueError(f"rack_displacements needs the tensioned drive, the model's "
+                             f"is {self.index.drive!r}")
+        return self._tensioned.rack.copy()
+
+    def drive_limits(self) -> dict[str, int]:
+        """How many commands since :meth:`reset` met each motor or cable limit of the
+        tensioned drive (:data:`~cdslm_gym.sim.drive_kernels.LIMIT_NAMES`): ``"speed"``
+        (rate-limited to ``motor_speed``), ``"travel"`` (a rack stopped at its travel,
+        :meth:`command_checked` only), ``"torque"`` (a motor needs more than
+        ``motor_torque``), ``"slack"`` (the balance needs a negative tension: a cable
+        goes slack), ``"tension"`` (above ``max_tension``). All zero for the other
+        drives, which have no such limits."""
+        if self._tensioned is None:
+            return dict.fromkeys(LIMIT_NAMES, 0)
+        return self._tensioned.limits()
 
     def cables(self) -> CableState:
         """Lengths, rest lengths, tensions and slack of all cables, ``(n, 4)`` each."""
