@@ -9,7 +9,8 @@ cable-sheath tendons, gear-rack motors, water and obstacles.
 * :class:`Scene` with :class:`Sphere`, :class:`Box`, :class:`Cylinder`,
   :class:`PlateWithHole`, :class:`PipeSection`;
 * :func:`motors_to_ctrl`, :func:`joints_to_ctrl`, :func:`universal_joint_to_motor`,
-  :func:`cable_state` - commands and cables (drives "pair" and "ideal");
+  :func:`cable_state` - commands and cables (drives "pair", "ideal" and "tensioned";
+  the tensioned drive's chain and closed forms in :mod:`cdslm_gym.sim.tensioned`);
 * :class:`CDSLMSim` - reset, command, step, read key points, cables, contacts, clearance;
   :class:`SimulationDiverged`;
 * :func:`add_path` - draw a reference path into a render.
@@ -17,6 +18,7 @@ cable-sheath tendons, gear-rack motors, water and obstacles.
 
 from cdslm_gym.sim.drive import (
     CableState,
+    balanced_rest,
     cable_state,
     joints_to_ctrl,
     motors_to_ctrl,
@@ -33,8 +35,16 @@ from cdslm_gym.sim.model import (
     guide_exit,
     motor_cables,
     motor_limit,
+    rack_travel,
 )
-from cdslm_gym.sim.options import DEFAULT_WATER, RobotPhysics, SolverOptions, WaterOptions
+from cdslm_gym.sim.options import (
+    DEFAULT_WATER,
+    DRIVES,
+    PAPER_CONTROL_PERIOD,
+    RobotPhysics,
+    SolverOptions,
+    WaterOptions,
+)
 from cdslm_gym.sim.render import add_path
 from cdslm_gym.sim.scene import (
     OBSTACLE_KINDS,
@@ -48,7 +58,8 @@ from cdslm_gym.sim.scene import (
     obstacle_kind,
     obstacle_to_dict,
 )
-from cdslm_gym.sim.simulator import CDSLMSim, Clearance, Contact, SimulationDiverged
+from cdslm_gym.sim.simulator import CDSLMSim, Clearance, Contact, SimulationDiverged, substeps_for
+from cdslm_gym.sim.tensioned import preload_torque, stiffness_at_zero
 
 __all__ = [
     "build_model",
@@ -59,12 +70,19 @@ __all__ = [
     "ModelIndex",
     "motor_limit",
     "motor_cables",
+    "rack_travel",
     "buoyancy_gravcomp",
     "guide_exit",
     "WaterOptions",
     "DEFAULT_WATER",
     "RobotPhysics",
+    "DRIVES",
+    "PAPER_CONTROL_PERIOD",
     "SolverOptions",
+    "substeps_for",
+    "stiffness_at_zero",
+    "preload_torque",
+    "balanced_rest",
     "Scene",
     "Sphere",
     "Box",
