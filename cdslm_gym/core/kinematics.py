@@ -313,6 +313,16 @@ def cable_coefficients(robot: RobotConfig | None = None) -> tuple[float, float, 
     return h * h / 2 + 2 * r * r, h * h / 2 - 2 * r * r, 2 * h * r
 
 
+def _pair_inputs(theta, robot):
+    """The robot, ``theta`` as a float array checked to lie in (-pi/2, pi/2) rad, and the
+    pair's ``cable_coefficients``: the common inputs of the Eq. 2-4 closed forms."""
+    robot = _robot(robot)
+    th = as_float_array("theta", theta)
+    if np.any(np.abs(th) >= np.pi / 2):
+        raise ValueError(f"theta must lie in (-pi/2, pi/2) rad, got max |theta| {np.abs(th).max()}")
+    return robot, th, cable_coefficients(robot)
+
+
 def cable_length_change(theta, robot: RobotConfig | None = None) -> np.ndarray:
     """Eq. 2-4: the change of a cable's length when its joint rotates by theta.
 
@@ -331,11 +341,7 @@ def cable_length_change(theta, robot: RobotConfig | None = None) -> np.ndarray:
     Returns:
         same shape, m.
     """
-    robot = _robot(robot)
-    th = as_float_array("theta", theta)
-    if np.any(np.abs(th) >= np.pi / 2):
-        raise ValueError(f"theta must lie in (-pi/2, pi/2) rad, got max |theta| {np.abs(th).max()}")
-    a, b, c = cable_coefficients(robot)
+    robot, th, (a, b, c) = _pair_inputs(theta, robot)
     return np.sqrt(a + b * np.cos(th) + c * np.sin(th)) - robot.disc_spacing
 
 
@@ -399,11 +405,7 @@ def pair_drive(theta, robot: RobotConfig | None = None) -> np.ndarray:
     Returns:
         same shape, m.
     """
-    robot = _robot(robot)
-    th = as_float_array("theta", theta)
-    if np.any(np.abs(th) >= np.pi / 2):
-        raise ValueError(f"theta must lie in (-pi/2, pi/2) rad, got max |theta| {np.abs(th).max()}")
-    a, b, c = cable_coefficients(robot)
+    robot, th, (a, b, c) = _pair_inputs(theta, robot)
     return cable_kernels.pair_drive_ufunc(th, robot.disc_spacing, a, b, c)
 
 
