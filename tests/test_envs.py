@@ -13,6 +13,7 @@ from cdslm_gym.core.kinematics import key_points
 from cdslm_gym.core.paths import helix_path, spiral_path
 from cdslm_gym.envs import CDSLMEnv
 from cdslm_gym.envs.baseline import YardstickPolicy
+from cdslm_gym.envs.physics import feed_limit
 from cdslm_gym.tipfollow import follow_path
 
 BACKENDS = ("kinematic", "mujoco")
@@ -54,7 +55,10 @@ def test_docstring_tables_match_the_spaces():
 
     params = inspect.signature(CDSLMEnv.__init__).parameters
     checked = 0
-    for name, value in re.findall(r"(\w+)=([\d.]+|True|False)\b", doc):
+    # the defaults as "name=value" in prose and as "| name | value |" table rows
+    pairs = re.findall(r"(\w+)=([\d.]+|True|False)\b", doc) + \
+        re.findall(r"^\s*\| (\w+) \| ([\d.e-]+|True|False) \|", doc, re.M)
+    for name, value in pairs:
         if name in params:
             expected = value == "True" if value in ("True", "False") else float(value)
             assert params[name].default == expected, name
@@ -151,10 +155,10 @@ def test_observation_slices_against_independent_computations(drive):
     ref = follow_path(env.path, env.robot, step=0.006, n_steps=40).key_points
     for k in range(40):
         obs, _, _, _, info = env.step(np.array([1.0, *rng.uniform(-0.4, 0.4, 2)]))
-        rot = env.data.xmat[env._tip_body].reshape(3, 3)
+        rot = env.data.xmat[env.physics.tip_body].reshape(3, 3)
         tip = env.metrics.key_points[-1]
         # body deviation from the reference table's own interpolation (ReferenceTable.at)
-        ref_kp, _ = env.reference.at(env._feed)
+        ref_kp, _ = env.reference.at(env.physics.feed)
         dev = np.linalg.norm(env.metrics.key_points[1:] - ref_kp[1:], axis=1)
         assert info["body_deviation"] == pytest.approx(dev.max(), abs=1e-12)
         assert env.metrics.mean_body_deviation == pytest.approx(dev.mean(), abs=1e-12)
@@ -167,8 +171,8 @@ def test_observation_slices_against_independent_computations(drive):
                                    rot.T @ (env.path.point_at(foot_arc) - tip), atol=2e-6)
         np.testing.assert_allclose(obs[s["reference_tip"]], rot.T @ (ref[k + 1, -1] - tip),
                                    atol=2e-6)
-        t1, t2 = env._q[-2:]
-        lengths = cable_lengths(env._q, env.robot)[-1]
+        t1, t2 = env.physics.q[-2:]
+        lengths = cable_lengths(env.physics.q, env.robot)[-1]
         if drive == "ideal":
             slack = np.zeros(4)
         else:  # universal chain: the pulling cable of each pair exactly as long as its path
@@ -196,7 +200,7 @@ def test_physics_cable_slack_and_pulling_slack_from_the_data():
         obs, _, _, _, info = env.step(np.array([1.0, *rng.uniform(-1, 1, 2)]))
         slack = np.maximum(env.data.ctrl[act] - env.data.ten_length[ten], 0.0)
         np.testing.assert_allclose(obs[s["cable_slack"]], slack, rtol=0, atol=1e-7)
-        t1, t2 = env._q[-2:]
+        t1, t2 = env.physics.q[-2:]
         geo = env.geometric_slack_many(np.array([t1]), np.array([t2]))[0]
         pull = [0 if t1 >= 0 else 2, 1 if t2 >= 0 else 3]
         pulling = float(np.sum(np.maximum(slack[pull] - geo[pull], 0.0)))
@@ -215,7 +219,7 @@ def test_follow_the_leader_for_any_terminal_commands():
     history = []
     for _ in range(150):
         env.step(np.array([1.0, *rng.uniform(-1, 1, 2)]))
-        history.append(key_points(env._q, env.robot, feed=env._feed))
+        history.append(key_points(env.physics.q, env.robot, feed=env.physics.feed))
     w = 25
     for k in range(w, len(history)):
         np.testing.assert_allclose(history[k][:-1], history[k - w][1:], atol=1e-9)
@@ -227,12 +231,12 @@ def test_retraction_replays_backwards():
     pol = YardstickPolicy(env)
     for _ in range(60):
         env.step(pol.action(env))
-    f0 = env._feed
+    f0 = env.physics.feed
     for _ in range(10):
         env.step(np.array([-1.0, 0.0, 0.0]))
-    assert env._feed == pytest.approx(f0 - 0.06)
+    assert env.physics.feed == pytest.approx(f0 - 0.06)
     # the body behind the terminal section is exactly where it was at this feed
-    kp = key_points(env._q, env.robot, feed=env._feed)
+    kp = key_points(env.physics.q, env.robot, feed=env.physics.feed)
     ref = follow_path(env.path, env.robot, step=0.006, n_steps=50).key_points[-1]
     np.testing.assert_allclose(kp[:-1], ref[:-1], atol=1e-9)
 
@@ -312,15 +316,15 @@ def test_action_mapping_matches_its_statement(mode, retraction, seed, scale):
             bad[-1] = np.nan
             with pytest.raises(ValueError, match="finite"):
                 env.step(bad.astype(np.float32))
-            assert env._feed == feed and np.array_equal(env._q, q)
+            assert env.physics.feed == feed and np.array_equal(env.physics.q, q)
         a32 = a.astype(np.float32)
         _, _, _, _, info = env.step(a32)
         feed, q, clipped, hits = _reference_command(env, a32.astype(np.float64), feed, q,
                                                     record)
-        assert env._feed == pytest.approx(feed, abs=1e-15)
-        np.testing.assert_allclose(env._q, q, rtol=0, atol=1e-15)
+        assert env.physics.feed == pytest.approx(feed, abs=1e-15)
+        np.testing.assert_allclose(env.physics.q, q, rtol=0, atol=1e-15)
         assert (info["action_clipped"], info["limit_clipped"]) == (clipped, hits)
-        assert info["feed"] == env._feed
+        assert info["feed"] == env.physics.feed
     if mode == "terminal":
         np.testing.assert_array_equal(env.record.feeds, record.feeds)
 
@@ -512,7 +516,7 @@ def test_obstacle_course_pool_reuses_its_courses_and_models():
     assert seen == {7, 8}
     fresh = make_obstacle_course(np.random.default_rng(8), robot=env.robot,
                                  also_clear=env.baseline_states)
-    assert env._courses[8].to_dict() == fresh.to_dict()
+    assert env.courses[8].to_dict() == fresh.to_dict()
     with pytest.raises(ValueError, match="num_courses"):
         make("cdslm_gym/ObstacleCourse-v0", num_courses=0)
 
@@ -553,7 +557,7 @@ def test_obstacle_course_env_reuses_the_course_reference():
     env.reset(seed=3)
     assert env.reference is env.course.reference_table
     fresh = ReferenceTable(env.path, env.robot, max_feed=min(env.course.max_feed,
-                                                             env._feed_limit(env.path)))
+                                                             feed_limit(env.path, env.robot)))
     np.testing.assert_allclose(env.reference.key_points, fresh.key_points, rtol=0, atol=1e-12)
     assert env.max_feed == fresh.max_feed
     ix, cap = env.sim.index, env.clearance_radius

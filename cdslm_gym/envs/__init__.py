@@ -1,28 +1,33 @@
-"""Registered Gymnasium environments (registered on ``import cdslm_gym``):
+"""Registered Gymnasium environments (registered on ``import cdslm_gym``), one task
+module each in :mod:`cdslm_gym.envs.tasks`:
 
 * ``cdslm_gym/TipFollow-v0`` - :class:`TipFollowEnv`, the paper's spiral by default;
 * ``cdslm_gym/ObstacleCourse-v0`` - :class:`ObstacleCourseEnv`, a confined scene per seed.
+
+The layers: :class:`~cdslm_gym.envs.physics.Physics` (state and derived quantities),
+:class:`~cdslm_gym.envs.task.Task` (world, observation, reward, episode end) and
+:class:`CDSLMEnv` (the Gymnasium env joining them); the argument groups in
+:mod:`cdslm_gym.envs.config`.
 """
 
 from gymnasium.envs.registration import register, registry
 
-from cdslm_gym.envs.base import CDSLMEnv, ObstacleCourseEnv, StepMetrics, TipFollowEnv
+from cdslm_gym.envs.base import CDSLMEnv, StepMetrics
+from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig, RewardConfig
+from cdslm_gym.envs.physics import Physics
+from cdslm_gym.envs.task import TASK_SPECS, PathTask, Task
+from cdslm_gym.envs.tasks.obstacle_course import ObstacleCourse, ObstacleCourseEnv
+from cdslm_gym.envs.tasks.tip_follow import TipFollow, TipFollowEnv
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_IDS",
-           "register_envs"]
+           "register_envs", "Physics", "Task", "PathTask", "TipFollow", "ObstacleCourse",
+           "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig"]
 
-ENV_IDS = ("cdslm_gym/TipFollow-v0", "cdslm_gym/ObstacleCourse-v0")
+ENV_IDS = tuple(TASK_SPECS)
 
 
 def register_envs() -> None:
-    """Register the environments with Gymnasium (idempotent)."""
-    if "cdslm_gym/TipFollow-v0" not in registry:
-        # max_feed 0.75 m: the paper's Sect. 4 experiment (125 steps of 6 mm).
-        # the vector entry point batches the kinematic backend (cdslm_gym.envs.vector)
-        register(id="cdslm_gym/TipFollow-v0", entry_point="cdslm_gym.envs.base:TipFollowEnv",
-                 vector_entry_point="cdslm_gym.envs.vector:make_vector_env",
-                 kwargs={"max_feed": 0.75}, max_episode_steps=400)
-    if "cdslm_gym/ObstacleCourse-v0" not in registry:
-        register(id="cdslm_gym/ObstacleCourse-v0",
-                 entry_point="cdslm_gym.envs.base:ObstacleCourseEnv",
-                 max_episode_steps=400)
+    """Register the tasks' environments with Gymnasium (idempotent)."""
+    for env_id, spec in TASK_SPECS.items():
+        if env_id not in registry:
+            register(**spec)

@@ -13,7 +13,44 @@ import numpy as np
 
 from cdslm_gym.tipfollow import METHODS, TipFollower
 
-__all__ = ["YardstickPolicy"]
+
+def baseline_follower(physics, method: str = "exact", *, spacing: float = 1e-3) -> TipFollower:
+    """A fresh tip-following of ``physics.path`` (a :class:`~cdslm_gym.envs.physics.Physics`)
+    for :func:`baseline_action` (``check_limits=False``: the step holds the joints at their
+    limits itself); what :class:`YardstickPolicy` and the course design's baseline run
+    (:meth:`ObstacleCourse.baseline_states
+    <cdslm_gym.envs.tasks.obstacle_course.ObstacleCourse.baseline_states>`) both follow."""
+    return TipFollower(physics.path, physics.robot, method=method, spacing=spacing,
+                       check_limits=False)
+
+
+def baseline_action(physics, follower: TipFollower) -> np.ndarray:
+    """The action (float64) that makes ``physics`` follow ``follower``'s tip-following
+    (Sect. 3; a :class:`~cdslm_gym.tipfollow.TipFollower` of its path) from the current
+    state: the feed advances by ``feed_step`` (halved, up to 30 times, where the
+    commanded joints cannot reach the follower's angles at the new feed within
+    ``max_joint_step``), and the commanded joints (the terminal pair, or all 2n) move to
+    those angles (clipped to the step)."""
+    act = physics.action
+    step, max_dq = act.feed_step, act.max_joint_step
+    feed = physics.feed
+    target_feed = min(feed + step, physics.max_feed)
+    q_now = physics.q
+    frac = 1.0
+    for _ in range(30):  # slow the feed down where one step cannot reach the angles
+        f = feed + frac * (target_feed - feed)
+        if act.action_mode == "terminal":
+            dq = follower.solve(f).angles - q_now[-2:]
+        else:
+            dq = follower.joint_angles(f) - q_now
+        if np.all(np.abs(dq) <= max_dq + 1e-12) or frac < 1e-6:
+            break
+        frac *= 0.5
+    df = f - feed
+    a_feed = df / step if act.allow_retraction else 2.0 * df / step - 1.0
+    return np.concatenate([[a_feed], np.clip(dq / max_dq, -1.0, 1.0)])
+
+__all__ = ["YardstickPolicy", "baseline_follower", "baseline_action"]
 
 
 class YardstickPolicy:

@@ -28,7 +28,8 @@ from gymnasium.vector.utils import batch_space
 from cdslm_gym.core.kinematics import link_frames
 from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs import step_kernels
-from cdslm_gym.envs.base import CDSLMEnv, total_reward
+from cdslm_gym.envs.base import CDSLMEnv
+from cdslm_gym.envs.task import REWARD_NAMES, total_reward
 from cdslm_gym.tipfollow import FEED_QUANTUM, record_kernels
 
 __all__ = ["TipFollowVectorEnv", "make_vector_env", "sb3_vec_env"]
@@ -90,7 +91,8 @@ class TipFollowVectorEnv(VectorEnv):
         # tables: the batch reads them, so each idea keeps one home.
         self.env = env = CDSLMEnv(**kwargs)
         env.reset(seed=0)
-        if env._has_obstacles:
+        self.physics = env.physics
+        if env.physics.has_obstacles:
             raise ValueError("TipFollowVectorEnv batches scenes without obstacles only")
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
@@ -127,7 +129,7 @@ class TipFollowVectorEnv(VectorEnv):
         self._measure()
         self._state_ready = True
         obs = self._observation(np.arange(N))
-        info = self._info(np.arange(N), {k: np.zeros(N) for k in self.env._reward_names()},
+        info = self._info(np.arange(N), {k: np.zeros(N) for k in REWARD_NAMES},
                           np.zeros(N, dtype=np.int64), np.zeros(N, dtype=np.int64),
                           np.zeros(N, dtype=bool))
         return obs, info
@@ -223,8 +225,10 @@ class TipFollowVectorEnv(VectorEnv):
         m = kp.shape[0]
         ref_kp = np.empty_like(kp)
         err, worst, mean = np.empty(m), np.empty(m), np.empty(m)
-        record_kernels.reference_deviation_many(env._ref_kp, env._ref_dkp, env._ref_tip_error_array,
-                                          self.reference.spacing, env._ref_last_feed,
+        ra = self.physics.reference_arrays
+        record_kernels.reference_deviation_many(ra.key_points, ra.key_point_steps,
+                                                ra.tip_errors, self.reference.spacing,
+                                                ra.last_feed,
                                           np.ascontiguousarray(feed), kp, ref_kp, err, worst,
                                           mean)
         self._ref_kp[rows], self._ref_err[rows] = ref_kp, err
@@ -244,9 +248,9 @@ class TipFollowVectorEnv(VectorEnv):
         tail[:, 0:2] = env.clearance_radius
         tail[:, 2:] = self._slack[rows]
         obs = np.empty((n, env.observation_space.shape[0]), dtype=np.float32)
-        table, inv_ds, stride, last = env._look_table
-        step_kernels.observation_many(table, inv_ds, stride, last, env._path_arcs,
-                                  env._path_vertices, np.ascontiguousarray(self._foot_arc[rows]),
+        table, inv_ds, stride, last = self.physics.lookahead_table
+        step_kernels.observation_many(table, inv_ds, stride, last, self.path.vertex_arcs,
+                                  self.path.vertices, np.ascontiguousarray(self._foot_arc[rows]),
                                   env.lookahead_spacing, env.n_lookahead,
                                   np.ascontiguousarray(self._kp[rows, -1]),
                                   np.ascontiguousarray(self._rot[rows]),
@@ -308,7 +312,7 @@ class TipFollowVectorEnv(VectorEnv):
         self._rec_angles[done] = 0.0
         self._measure(done)
         obs[done] = self._observation(done)
-        zero = {k: np.zeros(done.size) for k in self.env._reward_names()}
+        zero = {k: np.zeros(done.size) for k in REWARD_NAMES}
         fresh = self._info(done, zero, np.zeros(done.size, dtype=np.int64),
                            np.zeros(done.size, dtype=np.int64), np.zeros(done.size, dtype=bool))
         for key, value in fresh.items():

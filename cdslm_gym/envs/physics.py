@@ -1,0 +1,473 @@
+"""The env's physics: the arm's state and every quantity derived from it, one home each
+(as dm_control's ``Physics``): feed, joints, the feed record and its replay, the
+backend's step, key points, tip frame, tip error and foot point, the reference deviation,
+the cables' slack, clearance and the path observation. Tasks, the baseline and the
+evaluation read it.
+
+Two backends share everything except the step: ``"mujoco"`` (the physics model of
+:mod:`cdslm_gym.sim`: cables, motors, water) and ``"kinematic"`` (the commanded
+configuration is the configuration, placed by MuJoCo's forward kinematics with ``qpos`` set
+directly; clearance and collisions still come from MuJoCo's geom distances,
+``mj_geomDistance``, on the same model).
+"""
+
+from __future__ import annotations
+
+import weakref
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from cdslm_gym.core.kinematics import cable_coefficients
+from cdslm_gym.core.paths import Path
+from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.envs import step_kernels
+from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig
+from cdslm_gym.sim import SimulationDiverged, drive_kernels
+from cdslm_gym.sim.distance import DistanceQuery, new_hints
+from cdslm_gym.tipfollow import FEED_QUANTUM, FeedRecord, ReferenceTable
+
+__all__ = ["Physics", "StepMetrics", "LookaheadTable", "ReferenceArrays", "feed_limit"]
+
+
+class StepMetrics(NamedTuple):
+    """The derived quantities of one state, computed in one place and read by the
+    observation, the reward and ``info`` alike (immutable; a NamedTuple, which is built
+    five times faster than a frozen dataclass, once per step)."""
+
+    key_points: np.ndarray  # (n+1, 3) m
+    tip_rotation: np.ndarray  # (3, 3)
+    tip_error: float  # m
+    foot_arc: float  # m
+    reference_key_points: np.ndarray  # (n+1, 3) m
+    reference_tip_error: float  # m
+    body_deviation: float  # m, largest |K_j - K_j^ref|
+    mean_body_deviation: float  # m
+    clearance_tip: float  # m
+    clearance_body: float  # m
+    collision: bool
+    cable_slack: list  # (4,) m, the terminal section's cables
+    pulling_slack: float  # m, terminal pulling-cable slack beyond the geometric slack
+    progress: float  # foot arc / the reference's goal arc, in [0, 1]
+
+
+class LookaheadTable(NamedTuple):
+    """A path at equal arc spacing ``ds`` (about 0.25 mm): the foot and lookahead points
+    are rows ``i, i + stride, ..`` of ``table``, linearly interpolated."""
+
+    table: np.ndarray  # (M, 3) m
+    inv_ds: float  # 1/m
+    stride: int  # rows between lookahead points
+    last: int  # the last row below the path's end
+
+
+class ReferenceArrays(NamedTuple):
+    """A reference table's per-step interpolation arrays (built once per reference)."""
+
+    key_points: np.ndarray  # (F, n+1, 3) m, on the feed grid
+    key_point_steps: np.ndarray  # (F-1, n+1, 3) m, differences between grid rows
+    tip_errors: np.ndarray  # (F,) m, the reference tip's distance to the path
+    last_feed: float  # m, the grid's last feed
+
+
+def _as_slice(index) -> slice | np.ndarray:
+    """An index array as the equivalent slice where its entries are consecutive (a view,
+    cheaper than fancy indexing), else the array."""
+    idx = np.asarray(index).ravel()
+    if idx.size and np.all(np.diff(idx) == 1):
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return idx
+
+
+def feed_limit(path: Path, robot: RobotConfig) -> float:
+    """Largest feed (m) at which the exact tip-following stays on ``path``."""
+    from cdslm_gym.tipfollow import PathTooShortError, TipFollower
+
+    tf = TipFollower(path, robot)
+    hi = robot.total_length
+    try:
+        tf.solve(hi)
+        return hi
+    except PathTooShortError:
+        pass
+    lo = 0.0
+    for _ in range(30):  # bisection on the feed at which the path runs out
+        mid = 0.5 * (lo + hi)
+        try:  # records solved before a failure stay valid: one follower serves all
+            tf.solve(mid)
+            lo = mid
+        except PathTooShortError:
+            hi = mid
+    return lo
+
+
+class Physics:
+    """The arm in a world (a path, a scene and a max feed), stepped by commands.
+
+    Args:
+        robot: the arm.
+        config: backend, water, current, drive, command chain, reference resolution.
+        action: how an action becomes a command (feed step, joint step, mode).
+        observation: what the path observation sees (lookahead, clearance radius).
+        cache_size: how many scenes keep their MuJoCo model (and path tables), >= 1.
+
+    State (read it, do not write it): ``feed`` (m), ``q`` ((2n,) rad, commanded),
+    ``qdot`` ((2,) rad/s, the terminal joints), ``metrics`` (:class:`StepMetrics`),
+    ``obs`` (the path observation, float32), ``diverged``; world: ``path``, ``scene``,
+    ``reference``, ``max_feed``; ``record`` (the terminal section's feed record).
+    """
+
+    def __init__(self, robot: RobotConfig, config: PhysicsConfig, action: ActionConfig,
+                 observation: ObservationConfig, *, cache_size: int = 1):
+        self.robot, self.config, self.action, self.observation = (robot, config, action,
+                                                                  observation)
+        self.backend = config.backend
+        self.cache_size = cache_size
+        self.control_period = 0.02  # s, replaced by the physics model's in mujoco mode
+        self._sim = None
+        self._sim_cache: list = []  # (scene, sim), most recently used last
+        self.path: Path | None = None
+        self.scene = None
+        self.reference: ReferenceTable | None = None
+        self.max_feed: float | None = None
+        self._ref_cache: dict = {}
+        self.record = FeedRecord(robot)
+        # Eq. 2-4 in closed form, L(theta)^2 = A + B cos(theta) + C sin(theta)
+        cab_a, cab_b, cab_c = cable_coefficients(robot)
+        self._slack_consts = (robot.disc_spacing, robot.cable_radius, config.drive == "ideal",
+                              config.command_chain == "universal", cab_a, cab_b, cab_c)
+        self._measure_out = np.empty(len(step_kernels.MEASURE_OUT))
+        self._counts = np.zeros(3, dtype=np.int64)  # step_kernels.command's
+        # the lookahead points are every stride-th row of an equal-arc table (~0.25 mm)
+        self._look_stride = max(1, round(observation.lookahead_spacing / 2.5e-4))
+        self.obs_dim = 18 + 3 * observation.n_lookahead
+        self._terminal = action.action_mode == "terminal"
+        self._is_mujoco = self.backend == "mujoco"
+        # derived once per model / reference and kept with it (weakly: freed with it)
+        self._views: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self._ref_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self._look_cache: list = []  # (path, lookahead table)
+        self.diverged = False
+        self.divergence: SimulationDiverged | None = None
+        self.has_obstacles = False
+        self.prev_foot_arc = 0.0
+
+    # ------------------------------------------------------------------ the model
+    def sim_for(self, scene):
+        """The MuJoCo model of this scene (:class:`~cdslm_gym.sim.CDSLMSim`): built once
+        per scene and kept for the last ``cache_size`` scenes."""
+        from cdslm_gym.sim import CDSLMSim, RobotPhysics, Scene, WaterOptions
+
+        cache = self._sim_cache
+        for i, (held, sim) in enumerate(cache):
+            if held is scene:
+                cache.append(cache.pop(i))  # most recently used last
+                self._sim = sim
+                return sim
+        cfg = self.config
+        water = WaterOptions(current=cfg.current) if (cfg.water and self._is_mujoco) else None
+        sim = CDSLMSim(self.robot, Scene() if scene is None else scene, water=water,
+                       physics=RobotPhysics(drive=cfg.drive), chain=cfg.command_chain)
+        cache.append((scene, sim))
+        while len(cache) > self.cache_size:
+            _, old = cache.pop(0)
+            if old is not sim:
+                old.close()
+        self._sim = sim
+        return sim
+
+    @property
+    def sim(self):
+        """The :class:`~cdslm_gym.sim.CDSLMSim` of the current scene (built on first use)."""
+        if self._sim is None:
+            self.sim_for(self.scene)
+        return self._sim
+
+    @property
+    def tip_body(self) -> int:
+        """The MuJoCo body id of the terminal link."""
+        return self._view["tip_body"]
+
+    @property
+    def lookahead_table(self) -> LookaheadTable:
+        """The current path's :class:`LookaheadTable`."""
+        return self._look_table
+
+    @property
+    def reference_arrays(self) -> ReferenceArrays:
+        """The current reference's :class:`ReferenceArrays`."""
+        return self._ref_arrays
+
+    # ------------------------------------------------------------------ the world
+    def load(self, path: Path, scene=None, max_feed: float | None = None,
+             reference: ReferenceTable | None = None) -> None:
+        """A new episode in a world: ``path`` (starting at the port), ``scene`` (None:
+        free water), ``max_feed`` (m; None: as far as the arm and path allow) and the
+        reward's ``reference`` (None: built here, kept for the last world); the arm
+        straight at feed 0, measured."""
+        if np.linalg.norm(path.start) > 1e-9:
+            raise ValueError(f"path must start at the entry port (the origin), got start "
+                             f"{path.start.tolist()} m; use path.shifted(-path.start)")
+        self.path, self.scene = path, scene
+        self._look_table = self._lookahead_table(path)
+        self._path_arcs, self._path_vertices = path.vertex_arcs, path.vertices
+        self._near_tables = path.near_tables()
+        ref = self._reference(path, max_feed, reference)
+        self.reference = ref
+        self.max_feed = ref.max_feed
+        self._measure_consts = self._consts(ref)
+        self.record.reset()
+        self.feed = 0.0
+        self.q = np.zeros(self.robot.n_joints)
+        self._q_list = self.q.tolist()
+        self.qdot = [0.0, 0.0]  # the terminal section's joint velocities, rad/s
+        self._foot_arc = 0.0
+        self.diverged = False
+        sim = self.sim_for(scene)
+        self.has_obstacles = bool(scene is not None and scene.obstacles)
+        self._view = self._model_view(sim)
+        self._tip_xmat = self._view["tip_xmat"]
+        if self._is_mujoco:
+            self.control_period = sim.control_period
+        self.metrics = self._measure()
+
+    def _reference(self, path, max_feed, given) -> ReferenceTable:
+        """The reward's reference for this world, with its tip errors and arrays."""
+        key = (id(path), max_feed)
+        ref = self._ref_cache.get(key)
+        if ref is None:
+            ref = given
+        if ref is None:
+            limit = self.robot.total_length if max_feed is None else max_feed
+            limit = min(limit, feed_limit(path, self.robot))
+            ref = ReferenceTable(path, self.robot, max_feed=limit,
+                                 resolution=self.config.reference_resolution)
+            self._ref_cache = {key: ref}  # keep one: random paths would pile up
+        if getattr(ref, "tip_errors", None) is None:
+            # each reference tip's foot is at its own arc (to ~1e-10 m): the local search
+            # from there is the global distance, 100x cheaper than Path.distance
+            ref.tip_errors = path.closest_near_many(ref.key_points[:, -1], ref.tip_arcs)[0]
+        arrays = self._ref_tables.get(ref)
+        if arrays is None:  # the per-step interpolation tables, once per reference
+            arrays = self._ref_tables[ref] = ReferenceArrays(
+                np.ascontiguousarray(ref.key_points), np.diff(ref.key_points, axis=0),
+                np.ascontiguousarray(ref.tip_errors, dtype=np.float64), float(ref.feeds[-1]))
+        self._ref_arrays = arrays
+        return ref
+
+    def _consts(self, ref: ReferenceTable) -> np.ndarray:
+        """:func:`step_kernels.measure`'s constants, by name (``MEASURE_CONSTS``)."""
+        look, obs = self._look_table, self.observation
+        h, r, ideal, universal, cab_a, cab_b, cab_c = self._slack_consts
+        consts = {"ref_spacing": ref.spacing, "ref_last_feed": self._ref_arrays.last_feed,
+                  "disc_spacing": h, "cable_radius": r, "ideal": ideal, "universal": universal,
+                  "cab_a": cab_a, "cab_b": cab_b, "cab_c": cab_c, "look_inv_ds": look.inv_ds,
+                  "look_stride": look.stride, "look_last": look.last,
+                  "lookahead_spacing": obs.lookahead_spacing,
+                  "n_lookahead": obs.n_lookahead, "goal_arc": ref.goal_arc,
+                  "foot_window": 0.02}
+        return np.array([consts[k] for k in step_kernels.MEASURE_CONSTS], dtype=np.float64)
+
+    def _model_view(self, sim) -> dict:
+        """The model's indices and views the step reads, and its start state (restored);
+        built once per model, at its first episode."""
+        view = self._views.get(sim)
+        if view is not None:  # the start state of this model, saved at its first reset
+            sim.restore(view["start"])
+            return view
+        # every episode starts at feed 0, straight: the configuration build_model
+        # checked against the scene (and the guide tube) when it built this model
+        sim.reset(0.0, self.q, check_overlap=False)
+        ix = sim.index
+        tip_name = f"link_{self.robot.n_sections}"
+        tip_body = sim.model.body(tip_name).id
+        is_tip = np.array([b == tip_name for b in ix.robot_geom_link])
+        view = self._views[sim] = {
+            "tip_body": tip_body,
+            "terminal_dof": _as_slice(ix.joint_dof[-2:]),
+            "tip_xmat": sim.data.xmat[tip_body].reshape(3, 3),  # a view
+            # views of the data's arrays the step reads (they live as long as the data)
+            "arrays": (sim.data.site_xpos, sim.data.ctrl, sim.data.ten_length),
+            "key_index": np.asarray(ix.key_sites, dtype=np.int64),
+            # the terminal section's cable actuators and tendons (slack = rest - length)
+            "cables": np.concatenate([ix.cable_actuators[-1],
+                                      ix.cable_tendons[-1]]).astype(np.int64),
+            "feed_qpos": int(ix.feed_qpos), "joint_qpos": _as_slice(ix.joint_qpos),
+            "tip_rows": np.flatnonzero(is_tip), "body_rows": np.flatnonzero(~is_tip),
+            "distance": None, "hints": new_hints(), "start": sim.save_state()}
+        return view
+
+    def _lookahead_table(self, path: Path) -> LookaheadTable:
+        """``path``'s :class:`LookaheadTable` at ``ds = lookahead_spacing / stride``; kept
+        for as many recent paths as models are kept."""
+        cache = self._look_cache
+        for held, value in cache:
+            if held is path:
+                return value
+        stride = self._look_stride
+        ds = self.observation.lookahead_spacing / stride
+        arcs = np.arange(0.0, path.length, ds)
+        value = LookaheadTable(path.point_at(arcs), 1.0 / ds, stride, arcs.size - 1)
+        cache.append((path, value))
+        del cache[:-self.cache_size]  # as many as the models kept
+        return value
+
+    # ------------------------------------------------------------------ the step
+    def step(self, a: np.ndarray) -> tuple[float, int, int]:
+        """One action (float64, the action space's shape) applied and the new state
+        measured: the feed and the commanded joints (the terminal pair, or all 2n) held at
+        their limits, the body replayed from the record (or, with all 2n commanded, the
+        sections in the guide tube straight), in one compiled call
+        (:func:`step_kernels.command`); then the backend's step and the measurement.
+        Returns ``(|clipped action|^2, clipped entries, joint-limit hits)``.
+
+        Where the physics diverged, ``diverged`` is True, ``divergence`` holds the
+        :class:`~cdslm_gym.sim.SimulationDiverged`, and the state, metrics and
+        observation stay those of the last finite state.
+
+        Raises:
+            ValueError: the action is not finite.
+        """
+        act = self.action
+        feeds, angles, n_rec = self.record.kernel_buffers()
+        q_arr = np.empty(self.robot.n_joints)
+        counts = self._counts
+        feed, action_sq = step_kernels.command(
+            a, self.feed, self.q, act.feed_step, act.allow_retraction, self.max_feed,
+            act.max_joint_step, self.robot.joint_limit, self._terminal,
+            feeds, angles, n_rec, FEED_QUANTUM, self.robot.n_sections,
+            self.robot.link_length, q_arr, counts)
+        clipped, limit_hits, n_rec = counts.tolist()
+        if clipped < 0:
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        self.record.set_count(n_rec)
+        q = q_arr.tolist()
+        q_prev = self._q_list
+        self.prev_foot_arc = self.metrics.foot_arc
+        if self._is_mujoco:
+            sim = self._sim
+            sim.command_checked(q_arr, feed)
+            try:
+                sim.step()
+            except SimulationDiverged as exc:
+                self.diverged, self.divergence = True, exc
+                return action_sq, clipped, limit_hits
+            self.qdot = sim.data.qvel[self._view["terminal_dof"]].tolist()
+            self.feed, self.q, self._q_list = feed, q_arr, q
+        else:
+            dt = self.control_period
+            self.qdot = [(q[-2] - q_prev[-2]) / dt, (q[-1] - q_prev[-1]) / dt]
+            self.feed, self.q, self._q_list = feed, q_arr, q
+            self._set_qpos()
+        self.metrics = self._measure()
+        return action_sq, clipped, limit_hits
+
+    def _set_qpos(self):
+        """Kinematic backend: the commanded configuration is the configuration. MuJoCo's
+        forward kinematics places the bodies, geoms and sites; clearance and collisions come
+        from the geom distances (:meth:`clearance`), so MuJoCo's contact list is not built
+        (``mujoco.mj_collision`` on ``sim.data`` builds it on demand)."""
+        d = self._sim.data
+        view = self._view
+        d.qpos[view["feed_qpos"]] = self.feed
+        d.qpos[view["joint_qpos"]] = self.q
+        mujoco.mj_kinematics(self._sim.model, d)
+
+    def _measure(self) -> StepMetrics:
+        """The state's :class:`StepMetrics`, and its observation into ``self.obs`` (a new
+        array), in one compiled call (:func:`cdslm_gym.envs.step_kernels.measure`) after the
+        clearance (:meth:`clearance`)."""
+        clear_tip = clear_body = self.observation.clearance_radius
+        collision = False
+        if self.has_obstacles:
+            clear_tip, clear_body, collision = self.clearance()
+        view = self._view
+        site_xpos, ctrl, ten_length = view["arrays"]
+        n1 = self.robot.n_sections + 1
+        kp, rot, ref_kp = np.empty((n1, 3)), np.empty((3, 3)), np.empty((n1, 3))
+        out = self._measure_out
+        self.obs = obs = np.empty(self.obs_dim, dtype=np.float32)
+        q = self._q_list
+        qd = self.qdot
+        ra = self._ref_arrays
+        # the tip is finite: a diverged physics step never gets here
+        step_kernels.measure(site_xpos, view["key_index"], self._tip_xmat, *self._near_tables,
+                             ra.key_points, ra.key_point_steps, ra.tip_errors,
+                             self._look_table.table, self._path_arcs, self._path_vertices,
+                             self._measure_consts, self.feed, q[-2], q[-1], qd[0], qd[1],
+                             self._foot_arc, clear_tip, clear_body, self._is_mujoco,
+                             ctrl, ten_length, view["cables"], kp, rot, ref_kp, out, obs)
+        # in the order of step_kernels.MEASURE_OUT
+        (tip_err, arc, ref_err, max_dev, mean_dev, pulling, progress, s0, s1, s2,
+         s3) = out.tolist()
+        self._foot_arc = arc
+        return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, max_dev, mean_dev,
+                           clear_tip, clear_body, collision, [s0, s1, s2, s3], pulling,
+                           progress)
+
+    def geometric_slack_many(self, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
+        """Slack (m) of the terminal section's four cables, ``(m, 4)``, for ``(m,)`` arrays
+        of its angles ``t1``, ``t2`` (rad), as this drive and command chain leave it:
+        rest length minus hole-to-hole length (:func:`kinematics.section_cable_lengths`),
+        >= 0. The ideal drive sets every cable exactly (no slack); the pair drive shortens
+        the pulling cable of each pair by ``d`` and lets the other out by as much, ``d``
+        exact for the pulling cable of the universal joint (``command_chain="universal"``)
+        or Eq. 2-4 for each angle alone (``"paper"``). The step computes the same in
+        :func:`cdslm_gym.envs.step_kernels.measure` (both
+        :func:`cdslm_gym.sim.drive_kernels.geometric_slack`)."""
+        t1 = np.ascontiguousarray(t1, dtype=np.float64)
+        t2 = np.ascontiguousarray(t2, dtype=np.float64)
+        out = np.empty(t1.shape + (4,))
+        drive_kernels.geometric_slack_many(t1, t2, *self._slack_consts, out)
+        return out
+
+    def clearance(self) -> tuple[float, float, bool]:
+        """Tip and body clearance (m, capped at clearance_radius) and collision, from MuJoCo's
+        geom distances (``mj_geomDistance`` by :class:`~cdslm_gym.sim.distance.DistanceQuery`,
+        the same as ``ModelIndex.min_distance``): the terminal link's geoms first, then the
+        others, which only need searching below the tip's figure. Both lists of candidate
+        pairs come from one bounding pass; each search first measures its nearest pair of
+        the last step, then the pairs whose lower bound is below the best so far
+        (:meth:`DistanceQuery.nearest_two
+        <cdslm_gym.sim.distance.DistanceQuery.nearest_two>`; a pipe segment's staves and a
+        plate are bounded as a whole first)."""
+        sim, view = self._sim, self._view
+        q = view["distance"]
+        if q is None:  # once per model
+            q = view["distance"] = DistanceQuery.for_scene(sim.model, sim.index, self.scene)
+        cap = self.observation.clearance_radius
+        tip, rest = q.nearest_two(sim.data, view["tip_rows"], view["body_rows"], cap,
+                                  view["hints"])
+        body = min(tip, rest)
+        return min(tip, cap), min(body, cap), body < 0.0
+
+    def states_of(self, policy, limit: int) -> np.ndarray:
+        """Step ``policy(self) -> action`` until the feed reaches ``max_feed``, recording
+        every MuJoCo step's ``qpos`` (``CDSLMSim.trajectory``): ``(M, nq)``, the start
+        first.
+
+        Raises:
+            ValueError: the physics diverged, or ``max_feed`` was not reached in ``limit``
+                steps."""
+        sim = self._sim
+        states = [sim.data.qpos.copy()]
+        sim.trajectory = states
+        try:
+            for _ in range(limit):
+                self.step(policy(self))
+                if self.diverged:
+                    raise ValueError(f"the baseline's physics diverged at feed "
+                                     f"{self.feed:.4f} m")
+                if self.feed >= self.max_feed - 1e-12:
+                    break
+            else:
+                raise ValueError(f"the baseline did not reach max_feed = {self.max_feed} m "
+                                 f"in {limit} steps (feed {self.feed:.4f} m)")
+        finally:
+            sim.trajectory = None
+        return np.array(states)
+
+    def close(self):
+        for _, sim in self._sim_cache:
+            sim.close()

@@ -1,0 +1,186 @@
+"""Tasks (as dm_control's ``base.Task``): what an episode is about. A task owns its world
+(``initialize_episode``: the path, scene, max feed and reference it loads into the
+:class:`~cdslm_gym.envs.physics.Physics`), its observation (ordered, named entries with
+units and bounds), its reward terms (one tuple of names, computed in one place) and its
+episode end. :class:`PathTask` is the path-following task both registered envs share;
+:func:`register` files a task's Gymnasium id beside its code.
+
+Adding a task is one file in ``cdslm_gym/envs/tasks/``: a :class:`Task` subclass, its env
+class (``class ReachEnv(CDSLMEnv): task_class = Reach``, with its own keyword arguments
+passed on as ``task_kwargs``) and one ``register("cdslm_gym/Reach-v0",
+"cdslm_gym.envs.tasks.reach:ReachEnv")`` line; then its module name in
+``cdslm_gym/envs/tasks/__init__.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from cdslm_gym.core.paths import Path, as_path, spiral_path
+from cdslm_gym.core.validation import check_real
+from cdslm_gym.envs.config import ObservationConfig, RewardConfig
+from cdslm_gym.envs.physics import Physics
+
+__all__ = ["Task", "PathTask", "ObservationEntry", "REWARD_NAMES", "total_reward",
+           "register", "TASK_SPECS"]
+
+# the path-following reward terms, in the order they are summed
+REWARD_NAMES = ("reward_tip", "reward_body", "reward_progress", "reward_collision",
+                "reward_limit", "reward_ctrl")
+
+
+def total_reward(terms: dict):
+    """The reward: the sum of the ``reward_*`` terms (floats or arrays), in their order."""
+    return terms["reward_tip"] + terms["reward_body"] + terms["reward_progress"] + \
+        terms["reward_collision"] + terms["reward_limit"] + terms["reward_ctrl"]
+
+
+class ObservationEntry(NamedTuple):
+    """One named entry of an observation: ``size`` values of ``unit`` within
+    ``[low, high]``."""
+
+    name: str
+    size: int
+    unit: str
+    low: float
+    high: float
+
+
+# Gymnasium registrations, filed by the tasks' modules (cdslm_gym.envs.register_envs)
+TASK_SPECS: dict[str, dict] = {}
+
+
+def register(env_id: str, entry_point: str, **spec) -> None:
+    """File ``env_id`` (Gymnasium's ``register`` arguments: ``entry_point`` and e.g.
+    ``kwargs``, ``max_episode_steps``, ``vector_entry_point``); registered with Gymnasium
+    by :func:`cdslm_gym.envs.register_envs`. Call it in the task's module."""
+    TASK_SPECS[env_id] = {"id": env_id, "entry_point": entry_point, **spec}
+
+
+class Task:
+    """What an episode is about. Subclasses set ``reward_names`` and implement the
+    methods below; the env calls them in this order each episode: ``initialize_episode``
+    at reset, then per step ``get_reward``, ``get_termination``, ``get_observation``.
+
+    Args:
+        env: the env (its robot, groups of arguments and ``np_random``), read at
+            ``initialize_episode``.
+    """
+
+    reward_names: tuple[str, ...] = ()
+
+    def __init__(self, env):
+        self.env = env
+
+    def initialize_episode(self, physics: Physics, rng: np.random.Generator) -> None:
+        """Draw the episode's world from ``rng`` and ``physics.load`` it."""
+        raise NotImplementedError
+
+    def observation_entries(self) -> tuple[ObservationEntry, ...]:
+        """The observation's named entries, in order."""
+        raise NotImplementedError
+
+    def get_observation(self, physics: Physics) -> np.ndarray:
+        """The observation (float32, the entries concatenated)."""
+        raise NotImplementedError
+
+    def get_reward(self, physics: Physics, arc_advance: float, action_sq: float,
+                   limit_hits: int) -> tuple[float, dict]:
+        """``(reward, terms)``: the reward and its terms by ``reward_names``."""
+        raise NotImplementedError
+
+    def get_termination(self, physics: Physics) -> tuple[bool, bool]:
+        """``(terminated, is_success)`` in the current state."""
+        raise NotImplementedError
+
+
+class PathTask(Task):
+    """Follow the world's path with the tip, the body on the exact tip-following's
+    reference (the env's Rewards, Observation Space and Episode End). The world comes
+    from :meth:`make_world` (subclasses)."""
+
+    reward_names = REWARD_NAMES
+
+    def __init__(self, env, *, path=None, random_path: bool = False,
+                 max_feed: float | None = None, success_tolerance: float = 0.01,
+                 terminate_on_collision: bool = True):
+        super().__init__(env)
+        self.random_path = bool(random_path)
+        self.fixed_path: Path | None = None if path is None and random_path else (
+            spiral_path() if path is None else as_path(path))
+        self.max_feed = None if max_feed is None else check_real(
+            "max_feed", max_feed, low=0.0, high=env.robot.total_length, low_open=True)
+        self.success_tolerance = check_real("success_tolerance", success_tolerance, low=0.0,
+                                            high=10.0, low_open=True)
+        self.terminate_on_collision = bool(terminate_on_collision)
+        self.set_reward(env.reward_config, env.action_config.feed_step)
+
+    def set_reward(self, reward: RewardConfig, feed_step: float) -> None:
+        """The reward's coefficients, once (``feed_step`` m scales the progress)."""
+        self.reward = reward
+        w = reward.weights
+        self._coef = (-w["tip"] / reward.tip_scale, -w["body"] / reward.body_scale,
+                      w["progress"] / feed_step, reward.progress_tolerance,
+                      -w["collision"], -w["limit"], -w["ctrl"])
+
+    def make_world(self, rng: np.random.Generator):
+        """``(path, scene, max_feed, reference)`` of the next episode (reference None:
+        the physics builds it)."""
+        raise NotImplementedError
+
+    def initialize_episode(self, physics: Physics, rng: np.random.Generator) -> None:
+        physics.load(*self.make_world(rng))
+
+    def observation_entries(self) -> tuple[ObservationEntry, ...]:
+        """The path observation (:func:`~cdslm_gym.envs.step_kernels.observation`'s
+        layout). Bounds are physical limits, wide enough that no state leaves them:
+        joints within their limit, velocities below 1000 rad/s, positions within 10 m of
+        the tip."""
+        obs: ObservationConfig = self.env.observation_config
+        lim, span = self.env.robot.joint_limit, 10.0
+        return (ObservationEntry("terminal_angles", 2, "rad", -lim, lim),
+                ObservationEntry("terminal_velocities", 2, "rad/s", -1e3, 1e3),
+                ObservationEntry("feed", 1, "m", 0.0, self.env.robot.total_length),
+                ObservationEntry("progress", 1, "-", 0.0, 1.0),
+                ObservationEntry("lookahead", 3 * obs.n_lookahead, "m", -span, span),
+                ObservationEntry("tip_error", 3, "m", -span, span),
+                ObservationEntry("reference_tip", 3, "m", -span, span),
+                ObservationEntry("clearance", 2, "m", -1.0, obs.clearance_radius),
+                ObservationEntry("cable_slack", 4, "m", 0.0, 1.0))
+
+    def get_observation(self, physics: Physics) -> np.ndarray:
+        return physics.obs  # the path observation, measured with the state
+
+    def reward_terms(self, tip_error, mean_body_deviation, arc_advance, collision, limit_hits,
+                     pulling_slack, action_sq, exp=np.exp) -> dict:
+        """The reward terms (the env's Rewards) from their inputs, floats or ``(m,)``
+        arrays alike (``exp``: ``math.exp`` for floats): tip error, mean key-point
+        deviation and the foot point's arc advance (m), collision (0/1), joint-limit hits,
+        excess pulling-cable slack (m) and |action|^2."""
+        tip, body, progress, tol, collide, limit, ctrl = self._coef
+        return {
+            "reward_tip": tip * tip_error,
+            "reward_body": body * mean_body_deviation,
+            "reward_progress": progress * arc_advance
+            * exp(-0.5 * (tip_error / tol) ** 2),
+            "reward_collision": collide * collision,
+            "reward_limit": limit * (limit_hits + pulling_slack / 1e-3),
+            "reward_ctrl": ctrl * action_sq,
+        }
+
+    def get_reward(self, physics: Physics, arc_advance: float, action_sq: float,
+                   limit_hits: int) -> tuple[float, dict]:
+        m = physics.metrics
+        terms = self.reward_terms(m.tip_error, m.mean_body_deviation, arc_advance,
+                                  float(m.collision), limit_hits, m.pulling_slack, action_sq,
+                                  math.exp)
+        return total_reward(terms), terms
+
+    def get_termination(self, physics: Physics) -> tuple[bool, bool]:
+        m = physics.metrics
+        at_end = physics.feed >= physics.max_feed - 1e-12
+        success = bool(at_end and not m.collision and m.tip_error <= self.success_tolerance)
+        return bool(at_end or (m.collision and self.terminate_on_collision)), success

@@ -1,0 +1,40 @@
+"""``cdslm_gym/TipFollow-v0``: follow a path (the paper's spiral, Eq. 12, any path, or a
+random smooth path per seed) in free water."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cdslm_gym.envs.base import CDSLMEnv
+from cdslm_gym.envs.task import PathTask, register
+
+__all__ = ["TipFollow", "TipFollowEnv"]
+
+
+class TipFollow(PathTask):
+    """The path-following task in free water: the env's ``path`` (default the paper's
+    spiral), or with ``random_path`` a random smooth path drawn from the seed."""
+
+    def make_world(self, rng: np.random.Generator):
+        if self.random_path:
+            from cdslm_gym.courses import random_smooth_path
+
+            path = random_smooth_path(rng, robot=self.env.robot)
+        else:
+            path = self.fixed_path
+        return path, None, self.max_feed, None
+
+
+class TipFollowEnv(CDSLMEnv):
+    """``cdslm_gym/TipFollow-v0``: follow a reference path (default the paper's spiral,
+    Eq. 12; or any ``path=``, waypoints, or ``random_path=True``) in free water. See
+    :class:`~cdslm_gym.envs.CDSLMEnv` for spaces, rewards and arguments."""
+
+    task_class = TipFollow
+
+
+# max_feed 0.75 m: the paper's Sect. 4 experiment (125 steps of 6 mm).
+# the vector entry point batches the kinematic backend (cdslm_gym.envs.vector)
+register("cdslm_gym/TipFollow-v0", "cdslm_gym.envs.tasks.tip_follow:TipFollowEnv",
+         vector_entry_point="cdslm_gym.envs.vector:make_vector_env",
+         kwargs={"max_feed": 0.75}, max_episode_steps=400)
