@@ -6,6 +6,15 @@ A file holds ``env_id`` and ``env_kwargs`` (any keyword of the env class), and m
     env_id: cdslm_gym/TipFollow-v0
     env_kwargs: {backend: kinematic, max_feed: 0.75}
     path: {type: spiral, t_max: 2.5}        # or {type: waypoints, points: [[0,0,0], ...]}
+
+``env_kwargs`` takes the env's flat keywords or its argument groups, one mapping each
+(:mod:`cdslm_gym.envs.config`), which map to them one to one::
+
+    env_kwargs:
+      physics: {backend: kinematic, drive: pair}     # PhysicsConfig
+      action: {feed_step: 0.006}                     # ActionConfig
+      reward: {tip_weight: 0.2}                      # RewardConfig
+      observation: {n_lookahead: 5}                  # ObservationConfig
 """
 
 from __future__ import annotations
