@@ -24,6 +24,17 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.envs import step_kernels
 from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig
+from cdslm_gym.envs.step_kernels import (
+    CommandLimits,
+    LookaheadTable,
+    MeasureConsts,
+    MeasureOut,
+    ModelArrays,
+    NearTables,
+    PathArrays,
+    ReferenceArrays,
+    SlackConsts,
+)
 from cdslm_gym.sim import SimulationDiverged, drive_kernels
 from cdslm_gym.sim.distance import DistanceQuery, new_hints
 from cdslm_gym.tipfollow import FEED_QUANTUM, FeedRecord, ReferenceTable
@@ -50,25 +61,6 @@ class StepMetrics(NamedTuple):
     cable_slack: list  # (4,) m, the terminal section's cables
     pulling_slack: float  # m, terminal pulling-cable slack beyond the geometric slack
     progress: float  # foot arc / the reference's goal arc, in [0, 1]
-
-
-class LookaheadTable(NamedTuple):
-    """A path at equal arc spacing ``ds`` (about 0.25 mm): the foot and lookahead points
-    are rows ``i, i + stride, ..`` of ``table``, linearly interpolated."""
-
-    table: np.ndarray  # (M, 3) m
-    inv_ds: float  # 1/m
-    stride: int  # rows between lookahead points
-    last: int  # the last row below the path's end
-
-
-class ReferenceArrays(NamedTuple):
-    """A reference table's per-step interpolation arrays (built once per reference)."""
-
-    key_points: np.ndarray  # (F, n+1, 3) m, on the feed grid
-    key_point_steps: np.ndarray  # (F-1, n+1, 3) m, differences between grid rows
-    tip_errors: np.ndarray  # (F,) m, the reference tip's distance to the path
-    last_feed: float  # m, the grid's last feed
 
 
 def _as_slice(index) -> slice | np.ndarray:
@@ -115,7 +107,10 @@ class Physics:
     State (read it, do not write it): ``feed`` (m), ``q`` ((2n,) rad, commanded),
     ``qdot`` ((2,) rad/s, the terminal joints), ``metrics`` (:class:`StepMetrics`),
     ``obs`` (the path observation, float32), ``diverged``; world: ``path``, ``scene``,
-    ``reference``, ``max_feed``; ``record`` (the terminal section's feed record).
+    ``reference``, ``max_feed``; ``record`` (the terminal section's feed record); the
+    kernels' arguments (:mod:`~cdslm_gym.envs.step_kernels`' NamedTuples): ``path_arrays``
+    and ``lookahead_table`` (the path's), ``reference_arrays`` (the reference's),
+    ``command_limits`` (the world's), ``measure_consts`` (this physics').
     """
 
     def __init__(self, robot: RobotConfig, config: PhysicsConfig, action: ActionConfig,
@@ -135,9 +130,17 @@ class Physics:
         self.record = FeedRecord(robot)
         # Eq. 2-4 in closed form, L(theta)^2 = A + B cos(theta) + C sin(theta)
         cab_a, cab_b, cab_c = cable_coefficients(robot)
-        self._slack_consts = (robot.disc_spacing, robot.cable_radius, config.drive == "ideal",
-                              config.command_chain == "universal", cab_a, cab_b, cab_c)
-        self._measure_out = np.empty(len(step_kernels.MEASURE_OUT))
+        self._slack_consts = SlackConsts(robot.disc_spacing, robot.cable_radius,
+                                         config.drive == "ideal",
+                                         config.command_chain == "universal", cab_a, cab_b,
+                                         cab_c)
+        self.measure_consts = MeasureConsts(self._slack_consts, observation.lookahead_spacing,
+                                             observation.n_lookahead, 0.02,
+                                             config.backend == "mujoco")
+        self._command_fn = self._measure_fn = None  # the kernels bound to a world's types
+        self._measure_fns: dict = {}  # measure's compiled functions by argument types
+        self.path_arrays = self.lookahead_table = self.reference_arrays = None
+        self.command_limits: CommandLimits | None = None
         self._counts = np.zeros(3, dtype=np.int64)  # step_kernels.command's
         # the lookahead points are every stride-th row of an equal-arc table (~0.25 mm)
         self._look_stride = max(1, round(observation.lookahead_spacing / 2.5e-4))
@@ -147,7 +150,7 @@ class Physics:
         # derived once per model / reference and kept with it (weakly: freed with it)
         self._views: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self._ref_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-        self._look_cache: list = []  # (path, lookahead table)
+        self._look_cache: list = []  # (path, (path arrays, their numba type))
         self.diverged = False
         self.divergence: SimulationDiverged | None = None
         self.has_obstacles = False
@@ -189,16 +192,6 @@ class Physics:
         """The MuJoCo body id of the terminal link."""
         return self._view["tip_body"]
 
-    @property
-    def lookahead_table(self) -> LookaheadTable:
-        """The current path's :class:`LookaheadTable`."""
-        return self._look_table
-
-    @property
-    def reference_arrays(self) -> ReferenceArrays:
-        """The current reference's :class:`ReferenceArrays`."""
-        return self._ref_arrays
-
     # ------------------------------------------------------------------ the world
     def load(self, path: Path, scene=None, max_feed: float | None = None,
              reference: ReferenceTable | None = None) -> None:
@@ -210,13 +203,15 @@ class Physics:
             raise ValueError(f"path must start at the entry port (the origin), got start "
                              f"{path.start.tolist()} m; use path.shifted(-path.start)")
         self.path, self.scene = path, scene
-        self._look_table = self._lookahead_table(path)
-        self._path_arcs, self._path_vertices = path.vertex_arcs, path.vertices
-        self._near_tables = path.near_tables()
+        self.path_arrays, path_type = self._path_tables(path)
+        self.lookahead_table = self.path_arrays.look
         ref = self._reference(path, max_feed, reference)
         self.reference = ref
         self.max_feed = ref.max_feed
-        self._measure_consts = self._consts(ref)
+        act, robot = self.action, self.robot
+        self.command_limits = CommandLimits(act.feed_step, act.allow_retraction, self.max_feed,
+                                     act.max_joint_step, robot.joint_limit, self._terminal,
+                                     FEED_QUANTUM, robot.n_sections, robot.link_length)
         self.record.reset()
         self.feed = 0.0
         self.q = np.zeros(self.robot.n_joints)
@@ -227,10 +222,37 @@ class Physics:
         sim = self.sim_for(scene)
         self.has_obstacles = bool(scene is not None and scene.obstacles)
         self._view = self._model_view(sim)
-        self._tip_xmat = self._view["tip_xmat"]
         if self._is_mujoco:
             self.control_period = sim.control_period
+        self._bind_kernels(path_type)
         self.metrics = self._measure()
+
+    def _bind_kernels(self, path_type) -> None:
+        """The step's two kernels compiled for this world's argument types
+        (:func:`step_kernels.compiled_for`: numba's dispatch would type each NamedTuple
+        argument per call, about 1 us each); the step passes exactly these types. The
+        structures' numba types (0.1-0.5 ms each to find) are kept with them, per model,
+        path and reference."""
+        if self._command_fn is None:  # the same types for every world
+            feeds, angles, n_rec = self.record.kernel_buffers()
+            self._command_fn = step_kernels.compiled_for(
+                step_kernels.command, np.zeros(3), 0.0, self.q, self.command_limits,
+                feeds, angles, n_rec, np.empty(self.robot.n_joints), self._counts)
+            self._measure_types = step_kernels.kernel_types(
+                step_kernels.measure, self.measure_consts, 0.0, self._measure_out_arrays())
+        consts, scalar, out = self._measure_types
+        sig = (self._view["kernel_type"], path_type, self._ref_type, consts) + (scalar,) * 8 \
+            + (out,)
+        fn = self._measure_fns.get(sig)
+        if fn is None:
+            fn = self._measure_fns[sig] = step_kernels.measure.compile(sig)
+        self._measure_fn = fn
+
+    def _measure_out_arrays(self) -> MeasureOut:
+        """Fresh output arrays of :func:`step_kernels.measure` (the metrics keep them)."""
+        n1 = self.robot.n_sections + 1
+        return MeasureOut(np.empty((n1, 3)), np.empty((3, 3)), np.empty((n1, 3)),
+                          np.empty(self.obs_dim, dtype=np.float32))
 
     def _reference(self, path, max_feed, given) -> ReferenceTable:
         """The reward's reference for this world, with its tip errors and arrays."""
@@ -248,26 +270,17 @@ class Physics:
             # each reference tip's foot is at its own arc (to ~1e-10 m): the local search
             # from there is the global distance, 100x cheaper than Path.distance
             ref.tip_errors = path.closest_near_many(ref.key_points[:, -1], ref.tip_arcs)[0]
-        arrays = self._ref_tables.get(ref)
-        if arrays is None:  # the per-step interpolation tables, once per reference
-            arrays = self._ref_tables[ref] = ReferenceArrays(
+        held = self._ref_tables.get(ref)
+        if held is None:  # the per-step interpolation tables, once per reference
+            arrays = ReferenceArrays(
                 np.ascontiguousarray(ref.key_points), np.diff(ref.key_points, axis=0),
-                np.ascontiguousarray(ref.tip_errors, dtype=np.float64), float(ref.feeds[-1]))
-        self._ref_arrays = arrays
+                np.ascontiguousarray(ref.tip_errors, dtype=np.float64), float(ref.feeds[-1]),
+                float(ref.spacing), float(ref.goal_arc))
+            held = self._ref_tables[ref] = arrays, step_kernels.kernel_types(
+                step_kernels.measure, arrays)[0]
+        arrays, self._ref_type = held
+        self.reference_arrays = arrays
         return ref
-
-    def _consts(self, ref: ReferenceTable) -> np.ndarray:
-        """:func:`step_kernels.measure`'s constants, by name (``MEASURE_CONSTS``)."""
-        look, obs = self._look_table, self.observation
-        h, r, ideal, universal, cab_a, cab_b, cab_c = self._slack_consts
-        consts = {"ref_spacing": ref.spacing, "ref_last_feed": self._ref_arrays.last_feed,
-                  "disc_spacing": h, "cable_radius": r, "ideal": ideal, "universal": universal,
-                  "cab_a": cab_a, "cab_b": cab_b, "cab_c": cab_c, "look_inv_ds": look.inv_ds,
-                  "look_stride": look.stride, "look_last": look.last,
-                  "lookahead_spacing": obs.lookahead_spacing,
-                  "n_lookahead": obs.n_lookahead, "goal_arc": ref.goal_arc,
-                  "foot_window": 0.02}
-        return np.array([consts[k] for k in step_kernels.MEASURE_CONSTS], dtype=np.float64)
 
     def _model_view(self, sim) -> dict:
         """The model's indices and views the step reads, and its start state (restored);
@@ -286,21 +299,22 @@ class Physics:
         view = self._views[sim] = {
             "tip_body": tip_body,
             "terminal_dof": _as_slice(ix.joint_dof[-2:]),
-            "tip_xmat": sim.data.xmat[tip_body].reshape(3, 3),  # a view
-            # views of the data's arrays the step reads (they live as long as the data)
-            "arrays": (sim.data.site_xpos, sim.data.ctrl, sim.data.ten_length),
-            "key_index": np.asarray(ix.key_sites, dtype=np.int64),
+            # views of the data's arrays the step reads (they live as long as the data);
             # the terminal section's cable actuators and tendons (slack = rest - length)
-            "cables": np.concatenate([ix.cable_actuators[-1],
-                                      ix.cable_tendons[-1]]).astype(np.int64),
+            "kernel": ModelArrays(
+                sim.data.site_xpos, np.asarray(ix.key_sites, dtype=np.int64),
+                sim.data.xmat[tip_body].reshape(3, 3), sim.data.ctrl, sim.data.ten_length,
+                np.concatenate([ix.cable_actuators[-1], ix.cable_tendons[-1]]).astype(np.int64)),
             "feed_qpos": int(ix.feed_qpos), "joint_qpos": _as_slice(ix.joint_qpos),
             "tip_rows": np.flatnonzero(is_tip), "body_rows": np.flatnonzero(~is_tip),
             "distance": None, "hints": new_hints(), "start": sim.save_state()}
+        view["kernel_type"] = step_kernels.kernel_types(step_kernels.measure, view["kernel"])[0]
         return view
 
-    def _lookahead_table(self, path: Path) -> LookaheadTable:
-        """``path``'s :class:`LookaheadTable` at ``ds = lookahead_spacing / stride``; kept
-        for as many recent paths as models are kept."""
+    def _path_tables(self, path: Path) -> tuple[PathArrays, object]:
+        """``path``'s :class:`PathArrays` (its :class:`LookaheadTable` at
+        ``ds = lookahead_spacing / stride``) and their numba type; kept for as many recent
+        paths as models are kept."""
         cache = self._look_cache
         for held, value in cache:
             if held is path:
@@ -308,7 +322,10 @@ class Physics:
         stride = self._look_stride
         ds = self.observation.lookahead_spacing / stride
         arcs = np.arange(0.0, path.length, ds)
-        value = LookaheadTable(path.point_at(arcs), 1.0 / ds, stride, arcs.size - 1)
+        look = LookaheadTable(path.point_at(arcs), 1.0 / ds, stride, arcs.size - 1)
+        arrays = PathArrays(NearTables(*path.near_tables()), path.vertex_arcs, path.vertices,
+                            look)
+        value = arrays, step_kernels.kernel_types(step_kernels.measure, arrays)[0]
         cache.append((path, value))
         del cache[:-self.cache_size]  # as many as the models kept
         return value
@@ -329,15 +346,13 @@ class Physics:
         Raises:
             ValueError: the action is not finite.
         """
-        act = self.action
         feeds, angles, n_rec = self.record.kernel_buffers()
         q_arr = np.empty(self.robot.n_joints)
         counts = self._counts
-        feed, action_sq = step_kernels.command(
-            a, self.feed, self.q, act.feed_step, act.allow_retraction, self.max_feed,
-            act.max_joint_step, self.robot.joint_limit, self._terminal,
-            feeds, angles, n_rec, FEED_QUANTUM, self.robot.n_sections,
-            self.robot.link_length, q_arr, counts)
+        # the bound kernel reads a C-contiguous float64 array (a no-op for one)
+        feed, action_sq = self._command_fn(np.ascontiguousarray(a, dtype=np.float64),
+                                           self.feed, self.q, self.command_limits, feeds, angles,
+                                           n_rec, q_arr, counts)
         clipped, limit_hits, n_rec = counts.tolist()
         if clipped < 0:
             raise ValueError(f"action must be finite, got {a.tolist()}")
@@ -382,29 +397,19 @@ class Physics:
         collision = False
         if self.has_obstacles:
             clear_tip, clear_body, collision = self.clearance()
-        view = self._view
-        site_xpos, ctrl, ten_length = view["arrays"]
-        n1 = self.robot.n_sections + 1
-        kp, rot, ref_kp = np.empty((n1, 3)), np.empty((3, 3)), np.empty((n1, 3))
-        out = self._measure_out
-        self.obs = obs = np.empty(self.obs_dim, dtype=np.float32)
+        out = self._measure_out_arrays()
+        self.obs = out.obs
         q = self._q_list
         qd = self.qdot
-        ra = self._ref_arrays
         # the tip is finite: a diverged physics step never gets here
-        step_kernels.measure(site_xpos, view["key_index"], self._tip_xmat, *self._near_tables,
-                             ra.key_points, ra.key_point_steps, ra.tip_errors,
-                             self._look_table.table, self._path_arcs, self._path_vertices,
-                             self._measure_consts, self.feed, q[-2], q[-1], qd[0], qd[1],
-                             self._foot_arc, clear_tip, clear_body, self._is_mujoco,
-                             ctrl, ten_length, view["cables"], kp, rot, ref_kp, out, obs)
-        # in the order of step_kernels.MEASURE_OUT
-        (tip_err, arc, ref_err, max_dev, mean_dev, pulling, progress, s0, s1, s2,
-         s3) = out.tolist()
-        self._foot_arc = arc
-        return StepMetrics(kp, rot, tip_err, arc, ref_kp, ref_err, max_dev, mean_dev,
-                           clear_tip, clear_body, collision, [s0, s1, s2, s3], pulling,
-                           progress)
+        r = self._measure_fn(self._view["kernel"], self.path_arrays, self.reference_arrays,
+                             self.measure_consts, self.feed, q[-2], q[-1], qd[0], qd[1],
+                             self._foot_arc, clear_tip, clear_body, out)
+        self._foot_arc = r.foot_arc
+        return StepMetrics(out.key_points, out.tip_rotation, r.tip_error, r.foot_arc,
+                           out.reference_key_points, r.reference_tip_error,
+                           r.body_deviation, r.mean_body_deviation, clear_tip, clear_body,
+                           collision, list(r.cable_slack), r.pulling_slack, r.progress)
 
     def geometric_slack_many(self, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
         """Slack (m) of the terminal section's four cables, ``(m, 4)``, for ``(m,)`` arrays

@@ -29,8 +29,8 @@ from cdslm_gym.core.kinematics import link_frames
 from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs import step_kernels
 from cdslm_gym.envs.base import CDSLMEnv
+from cdslm_gym.envs.step_kernels import Measured, MeasureOut, ModelArrays
 from cdslm_gym.envs.task import REWARD_NAMES, total_reward
-from cdslm_gym.tipfollow import FEED_QUANTUM, record_kernels
 
 __all__ = ["TipFollowVectorEnv", "make_vector_env", "sb3_vec_env"]
 
@@ -125,7 +125,8 @@ class TipFollowVectorEnv(VectorEnv):
         self._rot = np.zeros((N, 3, 3))
         self._tip_error, self._ref_err = np.zeros(N), np.zeros(N)
         self._max_dev, self._mean_dev = np.zeros(N), np.zeros(N)
-        self._slack = np.zeros((N, 4))
+        self._slack, self._progress = np.zeros((N, 4)), np.zeros(N)
+        self._obs = np.zeros((N, self.single_observation_space.shape[0]), dtype=np.float32)
         self._measure()
         self._state_ready = True
         obs = self._observation(np.arange(N))
@@ -144,25 +145,21 @@ class TipFollowVectorEnv(VectorEnv):
         if not np.all(np.isfinite(a)):
             i = int(np.argmax(~np.all(np.isfinite(a), axis=1)))
             raise ValueError(f"actions must be finite, got {a[i].tolist()} for env {i}")
-        clipped = np.count_nonzero(np.abs(a) > 1.0, axis=1)
-        a = np.clip(a, -1.0, 1.0)
         env = self.env
-        feed = np.minimum(self._feed + 0.5 * (a[:, 0] + 1.0) * env.feed_step, self.max_feed)
-        lim = self.robot.joint_limit
-        term = self._q[:, -2:] + a[:, 1:] * env.max_joint_step
-        limit_hits = np.count_nonzero(np.abs(term) > lim, axis=1)
-        term = np.clip(term, -lim, lim)
-        self._write(feed, term)
+        feed, _, q, clipped, limit_hits = self._command(a)
+        # the control cost's |a|^2 in numpy's einsum order, as this env summed it before
+        # the kernels were shared (within 4.4e-16 of the kernel's sequential sum, which the
+        # single env uses): kept so that its rollouts stay bitwise the same
+        c = np.clip(a, -1.0, 1.0)
+        action_sq = np.einsum("ij,ij->i", c, c)
         prev_arc = self._foot_arc.copy()
-        q = self._replay(feed)
         self._qdot = (q[:, -2:] - self._q[:, -2:]) / env.control_period
         self._feed, self._q = feed, q
         self._measure()
         self._steps += 1
         rows = np.arange(N)
         terms = env.reward_terms(self._tip_error, self._mean_dev, self._foot_arc - prev_arc,
-                                 np.zeros(N), limit_hits, np.zeros(N),
-                                 np.einsum("ij,ij->i", a, a))
+                                 np.zeros(N), limit_hits, np.zeros(N), action_sq)
         reward = total_reward(terms)
         at_end = feed >= self.max_feed - 1e-12
         success = at_end & (self._tip_error <= env.success_tolerance)
@@ -191,77 +188,60 @@ class TipFollowVectorEnv(VectorEnv):
             angles[:, :self._capacity] = self._rec_angles
         self._rec_feed, self._rec_angles, self._capacity = feeds, angles, capacity
 
-    def _write(self, feed: np.ndarray, term: np.ndarray) -> None:
-        """:meth:`FeedRecord.write <cdslm_gym.tipfollow.FeedRecord.write>` for every env
-        (the same kernel, row by row)."""
+    def _command(self, a: np.ndarray):
+        """The single env's :func:`step_kernels.command` for every env (row by row,
+        :func:`step_kernels.command_many`): the actions (finite, (num_envs, 3)) clipped, the
+        feed and terminal joints moved and limited, written to each env's record and the
+        body replayed. Returns ``(feed, |clipped action|^2, q (num_envs, 2n), clipped
+        entries, joint-limit hits)``."""
         if int(self._n_rec.max()) >= self._capacity:
             self._grow(2 * self._capacity)
-        record_kernels.record_write_many(self._rec_feed, self._rec_angles, self._n_rec, feed,
-                                   np.ascontiguousarray(term), FEED_QUANTUM)
-
-    def _replay(self, feed: np.ndarray) -> np.ndarray:
-        """:meth:`FeedRecord.replay <cdslm_gym.tipfollow.FeedRecord.replay>` for every env,
-        sections in the guide tube straight: ``(num_envs, 2n)`` rad."""
-        out = np.empty((self.num_envs, self.robot.n_joints))
-        record_kernels.record_replay_many(self._rec_feed, self._rec_angles, self._n_rec, feed,
-                                    self.robot.n_sections, self.robot.link_length, 1e-12, out)
-        return out
+        N = self.num_envs
+        feed, action_sq = np.empty(N), np.empty(N)
+        q = np.empty((N, self.robot.n_joints))
+        counts = np.empty((N, 3), dtype=np.int64)
+        step_kernels.command_many(np.ascontiguousarray(a), self._feed, self._q,
+                                  self.physics.command_limits, self._rec_feed,
+                                  self._rec_angles, self._n_rec, feed, action_sq, q, counts)
+        self._n_rec = counts[:, 2].copy()
+        return feed, action_sq, q, counts[:, 0].copy(), counts[:, 1].copy()
 
     # ------------------------------------------------------------------ measurement
     def _measure(self, rows: np.ndarray | None = None) -> None:
-        """Key points, tip frame, tip error and foot arc, reference and body deviation and
-        cable slack of the envs ``rows`` (default all): the batched
-        :meth:`CDSLMEnv._measure`."""
-        env = self.env
-        if rows is None:
-            rows = slice(None)
-        q, feed = self._q[rows], self._feed[rows]
+        """Key points, tip frame, tip error and foot arc, reference and body deviation,
+        cable slack, progress and observation of the envs ``rows`` (default all): the
+        single env's :func:`step_kernels.measure` row by row
+        (:func:`step_kernels.measure_many`), on the frames of the core's forward
+        kinematics (Eq. 6)."""
+        sel = slice(None) if rows is None else rows
+        q, feed = self._q[sel], self._feed[sel]
         frames = link_frames(q, self.robot, feed=feed)
-        kp = np.ascontiguousarray(frames[..., :3, 3])
-        self._kp[rows] = kp
-        self._rot[rows] = frames[:, -1, :3, :3]
-        self._tip_error[rows], self._foot_arc[rows] = self.path.closest_near_many(
-            kp[:, -1], self._foot_arc[rows])
-        m = kp.shape[0]
-        ref_kp = np.empty_like(kp)
-        err, worst, mean = np.empty(m), np.empty(m), np.empty(m)
-        ra = self.physics.reference_arrays
-        record_kernels.reference_deviation_many(ra.key_points, ra.key_point_steps,
-                                                ra.tip_errors, self.reference.spacing,
-                                                ra.last_feed,
-                                          np.ascontiguousarray(feed), kp, ref_kp, err, worst,
-                                          mean)
-        self._ref_kp[rows], self._ref_err[rows] = ref_kp, err
-        self._max_dev[rows], self._mean_dev[rows] = worst, mean
-        self._slack[rows] = env.geometric_slack_many(q[:, -2], q[:, -1])
+        m, n1 = q.shape[0], self.robot.n_sections + 1
+        physics = self.physics
+        model = ModelArrays(np.ascontiguousarray(frames[..., :3, 3]), np.arange(n1),
+                            np.ascontiguousarray(frames[:, -1, :3, :3]), np.empty(0),
+                            np.empty(0), np.zeros(8, dtype=np.int64))
+        out = MeasureOut(np.empty((m, n1, 3)), np.empty((m, 3, 3)), np.empty((m, n1, 3)),
+                         np.empty((m, self._obs.shape[1]), dtype=np.float32))
+        res = Measured(*(np.empty(m) for _ in range(7)), np.empty((m, 4)))
+        clear = self.env.clearance_radius
+        step_kernels.measure_many(model, physics.path_arrays, physics.reference_arrays,
+                                  physics.measure_consts, np.ascontiguousarray(feed),
+                                  np.ascontiguousarray(q[:, -2:]),
+                                  np.ascontiguousarray(self._qdot[sel]),
+                                  np.ascontiguousarray(self._foot_arc[sel]), clear, clear,
+                                  out, res)
+        self._kp[sel], self._rot[sel], self._ref_kp[sel] = (out.key_points, out.tip_rotation,
+                                                            out.reference_key_points)
+        self._obs[sel] = out.obs
+        self._tip_error[sel], self._foot_arc[sel] = res.tip_error, res.foot_arc
+        self._ref_err[sel], self._max_dev[sel] = res.reference_tip_error, res.body_deviation
+        self._mean_dev[sel], self._slack[sel] = res.mean_body_deviation, res.cable_slack
+        self._progress[sel] = res.progress
 
     def _observation(self, rows: np.ndarray) -> np.ndarray:
-        """:meth:`CDSLMEnv._observation` for the envs ``rows``: the same kernel, row by row."""
-        env = self.env
-        n = rows.size
-        head = np.empty((n, 6))
-        head[:, 0:2] = self._q[rows, -2:]
-        head[:, 2:4] = self._qdot[rows]
-        head[:, 4] = self._feed[rows]
-        head[:, 5] = self._progress(rows)
-        tail = np.empty((n, 6))
-        tail[:, 0:2] = env.clearance_radius
-        tail[:, 2:] = self._slack[rows]
-        obs = np.empty((n, env.observation_space.shape[0]), dtype=np.float32)
-        table, inv_ds, stride, last = self.physics.lookahead_table
-        step_kernels.observation_many(table, inv_ds, stride, last, self.path.vertex_arcs,
-                                  self.path.vertices, np.ascontiguousarray(self._foot_arc[rows]),
-                                  env.lookahead_spacing, env.n_lookahead,
-                                  np.ascontiguousarray(self._kp[rows, -1]),
-                                  np.ascontiguousarray(self._rot[rows]),
-                                  np.ascontiguousarray(self._ref_kp[rows, -1]), head, tail, obs)
-        return obs
-
-    def _progress(self, rows: np.ndarray) -> np.ndarray:
-        goal = self.reference.goal_arc
-        if goal <= 0:
-            return np.zeros(rows.size)
-        return np.clip(self._foot_arc[rows] / goal, 0.0, 1.0)
+        """The observations of the envs ``rows`` (measured by :meth:`_measure`)."""
+        return self._obs[rows]
 
     def _info(self, rows, terms, clipped, limit_hits, success) -> dict[str, Any]:
         """Gymnasium's vector info: one ``(num_envs,)`` array per key of the single env's
@@ -269,7 +249,7 @@ class TipFollowVectorEnv(VectorEnv):
         N = rows.size
         values = {
             "tip_error": self._tip_error[rows], "reference_tip_error": self._ref_err[rows],
-            "progress": self._progress(rows), "collision": np.zeros(N, dtype=bool),
+            "progress": self._progress[rows], "collision": np.zeros(N, dtype=bool),
             "clearance": np.full(N, self.env.clearance_radius), "feed": self._feed[rows],
             "body_deviation": self._max_dev[rows], "action_clipped": clipped,
             "limit_clipped": limit_hits, "diverged": np.zeros(N, dtype=bool),
