@@ -108,7 +108,8 @@ class Physics:
     ``qdot`` ((2,) rad/s, the terminal joints), ``metrics`` (:class:`StepMetrics`),
     ``obs`` (the path observation, float32), ``diverged``; world: ``path``, ``scene``,
     ``reference``, ``max_feed``; ``record`` (the terminal section's feed record); the
-    kernels' arguments (:mod:`~cdslm_gym.envs.step_kernels`' NamedTuples): ``path_arrays``
+    kernels' arguments (:mod:`~cdslm_gym.envs.step_kernels`' NamedTuples):
+    ``model_arrays`` (the MuJoCo data's views), ``path_arrays``
     and ``lookahead_table`` (the path's), ``reference_arrays`` (the reference's),
     ``command_limits`` (the world's), ``measure_consts`` (this physics').
     """
@@ -140,6 +141,7 @@ class Physics:
         self._command_fn = self._measure_fn = None  # the kernels bound to a world's types
         self._measure_fns: dict = {}  # measure's compiled functions by argument types
         self.path_arrays = self.lookahead_table = self.reference_arrays = None
+        self.model_arrays = None
         self.command_limits: CommandLimits | None = None
         self._counts = np.zeros(3, dtype=np.int64)  # step_kernels.command's
         # the lookahead points are every stride-th row of an equal-arc table (~0.25 mm)
@@ -222,6 +224,7 @@ class Physics:
         sim = self.sim_for(scene)
         self.has_obstacles = bool(scene is not None and scene.obstacles)
         self._view = self._model_view(sim)
+        self.model_arrays = self._view["kernel"]
         if self._is_mujoco:
             self.control_period = sim.control_period
         self._bind_kernels(path_type)
@@ -402,7 +405,7 @@ class Physics:
         q = self._q_list
         qd = self.qdot
         # the tip is finite: a diverged physics step never gets here
-        r = self._measure_fn(self._view["kernel"], self.path_arrays, self.reference_arrays,
+        r = self._measure_fn(self.model_arrays, self.path_arrays, self.reference_arrays,
                              self.measure_consts, self.feed, q[-2], q[-1], qd[0], qd[1],
                              self._foot_arc, clear_tip, clear_body, out)
         self._foot_arc = r.foot_arc

@@ -102,6 +102,7 @@ class TipFollowVectorEnv(VectorEnv):
         self.robot, self.path, self.reference = env.robot, env.path, env.reference
         self.max_feed = env.max_feed
         self._state_ready = False
+        self._bound: dict = {}  # the kernels compiled for this env's argument types
         self._capacity = 0
         self.render_mode = None
 
@@ -177,7 +178,17 @@ class TipFollowVectorEnv(VectorEnv):
     def close_extras(self, **kwargs):
         self.env.close()
 
-    # ------------------------------------------------------------------ record / replay
+    # ------------------------------------------------------------------ the kernels
+    def _run(self, kernel, *args) -> None:
+        """``kernel(*args)``, compiled for these argument types at its first call
+        (:func:`step_kernels.compiled_for`: numba's dispatch would type the NamedTuple
+        arguments on every call, 0.1-0.6 ms each); every call passes the same types
+        (C-contiguous float64 and int64 arrays, the physics' structures, floats)."""
+        fn = self._bound.get(kernel)
+        if fn is None:
+            fn = self._bound[kernel] = step_kernels.compiled_for(kernel, *args)
+        fn(*args)
+
     def _grow(self, capacity: int, fresh: bool = False) -> None:
         """Room for ``capacity`` records per env (the rows of ``FeedRecord``'s arrays)."""
         N = self.num_envs
@@ -200,9 +211,9 @@ class TipFollowVectorEnv(VectorEnv):
         feed, action_sq = np.empty(N), np.empty(N)
         q = np.empty((N, self.robot.n_joints))
         counts = np.empty((N, 3), dtype=np.int64)
-        step_kernels.command_many(np.ascontiguousarray(a), self._feed, self._q,
-                                  self.physics.command_limits, self._rec_feed,
-                                  self._rec_angles, self._n_rec, feed, action_sq, q, counts)
+        self._run(step_kernels.command_many, np.ascontiguousarray(a), self._feed, self._q,
+                  self.physics.command_limits, self._rec_feed, self._rec_angles, self._n_rec,
+                  feed, action_sq, q, counts)
         self._n_rec = counts[:, 2].copy()
         return feed, action_sq, q, counts[:, 0].copy(), counts[:, 1].copy()
 
@@ -225,12 +236,11 @@ class TipFollowVectorEnv(VectorEnv):
                          np.empty((m, self._obs.shape[1]), dtype=np.float32))
         res = Measured(*(np.empty(m) for _ in range(7)), np.empty((m, 4)))
         clear = self.env.clearance_radius
-        step_kernels.measure_many(model, physics.path_arrays, physics.reference_arrays,
-                                  physics.measure_consts, np.ascontiguousarray(feed),
-                                  np.ascontiguousarray(q[:, -2:]),
-                                  np.ascontiguousarray(self._qdot[sel]),
-                                  np.ascontiguousarray(self._foot_arc[sel]), clear, clear,
-                                  out, res)
+        self._run(step_kernels.measure_many, model, physics.path_arrays,
+                  physics.reference_arrays, physics.measure_consts, np.ascontiguousarray(feed),
+                  np.ascontiguousarray(q[:, -2:]), np.ascontiguousarray(self._qdot[sel]),
+                  np.ascontiguousarray(self._foot_arc[sel]), float(clear), float(clear), out,
+                  res)
         self._kp[sel], self._rot[sel], self._ref_kp[sel] = (out.key_points, out.tip_rotation,
                                                             out.reference_key_points)
         self._obs[sel] = out.obs
