@@ -384,6 +384,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             "is_success": False,
         }
         info.update(terms)
+        info.update(self.task.extra_info(self.physics))  # the task's own entries
         return info
 
     # ------------------------------------------------------------------ the task's parts

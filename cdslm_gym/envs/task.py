@@ -25,7 +25,7 @@ from cdslm_gym.envs.config import ObservationConfig, RewardConfig
 from cdslm_gym.envs.physics import Physics
 
 __all__ = ["Task", "PathTask", "ObservationEntry", "REWARD_NAMES", "total_reward",
-           "register", "TASK_SPECS"]
+           "register", "TASK_SPECS", "path_observation_entries"]
 
 # the path-following reward terms, in the order they are summed
 REWARD_NAMES = ("reward_tip", "reward_body", "reward_progress", "reward_collision",
@@ -47,6 +47,25 @@ class ObservationEntry(NamedTuple):
     unit: str
     low: float
     high: float
+
+
+def path_observation_entries(env) -> tuple[ObservationEntry, ...]:
+    """The path observation's entries for ``env`` (its robot and observation config), in
+    the order of :func:`~cdslm_gym.envs.step_kernels.observation`'s layout, which is
+    ``Physics.obs``. Bounds are physical limits, wide enough that no state leaves them:
+    joints within their limit, velocities below 1000 rad/s, positions within 10 m of the
+    tip. :class:`PathTask`'s observation; other tasks take entries from it by name."""
+    obs: ObservationConfig = env.observation_config
+    lim, span = env.robot.joint_limit, 10.0
+    return (ObservationEntry("terminal_angles", 2, "rad", -lim, lim),
+            ObservationEntry("terminal_velocities", 2, "rad/s", -1e3, 1e3),
+            ObservationEntry("feed", 1, "m", 0.0, env.robot.total_length),
+            ObservationEntry("progress", 1, "-", 0.0, 1.0),
+            ObservationEntry("lookahead", 3 * obs.n_lookahead, "m", -span, span),
+            ObservationEntry("tip_error", 3, "m", -span, span),
+            ObservationEntry("reference_tip", 3, "m", -span, span),
+            ObservationEntry("clearance", 2, "m", -1.0, obs.clearance_radius),
+            ObservationEntry("cable_slack", 4, "m", 0.0, 1.0))
 
 
 # Gymnasium registrations, filed by the tasks' modules (cdslm_gym.envs.register_envs)
@@ -96,6 +115,11 @@ class Task:
         """``(terminated, is_success)`` in the current state."""
         raise NotImplementedError
 
+    def extra_info(self, physics: Physics) -> dict:
+        """The task's own ``info`` entries in the current state, added to the env's (at
+        reset and every step); none by default."""
+        return {}
+
 
 class PathTask(Task):
     """Follow the world's path with the tip, the body on the exact tip-following's
@@ -135,21 +159,7 @@ class PathTask(Task):
         physics.load(*self.make_world(rng))
 
     def observation_entries(self) -> tuple[ObservationEntry, ...]:
-        """The path observation (:func:`~cdslm_gym.envs.step_kernels.observation`'s
-        layout). Bounds are physical limits, wide enough that no state leaves them:
-        joints within their limit, velocities below 1000 rad/s, positions within 10 m of
-        the tip."""
-        obs: ObservationConfig = self.env.observation_config
-        lim, span = self.env.robot.joint_limit, 10.0
-        return (ObservationEntry("terminal_angles", 2, "rad", -lim, lim),
-                ObservationEntry("terminal_velocities", 2, "rad/s", -1e3, 1e3),
-                ObservationEntry("feed", 1, "m", 0.0, self.env.robot.total_length),
-                ObservationEntry("progress", 1, "-", 0.0, 1.0),
-                ObservationEntry("lookahead", 3 * obs.n_lookahead, "m", -span, span),
-                ObservationEntry("tip_error", 3, "m", -span, span),
-                ObservationEntry("reference_tip", 3, "m", -span, span),
-                ObservationEntry("clearance", 2, "m", -1.0, obs.clearance_radius),
-                ObservationEntry("cable_slack", 4, "m", 0.0, 1.0))
+        return path_observation_entries(self.env)
 
     def get_observation(self, physics: Physics) -> np.ndarray:
         return physics.obs  # the path observation, measured with the state

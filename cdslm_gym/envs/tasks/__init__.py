@@ -4,7 +4,7 @@ A new task: its module here, and its name in ``TASK_MODULES``."""
 
 from importlib import import_module
 
-TASK_MODULES = ("tip_follow", "obstacle_course")
+TASK_MODULES = ("tip_follow", "obstacle_course", "reach")
 
 for _name in TASK_MODULES:
     import_module(f"{__name__}.{_name}")
