@@ -34,6 +34,10 @@ cdslm_gym/ObstacleCourse-v0:
   <<: *tipfollow
   n_timesteps: !!float 5e5
 
+# Reach: TipFollow's settings, not tuned yet.
+cdslm_gym/Reach-v0:
+  <<: *tipfollow
+
 # The kinematic backend: log_std_init -2 (noise 0.14). At -1 the noise on the terminal
 # commands walks the tip off the path (every follower replays it): 200 k steps on the
 # spiral left PPO at 13.2 and 11.0 mm tip RMSE (seeds 0 and 1), at -2 at 2.9 and 4.4 mm.
@@ -49,3 +53,6 @@ cdslm_gym/ObstacleCourse-v0@kinematic:
   <<: *kinematic
   n_timesteps: !!float 3e5
   learning_rate: !!float 1e-4
+
+cdslm_gym/Reach-v0@kinematic:
+  <<: *kinematic

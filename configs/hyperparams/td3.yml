@@ -24,3 +24,7 @@ cdslm_gym/TipFollow-v0: &tipfollow
 cdslm_gym/ObstacleCourse-v0:
   <<: *tipfollow
   n_timesteps: !!float 3e5
+
+# Reach: TipFollow's settings, not tuned yet.
+cdslm_gym/Reach-v0:
+  <<: *tipfollow
