@@ -245,3 +245,25 @@ def test_agents_evaluate_the_baseline(tmp_path):
     (row,) = ev.evaluate(None, ENV_ID, backend="kinematic", episodes=2, out=tmp_path,
                          plots=False)
     assert row["success_rate"] == 1.0 and row["tip_max_mm"] < 1e-5
+
+
+def test_safety_terms_agree_with_the_path_tasks():
+    """The collision, limit and ctrl terms: task.safety_terms (Reach's) and PathTask's
+    inline copy of them on the path envs' step."""
+    from cdslm_gym.envs.task import safety_terms
+    from cdslm_gym.envs.tasks.tip_follow import TipFollowEnv
+
+    path_task = TipFollowEnv(backend="kinematic", collision_weight=3.0, limit_weight=0.7,
+                             ctrl_weight=0.2).task
+    reach = ReachEnv(backend="kinematic", collision_weight=3.0, limit_weight=0.7,
+                     ctrl_weight=0.2).task
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        collision, hits = float(rng.integers(2)), int(rng.integers(3))
+        slack, action_sq = rng.uniform(0, 1e-3), rng.uniform(0, 3)
+        ours = path_task.reward_terms(0.0, 0.0, 0.0, collision, hits, slack, action_sq,
+                                      math.exp)
+        theirs = reach.reward_terms(0.1, 0.0, 0.0, collision, hits, slack, action_sq)
+        shared = safety_terms(-3.0, -0.7, -0.2, collision, hits, slack, action_sq)
+        for k, v in shared.items():
+            assert ours[k] == v == theirs[k], k

@@ -25,11 +25,24 @@ from cdslm_gym.envs.config import ObservationConfig, RewardConfig
 from cdslm_gym.envs.physics import Physics
 
 __all__ = ["Task", "PathTask", "ObservationEntry", "REWARD_NAMES", "total_reward",
-           "register", "TASK_SPECS", "path_observation_entries"]
+           "register", "TASK_SPECS", "path_observation_entries", "safety_terms"]
 
 # the path-following reward terms, in the order they are summed
 REWARD_NAMES = ("reward_tip", "reward_body", "reward_progress", "reward_collision",
                 "reward_limit", "reward_ctrl")
+
+
+def safety_terms(collide, limit, ctrl, collision, limit_hits, pulling_slack,
+                 action_sq) -> dict:
+    """The reward terms every task shares, from their coefficients (``collide = -
+    collision_weight``, ``limit = -limit_weight``, ``ctrl = -ctrl_weight``) and inputs,
+    floats or ``(m,)`` arrays alike: collision (0/1), joint-limit hits, excess
+    pulling-cable slack (m, counted per 1 mm) and |action|^2. :meth:`PathTask.reward_terms`
+    writes the same three inline, on the path envs' step (0.4 us per step faster, measured;
+    ``tests/test_task_reach.py`` checks they agree)."""
+    return {"reward_collision": collide * collision,
+            "reward_limit": limit * (limit_hits + pulling_slack / 1e-3),
+            "reward_ctrl": ctrl * action_sq}
 
 
 def total_reward(terms: dict):

@@ -16,7 +16,13 @@ from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import as_float_array, check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
 from cdslm_gym.envs.physics import Physics
-from cdslm_gym.envs.task import ObservationEntry, Task, path_observation_entries, register
+from cdslm_gym.envs.task import (
+    ObservationEntry,
+    Task,
+    path_observation_entries,
+    register,
+    safety_terms,
+)
 from cdslm_gym.tipfollow import ReferenceTable, TipFollower
 
 __all__ = ["REACH_REWARD_NAMES", "ReachPlan", "UnreachableTarget", "draw_target",
@@ -333,9 +339,8 @@ class Reach(Task):
             "reward_distance": dist * distance,
             "reward_approach": appr * approach,
             "reward_success": bonus * success,
-            "reward_collision": collide * collision,
-            "reward_limit": limit * (limit_hits + pulling_slack / 1e-3),
-            "reward_ctrl": ctrl * action_sq,
+            **safety_terms(collide, limit, ctrl, collision, limit_hits, pulling_slack,
+                           action_sq),
         }
 
     def get_reward(self, physics: Physics, arc_advance: float, action_sq: float,
@@ -382,11 +387,10 @@ class ReachEnv(CDSLMEnv):
     ``Box(-1, 1, (3,), float32)`` (``action_mode="terminal"``), as
     :class:`~cdslm_gym.envs.CDSLMEnv`:
 
-    | index | action | maps to | unit |
-    |-------|--------|---------|------|
-    | 0 | feed advance | ``(a + 1) / 2 * feed_step`` (``a * feed_step`` with retraction) | m |
-    | 1 | terminal theta_(2n-1) increment | ``a * max_joint_step`` | rad |
-    | 2 | terminal theta_(2n) increment | ``a * max_joint_step`` | rad |
+    | index | action | unit |
+    |-------|--------|------|
+    | 0 | feed advance ``(a + 1) / 2 * feed_step`` (``a * feed_step`` with retraction) | m |
+    | 1, 2 | terminal theta_(2n-1), theta_(2n) increments ``a * max_joint_step`` | rad |
 
     ``action_mode="full"``: ``Box(-1, 1, (1 + 2n,))``, the feed and increments of all 2n
     joints (no replay).
