@@ -23,6 +23,12 @@ def test_reproduce_prints_both_tables_and_writes_figures(tmp_path, capsys):
         "tip_rmse_m"]
     lines = (tmp_path / "metrics.csv").read_text().splitlines()
     assert len(lines) == 127  # header + feeds 0..125
+    # issue #13 item 5: the two readings of Table 3's interpolation, printed and written
+    assert "Table 3, two readings of the interpolation" in out
+    readings = doc["table3_readings"]
+    assert [r["reading"] for r in readings["rows"]] == ["ours", "fig8-literal", "fig8-literal"]
+    assert " ".join(readings["verdict"].split()) in " ".join(out.split())
+    assert "fig8_literal_arc1mm_interp_tip_error_m" in lines[0].split(",")
 
 
 def test_bench_env_prints_every_row(capsys):
