@@ -284,9 +284,14 @@ class SolverOptions:
     """Time step and solver of the MuJoCo model.
 
     Attributes:
-        timestep: MuJoCo time step, s. Default 0.004. Range (0, 0.05].
+        timestep: MuJoCo time step, s. Default 0.004. Range (0, 0.05]. The stiff cables
+            of ``"pair"`` and ``"ideal"`` need it; the softer ``"tensioned"`` drive (at
+            its defaults) also runs stably at 0.008 s (the spiral's tip error unchanged,
+            no warning under random commands; 0.016 s diverged), half the steps.
         n_substeps: MuJoCo steps per control period (the period of one ``CDSLMSim.step``
-            and of one environment step). Default 5, so the control period is 0.02 s.
+            and of one environment step). Default 5, so the control period is 0.02 s
+            (``CDSLMSim(control_substeps=...)`` overrides it; the paper's 0.16 s,
+            :data:`PAPER_CONTROL_PERIOD`, is 40 at 0.004 s).
         integrator: one of "euler", "implicit", "implicitfast", "rk4". Default "euler"
             (semi-implicit, joint damping implicit): as stable here as "implicitfast" and
             five times cheaper in water, where implicitfast differentiates the ellipsoid
