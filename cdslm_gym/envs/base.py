@@ -193,7 +193,8 @@ class CDSLMEnv(gym.Env, EzPickle):
                  terminate_on_collision: bool = True, terminate_on_divergence: bool = True,
                  clearance_radius: float = 0.05, water: bool = True, current=(0.0, 0.0, 0.0),
                  drive: str = "pair", command_chain: str = "universal",
-                 success_tolerance: float = 0.01,
+                 drive_options: dict | None = None, timestep: float = 0.004,
+                 control_period: float | str = 0.02, success_tolerance: float = 0.01,
                  reference_resolution: float = 5e-4, render_mode: str | None = None,
                  width: int = 480, height: int = 480, camera: str = "overview",
                  reward=None, physics=None, observation=None, action=None,
@@ -384,6 +385,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             "is_success": False,
         }
         info.update(terms)
+        info.update(self.physics.drive_info())  # the tensioned drive's (else none)
         info.update(self.task.extra_info(self.physics))  # the task's own entries
         return info
 

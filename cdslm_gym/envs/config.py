@@ -8,13 +8,16 @@ arguments (which fill them) or as groups (``reward=RewardConfig(...)`` or a dict
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int, check_real
+from cdslm_gym.sim.options import DRIVES, PAPER_CONTROL_PERIOD, RobotPhysics, SolverOptions
+from cdslm_gym.sim.simulator import substeps_for
 
 __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig", "GROUPS",
-           "split_groups"]
+           "split_groups", "DRIVE_OPTIONS", "PHYSICS_VERSIONS"]
 
 
 def _choice(name: str, value, allowed: tuple) -> None:
@@ -65,6 +68,23 @@ class RewardConfig:
                 if f.name.endswith("_weight")}
 
 
+#: The drive's options (``PhysicsConfig.drive_options``): the fields of
+#: :class:`~cdslm_gym.sim.RobotPhysics` of the tensioned drive; ``pretension`` is every
+#: drive's (None: 50 N pair / ideal, 300 N tensioned).
+DRIVE_OPTIONS = ("pretension", "spring_stiffness", "cable_diameter", "cable_modulus",
+                 "sheath_length", "motor_speed", "motor_torque", "feedforward")
+_ALL_DRIVES = ("pretension",)
+
+#: The physics defaults of each registered version (the ``kwargs`` every task's ids add,
+#: ``cdslm_gym/<Task>-<version>``): v0 is the first release's (pair drive, 20 ms period,
+#: 4 ms step); v1 the tensioned drive with its load feed-forward at the paper's control
+#: period with an 8 ms MuJoCo step (issue #13; the figures in the envs' Version History).
+PHYSICS_VERSIONS: dict[str, dict] = {
+    "v0": {},
+    "v1": {"drive": "tensioned", "control_period": "paper", "timestep": 0.008},
+}
+
+
 @dataclass(frozen=True)
 class PhysicsConfig:
     """How a state follows from a command.
@@ -74,9 +94,22 @@ class PhysicsConfig:
     | backend | ``"mujoco"`` | ``"mujoco"`` (cables, motors, water) or ``"kinematic"`` |
     | water | True | physics in water (mujoco backend) |
     | current | (0, 0, 0) | (3,) m/s water current, each in [-10, 10] (mujoco backend) |
-    | drive | ``"pair"`` | ``"pair"`` (a motor per cable pair, Fig. 2) or ``"ideal"`` |
+    | drive | ``"pair"`` | ``"pair"`` (a motor per pair, Fig. 2), ``"ideal"``, ``"tensioned"`` |
+    | drive_options | None | a dict of :data:`DRIVE_OPTIONS` (``RobotPhysics``'s fields) |
     | command_chain | ``"universal"`` | ``"universal"`` or ``"paper"`` (Eq. 2-4 per angle) |
     | reference_resolution | 5e-4 | m, feed grid of the reference, [1e-5, link length] |
+    | timestep | 0.004 | s, MuJoCo's time step, (0, 0.05] |
+    | control_period | 0.02 | s per env step, whole time steps, or ``"paper"`` (0.16 s) |
+
+    ``drive="tensioned"`` is the paper's pair unit with a preloaded spring in series with
+    every cable (:class:`~cdslm_gym.sim.RobotPhysics`); ``drive_options`` sets its
+    parameters by name, e.g. ``{"pretension": 200.0, "motor_speed": 523.6,
+    "feedforward": False}`` (``pretension`` also for ``"pair"`` and ``"ideal"``; the
+    others only for ``"tensioned"``: ValueError otherwise). The control period is given in
+    seconds, not MuJoCo steps, so that it stays the same when the time step changes
+    (``control_substeps``, the steps per period, follows from both; the paper's 0.16 s is
+    40 steps of 4 ms or 20 of 8 ms). The kinematic backend takes the control period (its
+    joint rates are the commanded change per period) and ignores the rest of the drive.
     """
 
     backend: str = "mujoco"
@@ -85,12 +118,15 @@ class PhysicsConfig:
     drive: str = "pair"
     command_chain: str = "universal"
     reference_resolution: float = 5e-4
+    drive_options: dict | None = None
+    timestep: float = 0.004
+    control_period: float | str = 0.02
 
     def __post_init__(self):
         if self.backend not in ("mujoco", "kinematic"):
             raise ValueError(f"backend must be 'mujoco' or 'kinematic', got {self.backend!r}")
-        if self.drive not in ("pair", "ideal"):
-            raise ValueError(f"drive must be 'pair' or 'ideal', got {self.drive!r}")
+        if self.drive not in DRIVES:
+            raise ValueError(f"drive must be one of {DRIVES}, got {self.drive!r}")
         if self.command_chain not in ("paper", "universal"):
             raise ValueError(f"command_chain must be 'paper' or 'universal', got "
                              f"{self.command_chain!r}")
@@ -102,6 +138,60 @@ class PhysicsConfig:
         object.__setattr__(self, "water", bool(self.water))
         object.__setattr__(self, "reference_resolution", check_real(
             "reference_resolution", self.reference_resolution, low=1e-5, high=1.0))
+        object.__setattr__(self, "drive_options", self._checked_options())
+        object.__setattr__(self, "timestep", check_real(
+            "timestep", self.timestep, low=0.0, high=0.05, low_open=True))
+        period = self.control_period
+        if isinstance(period, str):
+            if period != "paper":
+                raise ValueError(f"control_period must be a time in s or 'paper' "
+                                 f"({PAPER_CONTROL_PERIOD} s), got {period!r}")
+            period = PAPER_CONTROL_PERIOD
+        period = check_real("control_period", period, low=0.0, high=60.0, low_open=True)
+        try:
+            substeps_for(period, self.timestep)  # a whole number of time steps
+        except ValueError:
+            raise ValueError(f"control_period must be a whole number of time steps of "
+                             f"timestep = {self.timestep} s, got {period} s "
+                             f"({period / self.timestep:.6g} steps)") from None
+        object.__setattr__(self, "control_period", period)
+
+    def _checked_options(self) -> dict | None:
+        """``drive_options`` checked: a dict of :data:`DRIVE_OPTIONS` this drive takes,
+        each value as ``RobotPhysics`` checks it (its ValueError / TypeError)."""
+        opts = self.drive_options
+        if opts is None:
+            return None
+        if not isinstance(opts, Mapping):
+            raise TypeError(f"drive_options must be a dict of {DRIVE_OPTIONS} or None, got "
+                            f"{type(opts).__name__}")
+        unknown = sorted(set(opts) - set(DRIVE_OPTIONS))
+        if unknown:
+            raise ValueError(f"drive_options has unknown keys {unknown}; allowed: "
+                             f"{DRIVE_OPTIONS}")
+        if self.drive != "tensioned":
+            idle = sorted(set(opts) - set(_ALL_DRIVES))
+            if idle:
+                raise ValueError(f"drive_options {idle} act on the tensioned drive only, "
+                                 f"drive is {self.drive!r}; set drive='tensioned' or leave "
+                                 f"them out")
+        opts = dict(opts)
+        RobotPhysics(drive=self.drive, **opts)  # each value checked there
+        return opts
+
+    @property
+    def control_substeps(self) -> int:
+        """MuJoCo steps per env step, ``control_period / timestep`` (5 at the defaults,
+        20 for v1's 0.16 s at 8 ms)."""
+        return substeps_for(self.control_period, self.timestep)
+
+    def robot_physics(self) -> RobotPhysics:
+        """The :class:`~cdslm_gym.sim.RobotPhysics` of this drive and its options."""
+        return RobotPhysics(drive=self.drive, **(self.drive_options or {}))
+
+    def solver_options(self) -> SolverOptions:
+        """The :class:`~cdslm_gym.sim.SolverOptions` of this time step and period."""
+        return SolverOptions(timestep=self.timestep, n_substeps=self.control_substeps)
 
     def check(self, robot: RobotConfig) -> None:
         """The checks that need the robot: the reference grid within a link."""

@@ -37,6 +37,7 @@ from cdslm_gym.envs.step_kernels import (
 )
 from cdslm_gym.sim import SimulationDiverged, drive_kernels
 from cdslm_gym.sim.distance import DistanceQuery, new_hints
+from cdslm_gym.sim.tensioned import TensionedCommand
 from cdslm_gym.tipfollow import FEED_QUANTUM, FeedRecord, ReferenceTable
 
 __all__ = ["Physics", "StepMetrics", "LookaheadTable", "ReferenceArrays", "feed_limit"]
@@ -120,7 +121,7 @@ class Physics:
                                                                   observation)
         self.backend = config.backend
         self.cache_size = cache_size
-        self.control_period = 0.02  # s, replaced by the physics model's in mujoco mode
+        self.control_period = config.control_period  # s; the model's in mujoco mode
         self._sim = None
         self._sim_cache: list = []  # (scene, sim), most recently used last
         self.path: Path | None = None
@@ -132,7 +133,9 @@ class Physics:
         # Eq. 2-4 in closed form, L(theta)^2 = A + B cos(theta) + C sin(theta)
         cab_a, cab_b, cab_c = cable_coefficients(robot)
         self._slack_consts = SlackConsts(robot.disc_spacing, robot.cable_radius,
-                                         config.drive == "ideal",
+                                         # no geometric slack: every cable exact
+                                         # (ideal) or kept taut by its spring (tensioned)
+                                         config.drive in ("ideal", "tensioned"),
                                          config.command_chain == "universal", cab_a, cab_b,
                                          cab_c)
         self.measure_consts = MeasureConsts(self._slack_consts, observation.lookahead_spacing,
@@ -157,12 +160,19 @@ class Physics:
         self.divergence: SimulationDiverged | None = None
         self.has_obstacles = False
         self.prev_foot_arc = 0.0
+        # the tensioned drive in the physics: its cable tensions and limits in info, and
+        # with motor_speed set the step scaled down to the racks' rate (_rate_limited)
+        self.reports_drive = self._is_mujoco and config.drive == "tensioned"
+        self._limits_rate = self.reports_drive and \
+            config.robot_physics().motor_speed is not None
+        self.feed_limited = 0  # steps scaled down to the rack rate since the episode began
+        self.feed_scale = 1.0  # this step's scale, in [0, 1]
 
     # ------------------------------------------------------------------ the model
     def sim_for(self, scene):
         """The MuJoCo model of this scene (:class:`~cdslm_gym.sim.CDSLMSim`): built once
         per scene and kept for the last ``cache_size`` scenes."""
-        from cdslm_gym.sim import CDSLMSim, RobotPhysics, Scene, WaterOptions
+        from cdslm_gym.sim import CDSLMSim, Scene, WaterOptions
 
         cache = self._sim_cache
         for i, (held, sim) in enumerate(cache):
@@ -173,7 +183,8 @@ class Physics:
         cfg = self.config
         water = WaterOptions(current=cfg.current) if (cfg.water and self._is_mujoco) else None
         sim = CDSLMSim(self.robot, Scene() if scene is None else scene, water=water,
-                       physics=RobotPhysics(drive=cfg.drive), chain=cfg.command_chain)
+                       physics=cfg.robot_physics(), solver=cfg.solver_options(),
+                       chain=cfg.command_chain)
         cache.append((scene, sim))
         while len(cache) > self.cache_size:
             _, old = cache.pop(0)
@@ -221,6 +232,7 @@ class Physics:
         self.qdot = [0.0, 0.0]  # the terminal section's joint velocities, rad/s
         self._foot_arc = 0.0
         self.diverged = False
+        self.feed_limited, self.feed_scale = 0, 1.0
         sim = self.sim_for(scene)
         self.has_obstacles = bool(scene is not None and scene.obstacles)
         self._view = self._model_view(sim)
@@ -310,7 +322,10 @@ class Physics:
                 np.concatenate([ix.cable_actuators[-1], ix.cable_tendons[-1]]).astype(np.int64)),
             "feed_qpos": int(ix.feed_qpos), "joint_qpos": _as_slice(ix.joint_qpos),
             "tip_rows": np.flatnonzero(is_tip), "body_rows": np.flatnonzero(~is_tip),
-            "distance": None, "hints": new_hints(), "start": sim.save_state()}
+            "distance": None, "hints": new_hints(), "start": sim.save_state(),
+            # the drive's chain, to find the rack rate of a command before giving it
+            "planner": (TensionedCommand(sim.model, ix, self.robot, sim.physics,
+                                         sim.control_period) if self._limits_rate else None)}
         view["kernel_type"] = step_kernels.kernel_types(step_kernels.measure, view["kernel"])[0]
         return view
 
@@ -350,15 +365,19 @@ class Physics:
             ValueError: the action is not finite.
         """
         feeds, angles, n_rec = self.record.kernel_buffers()
+        saved = (feeds.copy(), angles.copy(), n_rec) if self._limits_rate else None
         q_arr = np.empty(self.robot.n_joints)
         counts = self._counts
         # the bound kernel reads a C-contiguous float64 array (a no-op for one)
-        feed, action_sq = self._command_fn(np.ascontiguousarray(a, dtype=np.float64),
-                                           self.feed, self.q, self.command_limits, feeds, angles,
-                                           n_rec, q_arr, counts)
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        feed, action_sq = self._command_fn(a, self.feed, self.q, self.command_limits, feeds,
+                                           angles, n_rec, q_arr, counts)
         clipped, limit_hits, n_rec = counts.tolist()
         if clipped < 0:
             raise ValueError(f"action must be finite, got {a.tolist()}")
+        if saved is not None:
+            feed, limit_hits, n_rec = self._rate_limited(a, feed, q_arr, limit_hits, n_rec,
+                                                         saved)
         self.record.set_count(n_rec)
         q = q_arr.tolist()
         q_prev = self._q_list
@@ -380,6 +399,84 @@ class Physics:
             self._set_qpos()
         self.metrics = self._measure()
         return action_sq, clipped, limit_hits
+
+    def _rack_rate(self, q: np.ndarray, feed: float) -> float:
+        """The largest rack displacement change (m) the tensioned drive's chain would
+        give the command ``q`` (2n,) rad at ``feed`` m from the racks' present state
+        (:meth:`CDSLMSim.rack_displacements <cdslm_gym.sim.CDSLMSim.rack_displacements>`),
+        over the rack's largest change per control period: at most 1 where the drive
+        follows it without its rate limit. The same chain, load and inputs as the
+        simulator's command, so the ratio is the one its rate limit tests."""
+        planner = self._view["planner"]
+        consts = planner.consts
+        prev = self._sim.rack_displacements()
+        tau = planner.static_load(q, feed) if planner.feedforward else np.zeros(q.size)
+        rest, rack = np.empty(2 * q.size), np.empty(q.size)
+        drive_kernels.tensioned_chain(q, tau, consts, prev, False, False, rest, rack,
+                                      np.zeros(len(drive_kernels.LIMIT_NAMES), np.int64))
+        return float(np.max(np.abs(rack - prev))) / consts.max_step
+
+    def _rate_limited(self, a: np.ndarray, feed: float, q_out: np.ndarray, limit_hits: int,
+                      n_rec: int, saved: tuple) -> tuple[float, int, int]:
+        """The step scaled down to the drive's rack rate (``motor_speed``): where the
+        command of action ``a`` (its result ``feed``, ``q_out``) would move a rack faster
+        than ``motor_speed D / (2 I)`` (Eq. 1) in one control period, the largest scale
+        ``s`` in [0, 1] (to 0.1 %, by bisection from the linear estimate) of the feed
+        advance and of the commanded joint increments together whose command, replayed
+        body included, stays within it: the tip keeps its direction at a lower speed.
+        The record is restored from ``saved`` before each try. Counted in
+        ``feed_limited``, ``feed_scale`` is ``s``. Returns the new ``(feed, joint-limit
+        hits, record count)``; ``q_out`` holds the scaled command."""
+        ratio = self._rack_rate(q_out, feed)
+        self.feed_scale = 1.0
+        if ratio <= 1.0:
+            return feed, limit_hits, n_rec
+        vals = np.clip(a, -1.0, 1.0)
+        lo, hi, s, best = 0.0, 1.0, min(1.0, 0.999 / ratio), None
+        for _ in range(40):
+            tried = self._scaled_command(vals, s, saved, q_out)
+            if self._rack_rate(q_out, tried[0]) <= 1.0:
+                lo, best = s, (tried, q_out.copy())
+            else:
+                hi = s
+            if best is not None and hi - lo <= 1e-3 * hi:
+                break
+            s = 0.5 * (lo + hi)
+        if best is None:  # s = 0 holds the last command (within the rate by construction)
+            best = (self._scaled_command(vals, 0.0, saved, q_out), q_out.copy())
+        (feed, limit_hits, n_rec), q_out[:] = best
+        self.feed_limited += 1
+        self.feed_scale = lo
+        return feed, limit_hits, n_rec
+
+    def _scaled_command(self, vals: np.ndarray, s: float, saved: tuple,
+                        q_out: np.ndarray) -> tuple[float, int, int]:
+        """:func:`step_kernels.command` of the clipped action ``vals`` with its feed
+        advance and joint increments scaled by ``s``, from the record ``saved`` (its
+        arrays and count before this step). Returns ``(feed, joint-limit hits, record
+        count)``; the joints into ``q_out``."""
+        feeds, angles, n_rec = self.record.kernel_buffers()
+        feeds[:], angles[:] = saved[0], saved[1]
+        scaled = vals * s
+        if not self.action.allow_retraction:  # the advance (v + 1) / 2 feed_step, scaled
+            scaled[0] = s * (vals[0] + 1.0) - 1.0
+        counts = self._counts
+        feed, _ = self._command_fn(scaled, self.feed, self.q, self.command_limits, feeds,
+                                   angles, saved[2], q_out, counts)
+        return feed, int(counts[1]), int(counts[2])
+
+    def drive_info(self) -> dict:
+        """The tensioned drive's read-outs for ``info`` (mujoco backend, ``drive=
+        "tensioned"``; empty otherwise): ``cable_tensions`` ((n, 4) N, a copy),
+        ``drive_limits`` (commands since reset that met each limit,
+        :meth:`CDSLMSim.drive_limits <cdslm_gym.sim.CDSLMSim.drive_limits>`),
+        ``feed_limited`` (steps of this episode scaled down to the rack rate) and
+        ``feed_scale`` (this step's scale, 1 when not limited)."""
+        if not self.reports_drive:
+            return {}
+        sim = self._sim
+        return {"cable_tensions": sim.cable_tensions(), "drive_limits": sim.drive_limits(),
+                "feed_limited": self.feed_limited, "feed_scale": self.feed_scale}
 
     def _set_qpos(self):
         """Kinematic backend: the commanded configuration is the configuration. MuJoCo's

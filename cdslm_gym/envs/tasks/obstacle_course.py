@@ -5,6 +5,7 @@ baseline's body in this env's physics (:meth:`ObstacleCourse.baseline_states`)."
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from gymnasium.utils import EzPickle
@@ -13,7 +14,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
-from cdslm_gym.envs.config import PhysicsConfig
+from cdslm_gym.envs.config import PHYSICS_VERSIONS
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import PathTask, register
 from cdslm_gym.tipfollow import ReferenceTable
@@ -105,12 +106,9 @@ class ObstacleCourse(PathTask):
         p = self._baseline
         if p is None:
             cfg = env.physics_config
-            p = self._baseline = Physics(
-                env.robot, PhysicsConfig(backend="mujoco", water=cfg.water,
-                                         current=cfg.current, drive=cfg.drive,
-                                         command_chain=cfg.command_chain,
-                                         reference_resolution=cfg.reference_resolution),
-                env.action_config, env.observation_config)
+            # this env's physics settings (drive, its options, period) in the mujoco backend
+            p = self._baseline = Physics(env.robot, replace(cfg, backend="mujoco"),
+                                         env.action_config, env.observation_config)
         p.load(path, None, max_feed, reference)
         follower = baseline_follower(p)  # YardstickPolicy(env)'s: the same angles
         limit = 100 * math.ceil(p.max_feed / p.action.feed_step) + 10
@@ -189,5 +187,7 @@ for _name in ("course_kind", "course_clearance", "course_physics", "num_courses"
               "start_course", "courses"):
     setattr(ObstacleCourseEnv, _name, _task_setting(_name))
 
-register("cdslm_gym/ObstacleCourse-v0", "cdslm_gym.envs.tasks.obstacle_course:ObstacleCourseEnv",
-         max_episode_steps=400)
+for _version, _physics in PHYSICS_VERSIONS.items():  # v0, v1: cdslm_gym.envs.config
+    register(f"cdslm_gym/ObstacleCourse-{_version}",
+             "cdslm_gym.envs.tasks.obstacle_course:ObstacleCourseEnv", kwargs=dict(_physics),
+             max_episode_steps=400)

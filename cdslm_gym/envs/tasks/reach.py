@@ -15,6 +15,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import as_float_array, check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
+from cdslm_gym.envs.config import PHYSICS_VERSIONS
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import (
     ObservationEntry,
@@ -497,4 +498,6 @@ class ReachEnv(CDSLMEnv):
         return self.task.target_distance(self.physics)
 
 
-register("cdslm_gym/Reach-v0", "cdslm_gym.envs.tasks.reach:ReachEnv", max_episode_steps=300)
+for _version, _physics in PHYSICS_VERSIONS.items():  # v0, v1: cdslm_gym.envs.config
+    register(f"cdslm_gym/Reach-{_version}", "cdslm_gym.envs.tasks.reach:ReachEnv",
+             kwargs=dict(_physics), max_episode_steps=300)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from cdslm_gym.envs.base import CDSLMEnv
+from cdslm_gym.envs.config import PHYSICS_VERSIONS
 from cdslm_gym.envs.task import PathTask, register
 
 __all__ = ["TipFollow", "TipFollowEnv"]
@@ -35,6 +36,8 @@ class TipFollowEnv(CDSLMEnv):
 
 # max_feed 0.75 m: the paper's Sect. 4 experiment (125 steps of 6 mm).
 # the vector entry point batches the kinematic backend (cdslm_gym.envs.vector)
-register("cdslm_gym/TipFollow-v0", "cdslm_gym.envs.tasks.tip_follow:TipFollowEnv",
-         vector_entry_point="cdslm_gym.envs.vector:make_vector_env",
-         kwargs={"max_feed": 0.75}, max_episode_steps=400)
+# one id per version of the physics defaults (v0 pair drive at 20 ms, v1 tensioned at 0.16 s)
+for _version, _physics in PHYSICS_VERSIONS.items():
+    register(f"cdslm_gym/TipFollow-{_version}", "cdslm_gym.envs.tasks.tip_follow:TipFollowEnv",
+             vector_entry_point="cdslm_gym.envs.vector:make_vector_env",
+             kwargs={"max_feed": 0.75, **_physics}, max_episode_steps=400)
