@@ -1,6 +1,7 @@
 """The ``cdslm-gym`` command: ``reproduce`` (the paper's Sect. 4 experiment),
 ``bench {tipfollow,sim,env}`` (our time beside the peer's, measured in one run) and
-``courses`` (a picture of ObstacleCourse courses with the baseline in them). Output paths
+``courses`` (a picture of ObstacleCourse courses with the baseline in them) and ``physics``
+(where the baseline's tip error in the physics comes from). Output paths
 are checked before any work; bad input exits with code 2 and a one-line message."""
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ COMMANDS = {
     "bench": "timings beside a peer, measured in the same run: tipfollow (solvers),\n"
              "             sim (MuJoCo step vs Ant-v5), env (env step vs Gymnasium envs)",
     "courses": "a PNG of ObstacleCourse courses with the exact baseline fed into each",
+    "physics": "the exact baseline's tip error in the physics by drive and control\n"
+               "             period, and the v1 default's split into its parts",
 }
 BENCH_HELP = {
     "tipfollow": "per-step time of every tip-following method on the paper's spiral",
@@ -102,6 +105,31 @@ def _courses(argv: list[str]) -> int:
     return 0
 
 
+def _physics(argv: list[str]) -> int:
+    ap = _parser(
+        "cdslm-gym physics",
+        "The exact baseline on the spiral (Eq. 12) in the MuJoCo model: tip RMSE / max by "
+        "drive (ideal, pair, tensioned at 100 / 200 / 300 N, without feed-forward) and "
+        "control period (20 ms, 160 ms), and the v1 default's error split into gravity, "
+        "lag, compliance and backlash; JSON and CSV under --out.",
+        "examples:\n  cdslm-gym physics\n  cdslm-gym physics --quick --out /tmp/physics")
+    ap.add_argument("--out", default="results/physics", help="output folder")
+    ap.add_argument("--quick", action="store_true",
+                    help="to 0.3 m, 160 ms only, two drives (a smoke test)")
+    args = ap.parse_args(argv)
+    try:
+        check_writable(args.out, what="--out")
+    except ValueError as exc:
+        ap.error(str(exc))
+    from cdslm_gym.tools.physics_table import format_report, run_physics
+
+    report = run_physics(args.out, quick=args.quick)
+    print(format_report(report))
+    print()
+    print("wrote:", *report.files, sep="\n  ")
+    return 0
+
+
 def _bench(argv: list[str]) -> int:
     listing = "\n".join(f"  {name:<10} {text}" for name, text in BENCH_HELP.items())
     usage = (f"usage: cdslm-gym bench {{{','.join(BENCHES)}}} [options]\n\n"
@@ -125,7 +153,7 @@ def _bench(argv: list[str]) -> int:
 
 
 def _usage() -> str:
-    lines = ["usage: cdslm-gym {reproduce,bench,courses} [options]", "",
+    lines = ["usage: cdslm-gym {reproduce,bench,courses,physics} [options]", "",
              "Tools of cdslm_gym (the cable-driven snake-like manipulator of Xue & Fan 2022).",
              "", "commands:"]
     lines += [f"  {name:<10} {text}" for name, text in COMMANDS.items()]
@@ -148,6 +176,8 @@ def main(argv: list[str] | None = None) -> int:
         return _courses(rest)
     if cmd == "bench":
         return _bench(rest)
+    if cmd == "physics":
+        return _physics(rest)
     print(f"cdslm-gym: unknown command {cmd!r}; choose one of {', '.join(COMMANDS)}\n\n"
           f"{_usage()}", file=sys.stderr)
     return 2
