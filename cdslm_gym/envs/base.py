@@ -111,7 +111,15 @@ class CDSLMEnv(gym.Env, EzPickle):
     exact baseline's at the same feed), ``progress``, ``collision``, ``clearance`` (m),
     ``feed`` (m), ``body_deviation`` (m, largest distance of a key point from the
     reference's), ``is_success``, ``action_clipped``,
-    ``limit_clipped``, ``diverged`` and the ``reward_*`` terms.
+    ``limit_clipped``, ``diverged`` and the ``reward_*`` terms. With ``drive="tensioned"``
+    in the mujoco backend (none in the kinematic one, which has no drive) also
+    ``cable_tensions`` ((n, 4) N, a copy; > 0 while taut), ``drive_limits`` (commands since
+    reset that met each motor / cable limit: speed, travel, torque, slack, tension),
+    ``feed_limited`` (steps of the episode scaled down to the racks' rate) and
+    ``feed_scale`` (this step's scale in [0, 1]): with ``drive_options["motor_speed"]``
+    (rad/s) a rack moves at most ``motor_speed D / (2 I)`` (Eq. 1) per control period, and
+    a step whose command (the replayed body included) would move one faster has its feed
+    advance and joint increments scaled down together to the largest that stays within it.
 
     ## Episode End
     Terminated when the feed reaches ``max_feed`` (``is_success`` if then the tip is within
@@ -161,7 +169,10 @@ class CDSLMEnv(gym.Env, EzPickle):
     | backend | ``"mujoco"`` | or ``"kinematic"`` |
     | water | True | physics in water |
     | current | (0, 0, 0) | (3,) m/s water current (mujoco) |
-    | drive | ``"pair"`` | the paper's drive unit (Fig. 2) or ``"ideal"`` |
+    | drive | ``"pair"`` | the paper's drive unit (Fig. 2), ``"ideal"`` or ``"tensioned"`` |
+    | drive_options | None | dict: ``pretension``, ``spring_stiffness``, ``motor_speed``, ... |
+    | timestep | 0.004 | s, MuJoCo's step |
+    | control_period | 0.02 | s per env step (whole time steps), or ``"paper"``: 0.16 s |
     | command_chain | ``"universal"`` | ``"universal"`` or ``"paper"`` (Eq. 2-4) |
 
     ``drive="pair"``: one motor pulls one cable of a pair and lets the other out as much;
@@ -175,7 +186,18 @@ class CDSLMEnv(gym.Env, EzPickle):
     (``"rgb_array"``, ``"depth_array"`` or ``"human"``), width, height, camera.
 
     ## Version History
-    * v0: initial release.
+    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep=0.008`` (issue
+      #13): the paper's pair unit with a 300 N preloaded spring in series with every
+      cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
+      an 8 ms MuJoCo step. The exact baseline's spiral tip error (``cdslm-gym physics``):
+      RMSE 0.71 mm, max 1.65 mm, against 58.2 / 115.2 mm for v0's untensioned pair at 20
+      ms (whose slack cables give its joints play) and 2.62 / 6.31 mm for the ideal drive
+      at 160 ms; 8 ms gives the same RMSE as 4 ms (max 1.44 mm) at half the MuJoCo steps.
+      What is left is lag (0.91 of 0.91 mm RMS of the tip's deviation; gravity 0.07,
+      static deflection 0.05, backlash 0: no cable went slack). ``info`` adds
+      ``cable_tensions``, ``drive_limits``, ``feed_limited`` and ``feed_scale``; every
+      result differs from v0's.
+    * v0: initial release (``drive="pair"``, 20 ms period, 4 ms step).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 25}

@@ -463,7 +463,18 @@ class ReachEnv(CDSLMEnv):
     and ``success_tolerance`` are refused (the plan sets them; see target_tolerance).
 
     ## Version History
-    * v0: initial release.
+    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep=0.008`` (issue
+      #13): the paper's pair unit with a 300 N preloaded spring in series with every
+      cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
+      an 8 ms MuJoCo step. The exact baseline's spiral tip error (``cdslm-gym physics``):
+      RMSE 0.71 mm, max 1.65 mm, against 58.2 / 115.2 mm for v0's untensioned pair at 20
+      ms (whose slack cables give its joints play) and 2.62 / 6.31 mm for the ideal drive
+      at 160 ms; 8 ms gives the same RMSE as 4 ms (max 1.44 mm) at half the MuJoCo steps.
+      What is left is lag (0.91 of 0.91 mm RMS of the tip's deviation; gravity 0.07,
+      static deflection 0.05, backlash 0: no cable went slack). ``info`` adds
+      ``cable_tensions``, ``drive_limits``, ``feed_limited`` and ``feed_scale``; every
+      result differs from v0's.
+    * v0: initial release (``drive="pair"``, 20 ms period, 4 ms step).
     """
 
     task_class = Reach

@@ -29,7 +29,8 @@ class TipFollow(PathTask):
 class TipFollowEnv(CDSLMEnv):
     """``cdslm_gym/TipFollow-v0``: follow a reference path (default the paper's spiral,
     Eq. 12; or any ``path=``, waypoints, or ``random_path=True``) in free water. See
-    :class:`~cdslm_gym.envs.CDSLMEnv` for spaces, rewards and arguments."""
+    :class:`~cdslm_gym.envs.CDSLMEnv` for spaces, rewards, arguments and the Version
+    History (v0, v1)."""
 
     task_class = TipFollow
 
