@@ -2,7 +2,14 @@
 module each in :mod:`cdslm_gym.envs.tasks`:
 
 * ``cdslm_gym/TipFollow-v0`` - :class:`TipFollowEnv`, the paper's spiral by default;
-* ``cdslm_gym/ObstacleCourse-v0`` - :class:`ObstacleCourseEnv`, a confined scene per seed.
+* ``cdslm_gym/ObstacleCourse-v0`` - :class:`ObstacleCourseEnv`, a confined scene per seed;
+* ``cdslm_gym/Reach-v0`` - :class:`~cdslm_gym.envs.tasks.reach.ReachEnv`, a target per seed.
+
+These (``ENV_IDS``) take ``backend=`` (default ``"mujoco"``); each also has an id of the
+kinematic backend, ``cdslm_gym/TipFollowKinematic-v0``, ``ObstacleCourseKinematic-v0``
+and ``ReachKinematic-v0`` (``backend="kinematic"`` in the registered kwargs), for clients
+that take an id only (CleanRL's ``--env-id``; TorchRL's ``GymEnv``, whose own ``backend``
+argument is the gym library). ``ALL_ENV_IDS`` lists both kinds.
 
 The layers: :class:`~cdslm_gym.envs.physics.Physics` (state and derived quantities),
 :class:`~cdslm_gym.envs.task.Task` (world, observation, reward, episode end) and
@@ -15,15 +22,17 @@ from gymnasium.envs.registration import register, registry
 from cdslm_gym.envs.base import CDSLMEnv, StepMetrics
 from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig, RewardConfig
 from cdslm_gym.envs.physics import Physics
-from cdslm_gym.envs.task import TASK_SPECS, PathTask, Task
+from cdslm_gym.envs.task import TASK_IDS, TASK_SPECS, PathTask, Task
 from cdslm_gym.envs.tasks.obstacle_course import ObstacleCourse, ObstacleCourseEnv
 from cdslm_gym.envs.tasks.tip_follow import TipFollow, TipFollowEnv
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_IDS",
+           "ALL_ENV_IDS",
            "register_envs", "Physics", "Task", "PathTask", "TipFollow", "ObstacleCourse",
            "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig"]
 
-ENV_IDS = tuple(TASK_SPECS)
+ENV_IDS = tuple(TASK_IDS)  # one per task, the mujoco backend by default
+ALL_ENV_IDS = tuple(TASK_SPECS)  # and the per-backend ids
 
 
 def register_envs() -> None:

@@ -16,13 +16,13 @@ from gymnasium.utils import EzPickle
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs import baseline as _baseline
-from cdslm_gym.envs.config import split_groups
+from cdslm_gym.envs.config import check_bool, split_groups
 from cdslm_gym.envs.physics import Physics, StepMetrics, feed_limit
 from cdslm_gym.envs.task import REWARD_NAMES, total_reward
 from cdslm_gym.tipfollow import TipFollower
 
 # TipFollowEnv and ObstacleCourseEnv are also importable from here (module __getattr__)
-__all__ = ["CDSLMEnv", "StepMetrics", "total_reward"]
+__all__ = ["CDSLMEnv", "StepMetrics", "total_reward", "real_array"]
 
 
 def _robot_from(robot) -> RobotConfig:
@@ -34,6 +34,31 @@ def _robot_from(robot) -> RobotConfig:
         return RobotConfig(**robot)
     raise TypeError(f"robot must be a RobotConfig, a dict of its fields or None, "
                     f"got {type(robot).__name__}")
+
+
+def real_array(name: str, value, shape: tuple) -> np.ndarray:
+    """``value`` as a float64 array of ``shape`` after checking that it holds real
+    numbers (booleans, integers, floats; a complex array raises rather than lose its
+    imaginary part with numpy's ``ComplexWarning``).
+
+    Raises:
+        TypeError: not real numbers (complex, strings, objects that are not numbers).
+        ValueError: not of ``shape`` (or ragged).
+    """
+    try:
+        raw = np.asarray(value)
+    except ValueError:  # ragged nesting
+        raise ValueError(f"{name} must be an array of shape {shape}, got {value!r}") from None
+    if raw.dtype.kind not in "biufO":
+        raise TypeError(f"{name} must be an array of real numbers, got dtype {raw.dtype} "
+                        f"({value!r})")
+    try:
+        a = raw.astype(np.float64, copy=False)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be an array of real numbers, got {value!r}") from None
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    return a
 
 
 def __getattr__(name):
@@ -213,7 +238,8 @@ class CDSLMEnv(gym.Env, EzPickle):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
-        self.terminate_on_divergence = bool(terminate_on_divergence)
+        self.terminate_on_divergence = check_bool("terminate_on_divergence",
+                                                  terminate_on_divergence)
         self.render_mode = render_mode
         self.width = check_int("width", width, low=16, high=4096)
         self.height = check_int("height", height, low=16, high=4096)
@@ -225,12 +251,31 @@ class CDSLMEnv(gym.Env, EzPickle):
                                success_tolerance=success_tolerance,
                                terminate_on_collision=terminate_on_collision,
                                **(task_kwargs or {}))
+        self._check_backend_options()
         self.physics = Physics(self.robot, self.physics_config, self.action_config,
                                self.observation_config,
                                cache_size=getattr(self.task, "cache_size", 1))
         self._spaces()
         self._viewer = None
         self._state_ready = False
+        self._terminated = self._warned_terminated = False
+
+    def _check_backend_options(self) -> None:
+        """Refuse the water options where nothing reads them: the kinematic backend
+        simulates no water, unless the task also steps the physics model (an obstacle
+        course designed around the baseline's body, ``course_physics=True``). The
+        defaults (``water=True``, no current) pass."""
+        cfg = self.physics_config
+        if cfg.backend != "kinematic" or getattr(self.task, "uses_physics_model", False):
+            return
+        if any(cfg.current):
+            raise ValueError(f"current={cfg.current!r} has no effect with "
+                             f"backend='kinematic' (no water is simulated): leave it at "
+                             f"(0, 0, 0) or use backend='mujoco'")
+        if not cfg.water:
+            raise ValueError("water=False has no effect with backend='kinematic' (no water "
+                             "is simulated): leave water at its default or use "
+                             "backend='mujoco'")
 
     def _spaces(self) -> None:
         """The action space, and the observation space and ``observation_structure`` (a
@@ -318,6 +363,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         physics = self.physics
         self.task.initialize_episode(physics, self.np_random)
         self._state_ready = True
+        self._terminated = self._warned_terminated = False
         obs = self.task.get_observation(physics)
         info = self._info(physics.metrics, dict.fromkeys(self.task.reward_names, 0.0), 0, 0)
         if self.render_mode == "human":
@@ -328,6 +374,8 @@ class CDSLMEnv(gym.Env, EzPickle):
         if not self._state_ready:
             raise RuntimeError("call reset() before step()")
         a = self._action_array(action)
+        if self._terminated and not self._warned_terminated:
+            self._warn_terminated()
         physics, task = self.physics, self.task
         action_sq, clipped, limit_hits = physics.step(a)
         if physics.diverged:
@@ -336,6 +384,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         reward, terms = task.get_reward(physics, m.foot_arc - physics.prev_foot_arc,
                                         action_sq, limit_hits)
         terminated, success = task.get_termination(physics)
+        self._terminated = self._terminated or terminated
         obs = task.get_observation(physics)
         info = self._info(m, terms, clipped, limit_hits)
         info["is_success"] = success
@@ -354,19 +403,23 @@ class CDSLMEnv(gym.Env, EzPickle):
             raise physics.divergence
         reward, terms = self.task.get_reward(physics, 0.0, action_sq, limit_hits)
         info = self._info(physics.metrics, terms, clipped, limit_hits)
+        self._terminated = True
         return self.task.get_observation(physics).copy(), reward, True, False, info
 
+    def _warn_terminated(self) -> None:
+        """Once per episode, as Gymnasium's classic-control envs (CartPole's
+        ``steps_beyond_terminated``) and its passive checker do: a step after the episode
+        ended goes on (the physics moves, the reward is paid), but says so."""
+        self._warned_terminated = True
+        gym.logger.warn("You are calling 'step()' even though this environment has already "
+                        "returned terminated = True. You should always call 'reset()' once "
+                        "you receive 'terminated = True' -- any further steps are undefined "
+                        "behavior.")
+
     def _action_array(self, action) -> np.ndarray:
-        """The action as a float64 array, after checking its shape (its finiteness is
-        checked by :func:`cdslm_gym.envs.step_kernels.command`)."""
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be an array of shape {self.action_space.shape}, "
-                             f"got {action!r}") from None
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        return a
+        """The action as a float64 array (:func:`real_array`; its finiteness is checked by
+        :func:`cdslm_gym.envs.step_kernels.command`)."""
+        return real_array("action", action, self.action_space.shape)
 
     def _info(self, m: StepMetrics, terms: dict, clipped: int, limit_hits: int) -> dict:
         info = {

@@ -10,11 +10,28 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
+import numpy as np
+
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int, check_real
 
 __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig", "GROUPS",
-           "split_groups"]
+           "split_groups", "check_bool"]
+
+
+def check_bool(name: str, value) -> bool:
+    """``value`` as a bool after checking that it is one (``True``/``False`` or a numpy
+    bool). Anything else, the strings ``"False"`` and ``"no"`` and the ints 0 and 1
+    included, raises: ``bool("False")`` is True, so a quoted YAML value would silently
+    turn the option on.
+
+    Raises:
+        TypeError: ``value`` is not a bool, naming ``name`` and the value.
+    """
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    raise TypeError(f"{name} must be a bool (True or False), got {value!r} "
+                    f"({type(value).__name__})")
 
 
 def _choice(name: str, value, allowed: tuple) -> None:
@@ -72,8 +89,8 @@ class PhysicsConfig:
     | field | default | allowed |
     |-------|---------|---------|
     | backend | ``"mujoco"`` | ``"mujoco"`` (cables, motors, water) or ``"kinematic"`` |
-    | water | True | physics in water (mujoco backend) |
-    | current | (0, 0, 0) | (3,) m/s water current, each in [-10, 10] (mujoco backend) |
+    | water | True | physics in water (mujoco backend), a bool |
+    | current | (0, 0, 0) | (3,) m/s water current, each in [-10, 10] (mujoco backend, in water) |
     | drive | ``"pair"`` | ``"pair"`` (a motor per cable pair, Fig. 2) or ``"ideal"`` |
     | command_chain | ``"universal"`` | ``"universal"`` or ``"paper"`` (Eq. 2-4 per angle) |
     | reference_resolution | 5e-4 | m, feed grid of the reference, [1e-5, link length] |
@@ -98,8 +115,12 @@ class PhysicsConfig:
                         for i, c in enumerate(self.current))
         if len(current) != 3:
             raise ValueError(f"current must have 3 components, got {self.current!r}")
+        water = check_bool("water", self.water)
+        if not water and any(current):
+            raise ValueError(f"current={self.current!r} has no effect without water "
+                             f"(water=False): leave current at (0, 0, 0) or set water=True")
         object.__setattr__(self, "current", current)
-        object.__setattr__(self, "water", bool(self.water))
+        object.__setattr__(self, "water", water)
         object.__setattr__(self, "reference_resolution", check_real(
             "reference_resolution", self.reference_resolution, low=1e-5, high=1.0))
 
@@ -141,7 +162,7 @@ class ActionConfig:
     |-------|---------|------|-------|
     | feed_step | 0.006 | m per step at full action (the paper's s) | (0, link length] |
     | max_joint_step | 8 deg | rad per step | (0, joint limit] |
-    | allow_retraction | False | - | the feed in [-feed_step, feed_step] |
+    | allow_retraction | False | - | a bool: the feed in [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | - | ``"terminal"`` (terminal pair) or ``"full"`` (2n) |
     """
 
@@ -158,7 +179,8 @@ class ActionConfig:
             "feed_step", self.feed_step, low=0.0, low_open=True))
         object.__setattr__(self, "max_joint_step", check_real(
             "max_joint_step", self.max_joint_step, low=0.0, low_open=True))
-        object.__setattr__(self, "allow_retraction", bool(self.allow_retraction))
+        object.__setattr__(self, "allow_retraction",
+                           check_bool("allow_retraction", self.allow_retraction))
 
     def check(self, robot: RobotConfig) -> None:
         """The checks that need the robot: a step within a link and the joint limit."""

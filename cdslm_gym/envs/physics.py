@@ -13,6 +13,7 @@ directly; clearance and collisions still come from MuJoCo's geom distances,
 
 from __future__ import annotations
 
+import math
 import weakref
 from typing import NamedTuple
 
@@ -265,7 +266,14 @@ class Physics:
             ref = given
         if ref is None:
             limit = self.robot.total_length if max_feed is None else max_feed
-            limit = min(limit, feed_limit(path, self.robot))
+            reach = feed_limit(path, self.robot)
+            if reach < limit:  # the path ends first: the grid (spacing L / m) stops short
+                link = self.robot.link_length
+                spacing = link / max(1, int(round(link / self.config.reference_resolution)))
+                limit = math.floor(reach / spacing + 1e-9) * spacing
+                if limit <= 0.0:
+                    raise ValueError(f"path (length {path.length:.6g} m) ends before the "
+                                     f"first reference feed {spacing:.6g} m")
             ref = ReferenceTable(path, self.robot, max_feed=limit,
                                  resolution=self.config.reference_resolution)
             self._ref_cache = {key: ref}  # keep one: random paths would pile up

@@ -20,12 +20,20 @@ from typing import NamedTuple
 import numpy as np
 
 from cdslm_gym.core.paths import Path, as_path, spiral_path
-from cdslm_gym.core.validation import check_real
-from cdslm_gym.envs.config import ObservationConfig, RewardConfig
+from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.core.validation import as_float_array, check_real
+from cdslm_gym.envs.config import ObservationConfig, RewardConfig, check_bool
 from cdslm_gym.envs.physics import Physics
 
 __all__ = ["Task", "PathTask", "ObservationEntry", "REWARD_NAMES", "total_reward",
-           "register", "TASK_SPECS", "path_observation_entries", "safety_terms"]
+           "register", "TASK_SPECS", "TASK_IDS", "path_observation_entries", "safety_terms",
+           "check_path_size", "check_max_feed", "MAX_COORDINATE", "MAX_LENGTH_FACTOR"]
+
+# the largest path an env takes: coordinates within MAX_COORDINATE m of the port and a
+# length within MAX_LENGTH_FACTOR arm lengths (the arm reaches n L; the tables of a path
+# grow with its length, 4000 entries per metre)
+MAX_COORDINATE = 100.0
+MAX_LENGTH_FACTOR = 100.0
 
 # the path-following reward terms, in the order they are summed
 REWARD_NAMES = ("reward_tip", "reward_body", "reward_progress", "reward_collision",
@@ -81,15 +89,84 @@ def path_observation_entries(env) -> tuple[ObservationEntry, ...]:
             ObservationEntry("cable_slack", 4, "m", 0.0, 1.0))
 
 
-# Gymnasium registrations, filed by the tasks' modules (cdslm_gym.envs.register_envs)
+# Gymnasium registrations, filed by the tasks' modules (cdslm_gym.envs.register_envs):
+# every id, and the tasks' plain ids (their first backend's)
 TASK_SPECS: dict[str, dict] = {}
+TASK_IDS: list[str] = []
 
 
-def register(env_id: str, entry_point: str, **spec) -> None:
-    """File ``env_id`` (Gymnasium's ``register`` arguments: ``entry_point`` and e.g.
-    ``kwargs``, ``max_episode_steps``, ``vector_entry_point``); registered with Gymnasium
-    by :func:`cdslm_gym.envs.register_envs`. Call it in the task's module."""
+def register(env_id: str, entry_point: str, *, backends: tuple[str, ...] = ("mujoco",),
+             **spec) -> None:
+    """File ``env_id`` and one id per further backend (Gymnasium's ``register``
+    arguments: ``entry_point`` and e.g. ``kwargs``, ``max_episode_steps``,
+    ``vector_entry_point``); registered with Gymnasium by
+    :func:`cdslm_gym.envs.register_envs`. Call it in the task's module.
+
+    ``env_id`` (``"cdslm_gym/Name-v0"``) is the first backend's (``backend`` left at the
+    env's default, ``"mujoco"``); each other backend ``b`` gets
+    ``"cdslm_gym/Name<B>-v0"`` (``"cdslm_gym/TipFollowKinematic-v0"``) with
+    ``backend=b`` in its ``kwargs``, for clients that take an env id only (CleanRL's
+    ``--env-id``, TorchRL's ``GymEnv``, whose own ``backend`` argument names the gym
+    library and would swallow ours)."""
+    if not backends or backends[0] != "mujoco":
+        raise ValueError(f"backends must start with the env's default 'mujoco', got "
+                         f"{backends!r}")
     TASK_SPECS[env_id] = {"id": env_id, "entry_point": entry_point, **spec}
+    TASK_IDS.append(env_id)
+    name, version = env_id.rsplit("-", 1)
+    for backend in backends[1:]:
+        kw = {**spec.get("kwargs", {}), "backend": backend}
+        bid = f"{name}{backend.capitalize()}-{version}"
+        TASK_SPECS[bid] = {"id": bid, "entry_point": entry_point, **spec, "kwargs": kw}
+
+
+def check_path_size(path, robot: RobotConfig):
+    """``path`` (a ``Path`` or ``(m, 3)`` waypoints, as given) after checking that it is
+    of a size the arm can use: every coordinate within ``MAX_COORDINATE`` = 100 m of the
+    port and its length (for waypoints: of their polyline) at most ``MAX_LENGTH_FACTOR`` =
+    100 times the arm's length n L. Checked before anything is built from it (a path of
+    1e6 m would need tens of GiB of tables).
+
+    Raises:
+        ValueError: waypoints not finite ``(m, 3)``, or the path too large (naming its
+            extent or length and the limit).
+    """
+    if isinstance(path, Path):
+        pts, length = path.vertices, path.length
+    else:
+        pts = as_float_array("path", path, last_dim=3, min_ndim=2)
+        if pts.ndim != 2:
+            raise ValueError(f"path waypoints must have shape (m, 3), got {pts.shape}")
+        length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+    extent = float(np.max(np.abs(pts))) if pts.size else 0.0
+    if extent > MAX_COORDINATE:
+        raise ValueError(f"path has a coordinate of {extent:.6g} m, beyond the "
+                         f"{MAX_COORDINATE:g} m this env takes (the arm reaches "
+                         f"{robot.total_length:g} m)")
+    limit = MAX_LENGTH_FACTOR * robot.total_length
+    if length > limit:
+        raise ValueError(f"path length {length:.6g} m exceeds {MAX_LENGTH_FACTOR:g} times "
+                         f"the arm's length n L = {robot.total_length:g} m ({limit:g} m)")
+    return path
+
+
+def check_max_feed(max_feed, robot: RobotConfig) -> float | None:
+    """``max_feed`` (m, or None: as far as the arm and path allow) within the arm's length
+    ``n_sections * link_length``; the message names both, since the registered
+    ``cdslm_gym/TipFollow-v0`` default (0.75 m, the paper's 7-section experiment) is
+    longer than an arm of one to four sections."""
+    if max_feed is None:
+        return None
+    limit = robot.total_length
+    if not isinstance(max_feed, bool) and isinstance(max_feed, int | float | np.number) \
+            and max_feed > limit:
+        raise ValueError(
+            f"max_feed must be <= the arm's length n_sections * link_length = "
+            f"{robot.n_sections} * {robot.link_length:g} = {limit:g} m, got {max_feed!r} m "
+            f"(cdslm_gym/TipFollow-v0 registers max_feed=0.75 m, the paper's experiment "
+            f"with 7 sections); pass max_feed=None (as far as the arm and path allow) or "
+            f"at most {limit:g} m")
+    return check_real("max_feed", max_feed, low=0.0, high=limit, low_open=True)
 
 
 class Task:
@@ -145,14 +222,19 @@ class PathTask(Task):
                  max_feed: float | None = None, success_tolerance: float = 0.01,
                  terminate_on_collision: bool = True):
         super().__init__(env)
-        self.random_path = bool(random_path)
-        self.fixed_path: Path | None = None if path is None and random_path else (
-            spiral_path() if path is None else as_path(path))
-        self.max_feed = None if max_feed is None else check_real(
-            "max_feed", max_feed, low=0.0, high=env.robot.total_length, low_open=True)
+        self.random_path = check_bool("random_path", random_path)
+        self.terminate_on_collision = check_bool("terminate_on_collision",
+                                                 terminate_on_collision)
+        if path is not None and self.random_path:
+            raise ValueError("path= has no effect with random_path=True (a new path is "
+                             "drawn at every reset): pass one or the other")
+        self.max_feed = check_max_feed(max_feed, env.robot)
         self.success_tolerance = check_real("success_tolerance", success_tolerance, low=0.0,
                                             high=10.0, low_open=True)
-        self.terminate_on_collision = bool(terminate_on_collision)
+        self.fixed_path: Path | None = None if self.random_path else (
+            spiral_path() if path is None else as_path(check_path_size(path, env.robot)))
+        if self.fixed_path is not None:
+            check_path_size(self.fixed_path, env.robot)  # the spline of the waypoints
         self.set_reward(env.reward_config, env.action_config.feed_step)
 
     def set_reward(self, reward: RewardConfig, feed_step: float) -> None:

@@ -14,6 +14,21 @@ the reference, the slack and the observation), and each step equals the single e
 the same actions (a test checks it to 1e-12): the single env places the arm with MuJoCo's
 forward kinematics, this one with :func:`kinematics.link_frames`, which equal MuJoCo's
 frames to 1e-15 m.
+
+Bad actions and the state after an error. Every vector env :func:`make_vector_env`
+returns checks the whole batch before any env steps (:func:`check_batch`: shape
+``(num_envs, *single shape)``, real numbers, finite): a bad batch raises ``TypeError``
+(not real numbers) or ``ValueError`` (shape; a non-finite entry, naming the env index)
+and no env has moved, so the vector env can go on with a good batch. An error raised
+*inside* an env's step after the check (a physics divergence with
+``terminate_on_divergence=False``) leaves a ``SyncVectorEnv`` with the envs before it
+stepped and the others not: reset it. ``make_vector_env(..., asynchronous=True)`` returns
+Gymnasium's ``AsyncVectorEnv`` with the same check in the main process before anything is
+sent to the workers; an error inside a worker is Gymnasium's case: the async env is then
+unusable (every later call fails, e.g. ``'NoneType' object has no attribute 'send'``)
+and must be closed and made anew. ``gymnasium.make_vec(..., vectorization_mode="async")``
+builds Gymnasium's own ``AsyncVectorEnv`` without our entry point, hence without the check
+(the single envs still refuse the bad action, in the worker).
 """
 
 from __future__ import annotations
@@ -28,11 +43,13 @@ from gymnasium.vector.utils import batch_space
 from cdslm_gym.core.kinematics import link_frames
 from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs import step_kernels
-from cdslm_gym.envs.base import CDSLMEnv
+from cdslm_gym.envs.base import CDSLMEnv, real_array
+from cdslm_gym.envs.config import check_bool
 from cdslm_gym.envs.step_kernels import Measured, MeasureOut, ModelArrays
 from cdslm_gym.envs.task import REWARD_NAMES, total_reward
 
-__all__ = ["TipFollowVectorEnv", "make_vector_env", "sb3_vec_env"]
+__all__ = ["TipFollowVectorEnv", "CheckedSyncVectorEnv", "CheckedAsyncVectorEnv",
+           "check_batch", "make_vector_env", "sb3_vec_env"]
 
 _INFO_KEYS = ("tip_error", "reference_tip_error", "progress", "collision", "clearance", "feed",
               "body_deviation", "action_clipped", "limit_clipped", "diverged", "is_success")
@@ -41,22 +58,75 @@ _UNBATCHED = {"backend": "kinematic", "random_path": False, "action_mode": "term
               "allow_retraction": False, "render_mode": None}
 
 
+def check_batch(actions, num_envs: int, single_shape: tuple) -> np.ndarray:
+    """A batch of actions as a float64 ``(num_envs, *single_shape)`` array, checked
+    whole before any env steps: real numbers (:func:`~cdslm_gym.envs.base.real_array`),
+    the shape, every entry finite.
+
+    Raises:
+        TypeError: not real numbers (e.g. complex).
+        ValueError: the wrong shape, or a NaN or inf (naming the first env that has one).
+    """
+    a = real_array("actions", actions, (num_envs, *single_shape))
+    if not np.all(np.isfinite(a)):
+        i = int(np.argmax(~np.all(np.isfinite(a.reshape(num_envs, -1)), axis=1)))
+        raise ValueError(f"actions must be finite, got {a[i].tolist()} for env {i}; no env "
+                         f"has stepped")
+    return a
+
+
+class CheckedSyncVectorEnv(gym.vector.SyncVectorEnv):
+    """Gymnasium's ``SyncVectorEnv`` that checks the whole batch (:func:`check_batch`)
+    before the first env steps: a bad action of env i leaves every env as it was (the
+    plain one would have stepped envs 0..i-1 first). An error raised inside an env's step
+    after the check leaves envs 0..i-1 stepped: reset the vector env."""
+
+    def step(self, actions):
+        check_batch(actions, self.num_envs, self.single_action_space.shape)
+        return super().step(actions)
+
+
+class CheckedAsyncVectorEnv(gym.vector.AsyncVectorEnv):
+    """Gymnasium's ``AsyncVectorEnv`` that checks the whole batch (:func:`check_batch`) in
+    the main process before sending it to the workers: a bad batch raises here and the
+    env stays usable. An error inside a worker is Gymnasium's: the env must then be closed
+    and made anew."""
+
+    def step_async(self, actions):
+        check_batch(actions, self.num_envs, self.single_action_space.shape)
+        return super().step_async(actions)
+
+
 def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
-                    **kwargs) -> VectorEnv:
+                    asynchronous: bool = False, **kwargs) -> VectorEnv:
     """The vector entry point of ``cdslm_gym/TipFollow-v0``: :class:`TipFollowVectorEnv`
     where the options allow (kinematic backend, fixed path, terminal actions, no
-    retraction, no rendering), else a ``SyncVectorEnv`` of ``num_envs`` single envs with
-    the same options."""
+    retraction, no rendering), else a :class:`CheckedSyncVectorEnv` of ``num_envs``
+    single envs with the same options (:class:`CheckedAsyncVectorEnv` with
+    ``asynchronous=True``, e.g. ``gymnasium.make_vec(id, n,
+    vectorization_mode="vector_entry_point", asynchronous=True)``). Each checks the whole
+    batch of actions before any env steps (the module's docstring says what state an
+    error leaves)."""
     num_envs = check_int("num_envs", num_envs, low=1)
+    asynchronous = check_bool("asynchronous", asynchronous)
     kwargs.setdefault("backend", "mujoco")  # the registered default
-    if all(kwargs.get(k, v) == v for k, v in _UNBATCHED.items()):
+    _check_bools(kwargs)
+    if not asynchronous and all(kwargs.get(k, v) == v for k, v in _UNBATCHED.items()):
         return TipFollowVectorEnv(num_envs, max_episode_steps=max_episode_steps, **kwargs)
 
     def single():
         return gym.make("cdslm_gym/TipFollow-v0", max_episode_steps=max_episode_steps, **kwargs)
 
-    return gym.vector.SyncVectorEnv([single] * num_envs,
-                                    autoreset_mode=AutoresetMode.SAME_STEP)
+    cls = CheckedAsyncVectorEnv if asynchronous else CheckedSyncVectorEnv
+    return cls([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+
+
+def _check_bools(kwargs: dict) -> None:
+    """The batched options that are bools, checked before they are compared with their
+    batched values (``"False" != False`` would pick the wrong vector env first)."""
+    for key in ("random_path", "allow_retraction"):
+        if key in kwargs:
+            check_bool(key, kwargs[key])
 
 
 class TipFollowVectorEnv(VectorEnv):
@@ -72,6 +142,9 @@ class TipFollowVectorEnv(VectorEnv):
             ``"kinematic"`` and ``random_path``, ``action_mode="full"``,
             ``allow_retraction`` and rendering are not batched (ValueError naming the
             argument; :func:`make_vector_env` falls back to single envs for them).
+
+    ``step`` checks the whole batch first (:func:`check_batch`): a bad batch raises before
+    any env moves, and the vector env is as it was (go on with a good batch).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -81,6 +154,7 @@ class TipFollowVectorEnv(VectorEnv):
         self.max_episode_steps = None if max_episode_steps is None else check_int(
             "max_episode_steps", max_episode_steps, low=1)
         kwargs.setdefault("backend", "kinematic")
+        _check_bools(kwargs)
         for key, allowed in _UNBATCHED.items():
             if kwargs.get(key, allowed) != allowed:
                 raise ValueError(f"TipFollowVectorEnv batches {key}={allowed!r} only, got "
@@ -140,12 +214,7 @@ class TipFollowVectorEnv(VectorEnv):
         if not self._state_ready:
             raise RuntimeError("call reset() before step()")
         N = self.num_envs
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            i = int(np.argmax(~np.all(np.isfinite(a), axis=1)))
-            raise ValueError(f"actions must be finite, got {a[i].tolist()} for env {i}")
+        a = check_batch(actions, N, self.single_action_space.shape)  # before any env moves
         env = self.env
         feed, _, q, clipped, limit_hits = self._command(a)
         # the control cost's |a|^2 in numpy's einsum order, as this env summed it before

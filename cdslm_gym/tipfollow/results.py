@@ -160,6 +160,9 @@ def follow_path(path, robot: RobotConfig | None = None, *, step: float = 0.006,
 
     Returns:
         :class:`TipFollowResult`.
+
+    Raises:
+        ValueError: a bad argument, or a path shorter than one ``step`` (naming both).
     """
     path = as_path(path)
     robot = as_robot(robot)
@@ -180,6 +183,9 @@ def follow_path(path, robot: RobotConfig | None = None, *, step: float = 0.006,
             f"= {n_steps * step:.6f} m")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if path.length < step:  # not one step to take: no result, no metrics
+        raise ValueError(f"path length {path.length:.6g} m is shorter than one feed step "
+                         f"step = {step:g} m: use a longer path or a smaller step")
     if method == "optimization":
         if np.linalg.norm(path.start) > 1e-9:
             raise ValueError(
@@ -209,6 +215,10 @@ def follow_path(path, robot: RobotConfig | None = None, *, step: float = 0.006,
             feeds.append(f)
             angles.append(q)
             targets.append(tf.solve(f).target)
+        if len(feeds) == 1:  # the path ends before the tip's first step
+            raise ValueError(f"path length {path.length:.6g} m does not serve one feed step "
+                             f"step = {step:g} m (the tip runs off its end): use a longer "
+                             f"path or a smaller step")
     return _make_result(method, step, robot, path, feeds, angles, times, finder, targets)
 
 

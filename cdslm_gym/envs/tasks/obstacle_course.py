@@ -13,7 +13,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
-from cdslm_gym.envs.config import PhysicsConfig
+from cdslm_gym.envs.config import PhysicsConfig, check_bool
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import PathTask, register
 from cdslm_gym.tipfollow import ReferenceTable
@@ -29,9 +29,7 @@ class ObstacleCourse(PathTask):
                  course_physics: bool = True, num_courses: int | None = None,
                  start_course: int = 0, **kwargs):
         super().__init__(env, **kwargs)
-        if not isinstance(course_physics, bool):
-            raise TypeError(f"course_physics must be a bool, got {course_physics!r}")
-        self.course_physics = course_physics
+        self.course_physics = check_bool("course_physics", course_physics)
         self.course_kind = course_kind
         self.course_clearance = check_real("course_clearance", course_clearance, low=0.0,
                                            high=0.1, low_open=True)
@@ -42,6 +40,12 @@ class ObstacleCourse(PathTask):
         self.course = None
         self.course_index: int | None = None
         self._baseline: Physics | None = None
+
+    @property
+    def uses_physics_model(self) -> bool:
+        """Whether the course is designed in the physics model (``course_physics``): its
+        water, current and drive then matter in the kinematic backend too."""
+        return self.course_physics
 
     @property
     def cache_size(self) -> int:
@@ -156,7 +160,7 @@ class ObstacleCourseEnv(CDSLMEnv):
     def __init__(self, *, course_kind: str | None = None, course_clearance: float = 0.01,
                  course_physics: bool = True, num_courses: int | None = None,
                  start_course: int = 0, **kwargs):
-        kwargs.setdefault("random_path", True)
+        _refuse_path_options(kwargs)
         task_kwargs = dict(course_kind=course_kind, course_clearance=course_clearance,
                            course_physics=course_physics, num_courses=num_courses,
                            start_course=start_course)
@@ -180,6 +184,20 @@ class ObstacleCourseEnv(CDSLMEnv):
 
 
 
+def _refuse_path_options(kwargs: dict) -> None:
+    """The path options a course sets itself: ``path`` and ``max_feed`` (None or left
+    out) and ``random_path`` (True, a new course per reset, or left out) pass; any other
+    value has no effect and raises ValueError (``random_path`` a non-bool: TypeError)."""
+    random_path = check_bool("random_path", kwargs.setdefault("random_path", True))
+    if not random_path:
+        raise ValueError("random_path=False has no effect with ObstacleCourse: each course "
+                         "draws its own path; for a fixed set of courses pass num_courses=")
+    for key in ("path", "max_feed"):
+        if kwargs.get(key) is not None:
+            raise ValueError(f"{key}={kwargs[key]!r} has no effect with ObstacleCourse: "
+                             f"each course sets its own path and max feed")
+
+
 def _task_setting(name: str) -> property:
     return property(lambda env: getattr(env.task, name),
                     doc=f"The task's ``{name}`` (:class:`ObstacleCourse`).")
@@ -190,4 +208,4 @@ for _name in ("course_kind", "course_clearance", "course_physics", "num_courses"
     setattr(ObstacleCourseEnv, _name, _task_setting(_name))
 
 register("cdslm_gym/ObstacleCourse-v0", "cdslm_gym.envs.tasks.obstacle_course:ObstacleCourseEnv",
-         max_episode_steps=400)
+         backends=("mujoco", "kinematic"), max_episode_steps=400)

@@ -15,6 +15,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import as_float_array, check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
+from cdslm_gym.envs.config import check_bool
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import (
     ObservationEntry,
@@ -206,9 +207,10 @@ class Reach(Task):
                              "max_feed must be left out")
         robot = env.robot
         self.random_path = True  # a new plan every episode
-        self.terminate_on_collision = bool(terminate_on_collision)
-        self.terminate_on_success = bool(terminate_on_success)
-        self.observe_plan = bool(observe_plan)
+        self.terminate_on_collision = check_bool("terminate_on_collision",
+                                                 terminate_on_collision)
+        self.terminate_on_success = check_bool("terminate_on_success", terminate_on_success)
+        self.observe_plan = check_bool("observe_plan", observe_plan)
         x_range = tuple(float(v) for v in as_float_array("target_x_range", target_x_range))
         if len(x_range) != 2:
             raise ValueError(f"target_x_range must be (low, high) m, got {target_x_range!r}")
@@ -497,4 +499,5 @@ class ReachEnv(CDSLMEnv):
         return self.task.target_distance(self.physics)
 
 
-register("cdslm_gym/Reach-v0", "cdslm_gym.envs.tasks.reach:ReachEnv", max_episode_steps=300)
+register("cdslm_gym/Reach-v0", "cdslm_gym.envs.tasks.reach:ReachEnv",
+         backends=("mujoco", "kinematic"), max_episode_steps=300)

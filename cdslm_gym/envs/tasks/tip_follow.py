@@ -13,16 +13,22 @@ __all__ = ["TipFollow", "TipFollowEnv"]
 
 class TipFollow(PathTask):
     """The path-following task in free water: the env's ``path`` (default the paper's
-    spiral), or with ``random_path`` a random smooth path drawn from the seed."""
+    spiral), or with ``random_path`` a random smooth path drawn from the seed, which is
+    drawn to serve feeds up to ``0.75 n L`` (:func:`~cdslm_gym.courses.random_smooth_path`'s
+    default): that is the episode's max feed unless ``max_feed`` is given."""
 
     def make_world(self, rng: np.random.Generator):
+        max_feed = self.max_feed
         if self.random_path:
             from cdslm_gym.courses import random_smooth_path
+            from cdslm_gym.courses.paths import course_max_feed
 
             path = random_smooth_path(rng, robot=self.env.robot)
+            if max_feed is None:  # the feeds the path was drawn (and checked) for
+                max_feed = course_max_feed(None, self.env.robot)
         else:
             path = self.fixed_path
-        return path, None, self.max_feed, None
+        return path, None, max_feed, None
 
 
 class TipFollowEnv(CDSLMEnv):
@@ -36,5 +42,6 @@ class TipFollowEnv(CDSLMEnv):
 # max_feed 0.75 m: the paper's Sect. 4 experiment (125 steps of 6 mm).
 # the vector entry point batches the kinematic backend (cdslm_gym.envs.vector)
 register("cdslm_gym/TipFollow-v0", "cdslm_gym.envs.tasks.tip_follow:TipFollowEnv",
+         backends=("mujoco", "kinematic"),
          vector_entry_point="cdslm_gym.envs.vector:make_vector_env",
          kwargs={"max_feed": 0.75}, max_episode_steps=400)
