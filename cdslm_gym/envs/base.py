@@ -45,10 +45,14 @@ def real_array(name: str, value, shape: tuple) -> np.ndarray:
         TypeError: not real numbers (complex, strings, objects that are not numbers).
         ValueError: not of ``shape`` (or ragged).
     """
-    try:
-        raw = np.asarray(value)
-    except ValueError:  # ragged nesting
-        raise ValueError(f"{name} must be an array of shape {shape}, got {value!r}") from None
+    if isinstance(value, np.ndarray):
+        raw = value
+    else:
+        try:
+            raw = np.asarray(value)
+        except ValueError:  # ragged nesting
+            raise ValueError(f"{name} must be an array of shape {shape}, got {value!r}") \
+                from None
     if raw.dtype.kind not in "biufO":
         raise TypeError(f"{name} must be an array of real numbers, got dtype {raw.dtype} "
                         f"({value!r})")
@@ -91,7 +95,8 @@ class CDSLMEnv(gym.Env, EzPickle):
 
     ``action_mode="full"``: ``Box(-1, 1, (1 + 2n,))``, the feed and increments of all 2n
     joints (no replay). Out-of-range actions are clipped and counted in
-    ``info["action_clipped"]``; NaN or inf raises ``ValueError``. A joint command beyond
+    ``info["action_clipped"]``; NaN or inf raises ``ValueError``, a complex (or non-numeric)
+    action ``TypeError``, and nothing steps. A joint command beyond
     +-joint_limit is held at the limit and counted in ``info["limit_clipped"]``.
 
     ## Observation Space
@@ -143,7 +148,9 @@ class CDSLMEnv(gym.Env, EzPickle):
     ``success_tolerance`` of the path and nothing collided), on collision
     (``terminate_on_collision``) or on a physics divergence (``terminate_on_divergence``;
     otherwise it raises; the diverged step returns the last finite state's observation and
-    metrics, ``info["diverged"]`` True). Truncated by ``max_episode_steps``.
+    metrics, ``info["diverged"]`` True). Truncated by ``max_episode_steps``. A step after
+    ``terminated`` goes on (the physics moves and the reward is paid) with one
+    ``gymnasium.logger.warn`` per episode, as Gymnasium's CartPole does: call ``reset``.
 
     ## Arguments
     The world and the episode (the task's):
@@ -153,7 +160,7 @@ class CDSLMEnv(gym.Env, EzPickle):
     | path | spiral (Eq. 12) | a ``Path`` or ``(m, 3)`` waypoints from the origin |
     | random_path | False | draw a random smooth path from the seed at every reset instead |
     | robot | ``RobotConfig()`` | a ``RobotConfig`` or a dict of its fields |
-    | max_feed | None | m; None: as far as the arm and path allow |
+    | max_feed | None | m; None: as far as the arm and path allow (random_path: 0.75 n L) |
     | success_tolerance | 0.01 | m, tip error at the end that counts as success |
     | terminate_on_collision | True | end the episode on a collision |
     | terminate_on_divergence | True | end it on a physics divergence (else raise) |
@@ -196,8 +203,15 @@ class CDSLMEnv(gym.Env, EzPickle):
     | reference_resolution | 5e-4 | m |
 
     A group given whole (a dataclass or a dict of its fields) takes the place of its flat
-    arguments, which must then stay at their defaults. Rendering: render_mode
-    (``"rgb_array"``, ``"depth_array"`` or ``"human"``), width, height, camera.
+    arguments, which must then stay at their defaults. Every bool argument takes ``True``
+    or ``False`` (or a numpy bool) only: a string such as ``"False"`` (quoted YAML) raises
+    ``TypeError``. An argument that has no effect raises ``ValueError``: ``path`` beside a
+    random path (``random_path`` on); ``current`` other than (0, 0, 0) without water, or
+    ``current`` or ``water`` off in the kinematic backend (except where the task steps the
+    physics model, as ObstacleCourse's ``course_physics``). A path with a coordinate beyond 100 m
+    or longer than 100 n L raises ``ValueError`` before anything is built from it.
+    Rendering: render_mode (``"rgb_array"``, ``"depth_array"`` or ``"human"``), width,
+    height, camera.
 
     ## Version History
     * v0: initial release.
