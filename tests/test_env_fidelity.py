@@ -40,6 +40,8 @@ def test_version_history_matches_registry(task):
         for key, value in physics.items():  # the docstring names every changed default
             assert spec.kwargs[key] == value
             assert f"``{key}={value!r}``".replace("'", '"') in history[version]
+        kin = gym.spec(f"cdslm_gym/{task}Kinematic-{version}")  # the per-backend id too
+        assert kin.kwargs == {**spec.kwargs, "backend": "kinematic"}
     assert PHYSICS_VERSIONS["v1"] == V1
 
 

@@ -15,7 +15,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import as_float_array, check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
-from cdslm_gym.envs.config import PHYSICS_VERSIONS
+from cdslm_gym.envs.config import PHYSICS_VERSIONS, check_bool
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import (
     ObservationEntry,
@@ -207,9 +207,10 @@ class Reach(Task):
                              "max_feed must be left out")
         robot = env.robot
         self.random_path = True  # a new plan every episode
-        self.terminate_on_collision = bool(terminate_on_collision)
-        self.terminate_on_success = bool(terminate_on_success)
-        self.observe_plan = bool(observe_plan)
+        self.terminate_on_collision = check_bool("terminate_on_collision",
+                                                 terminate_on_collision)
+        self.terminate_on_success = check_bool("terminate_on_success", terminate_on_success)
+        self.observe_plan = check_bool("observe_plan", observe_plan)
         x_range = tuple(float(v) for v in as_float_array("target_x_range", target_x_range))
         if len(x_range) != 2:
             raise ValueError(f"target_x_range must be (low, high) m, got {target_x_range!r}")
@@ -511,4 +512,4 @@ class ReachEnv(CDSLMEnv):
 
 for _version, _physics in PHYSICS_VERSIONS.items():  # v0, v1: cdslm_gym.envs.config
     register(f"cdslm_gym/Reach-{_version}", "cdslm_gym.envs.tasks.reach:ReachEnv",
-             kwargs=dict(_physics), max_episode_steps=300)
+             kwargs=dict(_physics), backends=("mujoco", "kinematic"), max_episode_steps=300)
