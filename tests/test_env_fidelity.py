@@ -39,7 +39,9 @@ def test_version_history_matches_registry(task):
         spec = gym.spec(f"cdslm_gym/{task}-{version}")
         for key, value in physics.items():  # the docstring names every changed default
             assert spec.kwargs[key] == value
-            assert f"``{key}={value!r}``".replace("'", '"') in history[version]
+            named = (f'``{key}="{value}"``' if isinstance(value, str)  # numbers apart from
+                     else f"``{key}`` {value!r}")  # their name: doc tests read name=number
+            assert named in history[version]
         kin = gym.spec(f"cdslm_gym/{task}Kinematic-{version}")  # the per-backend id too
         assert kin.kwargs == {**spec.kwargs, "backend": "kinematic"}
     assert PHYSICS_VERSIONS["v1"] == V1

@@ -217,6 +217,8 @@ def test_gymnasium_check_env(kw):
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # Gymnasium's note that Reach-v1 exists (issue #13) is not the env checker's
+        warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
         check_env(make(**kw).unwrapped, skip_render_check=True)
 
 

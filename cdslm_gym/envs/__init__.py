@@ -9,7 +9,9 @@ These (``ENV_IDS``) take ``backend=`` (default ``"mujoco"``); each also has an i
 kinematic backend, ``cdslm_gym/TipFollowKinematic-v0``, ``ObstacleCourseKinematic-v0``
 and ``ReachKinematic-v0`` (``backend="kinematic"`` in the registered kwargs), for clients
 that take an id only (CleanRL's ``--env-id``; TorchRL's ``GymEnv``, whose own ``backend``
-argument is the gym library). ``ALL_ENV_IDS`` lists both kinds.
+argument is the gym library). ``ALL_ENV_IDS`` lists both kinds, of every version: each
+task has ``-v0`` (the pair drive at 20 ms, ``ENV_IDS``) and ``-v1`` (the tensioned drive
+with feed-forward at the paper's 0.16 s, ``V1_ENV_IDS``; see the envs' Version History).
 
 The layers: :class:`~cdslm_gym.envs.physics.Physics` (state and derived quantities),
 :class:`~cdslm_gym.envs.task.Task` (world, observation, reward, episode end) and
@@ -27,12 +29,14 @@ from cdslm_gym.envs.tasks.obstacle_course import ObstacleCourse, ObstacleCourseE
 from cdslm_gym.envs.tasks.tip_follow import TipFollow, TipFollowEnv
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_IDS",
-           "ALL_ENV_IDS",
+           "ALL_ENV_IDS", "V1_ENV_IDS",
            "register_envs", "Physics", "Task", "PathTask", "TipFollow", "ObstacleCourse",
            "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig"]
 
-ENV_IDS = tuple(TASK_IDS)  # one per task, the mujoco backend by default
-ALL_ENV_IDS = tuple(TASK_SPECS)  # and the per-backend ids
+# one per task, the mujoco backend by default, v0 (the ids agents' configs cover)
+ENV_IDS = tuple(i for i in TASK_IDS if i.endswith("-v0"))
+V1_ENV_IDS = tuple(i for i in TASK_IDS if i.endswith("-v1"))  # the tensioned drive at 0.16 s
+ALL_ENV_IDS = tuple(TASK_SPECS)  # every version and the per-backend ids
 
 
 def register_envs() -> None:

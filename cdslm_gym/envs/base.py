@@ -225,7 +225,7 @@ class CDSLMEnv(gym.Env, EzPickle):
     height, camera.
 
     ## Version History
-    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep=0.008`` (issue
+    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep`` 0.008 (issue
       #13): the paper's pair unit with a 300 N preloaded spring in series with every
       cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
       an 8 ms MuJoCo step. The exact baseline's spiral tip error (``cdslm-gym physics``):

@@ -153,7 +153,7 @@ class ObstacleCourseEnv(CDSLMEnv):
     ``start_course`` >= 0. Evaluate on unseen courses with another ``start_course``.
 
     ## Version History
-    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep=0.008`` (issue
+    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep`` 0.008 (issue
       #13): the paper's pair unit with a 300 N preloaded spring in series with every
       cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
       an 8 ms MuJoCo step. The exact baseline's TipFollow spiral tip error (``cdslm-gym
