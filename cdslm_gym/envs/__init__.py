@@ -14,14 +14,18 @@ from gymnasium.envs.registration import register, registry
 
 from cdslm_gym.envs.base import CDSLMEnv, StepMetrics
 from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig, RewardConfig
+from cdslm_gym.envs.peers import PEERS, CompensatedPeer, IntegralPeer, PeerPolicy, make_peer
 from cdslm_gym.envs.physics import Physics
+from cdslm_gym.envs.suites import RESERVED_SEED_START, SUITES, EvalCase, suite_cases
 from cdslm_gym.envs.task import TASK_SPECS, PathTask, Task
 from cdslm_gym.envs.tasks.obstacle_course import ObstacleCourse, ObstacleCourseEnv
 from cdslm_gym.envs.tasks.tip_follow import TipFollow, TipFollowEnv
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_IDS",
            "register_envs", "Physics", "Task", "PathTask", "TipFollow", "ObstacleCourse",
-           "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig"]
+           "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
+           "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "make_peer",
+           "SUITES", "EvalCase", "suite_cases", "RESERVED_SEED_START"]
 
 ENV_IDS = tuple(TASK_SPECS)
 

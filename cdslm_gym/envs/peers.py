@@ -1,0 +1,198 @@
+"""Closed-loop scripted peers of the open-loop baseline: the exact tip-following
+(:class:`~cdslm_gym.envs.baseline.YardstickPolicy`'s ``"exact"``) with a correction from
+what an agent could observe, scored beside it as agents are (SB3's ``predict``).
+
+Both command all 2n joints (``action_mode="full"``) at the baseline's pace: the feed
+advances by ``feed_step``, halved (up to 30 times) where the reference angles would move
+more than ``max_joint_step`` in one step, and every joint goes to its reference angle at
+the new feed plus the peer's correction (clipped to the step; sections still in the guide
+tube straight). With a zero correction a peer's action is the full-mode baseline's.
+
+* :class:`IntegralPeer` (``"integral"``): joint-space feedback on the **measured** joint
+  angles, an integral term per joint: ``I += ki (theta_ref(feed) - theta_measured)``
+  every step, command ``theta_ref(feed') + I``. The measured angles are read from
+  ``env.unwrapped.physics`` (the MuJoCo state, ``physics.sim.joint_angles()``); the
+  whole-body observation option being added to the envs exposes the same values. ``ki``
+  = 0.2 was tuned on a *training* path (``random_smooth_path(default_rng(1))``, the
+  v0 defaults with the pair drive: 14.3 mm baseline tip RMSE; ki 0.1 / 0.2 / 0.3 / 0.5
+  gave 10.3 / 8.8 / 9.2 / 14.0 mm) and is evaluated on the held-out suite
+  (:mod:`cdslm_gym.envs.suites`).
+* :class:`CompensatedPeer` (``"compensated"``): model-based static compensation. At the
+  reference configuration (next feed, ``theta_ref``, at rest) MuJoCo's inverse dynamics
+  on a scratch ``MjData`` (``mj_forward``: ``qfrc_bias - qfrc_gravcomp``, weight minus
+  buoyancy) gives the joints' static load ``tau``; with the drive's joint stiffness
+  ``K_j = 2 k r^2`` (``k`` the section's cable stiffness, the cable actuators' kp, read
+  from the model: ``RobotPhysics.cable_stiffness`` for the pair and ideal drives; ``r``
+  ``RobotConfig.cable_radius``) the command ``theta_ref + K^-1 tau`` lands the loaded
+  joints on their reference angles. ``iterations`` > 1 refines it on the model's own
+  cable statics (``theta <- theta - K^-1 net``, ``net`` the actuator, passive and bias
+  forces at the reference under the command), which also takes up the pair drive's
+  slack where a joint's load leans on its slack cable. Zero in the kinematic backend
+  (the joints are where commanded).
+
+Neither reads the path ahead of the reference beyond what the baseline reads; both read
+the env's state (feed, path, commanded angles) as the baseline does.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from cdslm_gym.core.validation import check_int, check_real
+from cdslm_gym.envs.baseline import baseline_follower
+from cdslm_gym.tipfollow import TipFollower
+
+__all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "make_peer",
+           "reference_step"]
+
+
+def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
+    """The baseline's next feed (m) and the reference joint angles there ((2n,) rad):
+    the feed advances by ``feed_step`` (to ``max_feed``), halved up to 30 times while the
+    reference angles would move more than ``max_joint_step`` from those at the current
+    feed (:func:`~cdslm_gym.envs.baseline.baseline_action` in ``action_mode="full"``,
+    measured against the reference instead of the command)."""
+    act = physics.action
+    feed = physics.feed
+    target = min(feed + act.feed_step, physics.max_feed)
+    ref_now = follower.joint_angles(feed)
+    frac = 1.0
+    for _ in range(30):
+        f = feed + frac * (target - feed)
+        ref = follower.joint_angles(f)
+        if np.all(np.abs(ref - ref_now) <= act.max_joint_step + 1e-12) or frac < 1e-6:
+            break
+        frac *= 0.5
+    return f, ref
+
+
+class PeerPolicy:
+    """A closed-loop scripted policy with SB3's ``predict`` for one Gymnasium env made
+    with ``action_mode="full"`` (wrapped or not). Subclasses implement
+    :meth:`correction`; :meth:`reset` starts an episode (called when the feed is back at
+    0 or ``episode_start`` says so)."""
+
+    name = "peer"
+
+    def __init__(self, env):
+        u = env.unwrapped
+        if getattr(u, "action_mode", None) != "full":
+            raise ValueError(f"peer {self.name!r} commands every joint: make its env with "
+                             f"action_mode='full' (got {getattr(u, 'action_mode', None)!r})")
+        self.env = u
+        self._follower: tuple[int, TipFollower] | None = None
+
+    def follower(self) -> TipFollower:
+        """The exact follower of the env's current path (made once per path)."""
+        physics = self.env.physics
+        if self._follower is None or self._follower[0] != id(physics.path):
+            self._follower = (id(physics.path), baseline_follower(physics))
+        return self._follower[1]
+
+    def reset(self) -> None:
+        """Forget the last episode (nothing by default)."""
+
+    def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        """The ``(2n,)`` rad added to ``reference`` (the angles at the next ``feed``)."""
+        raise NotImplementedError
+
+    def action(self) -> np.ndarray:
+        """The action (float64) in the env's current state."""
+        physics = self.env.physics
+        if physics.feed == 0.0:
+            self.reset()
+        act = physics.action
+        f, ref = reference_step(physics, self.follower())
+        free = np.repeat(physics.sim.free_sections(f), 2)
+        cmd = np.where(free, ref + self.correction(physics, f, ref), 0.0)
+        df = f - physics.feed
+        a_feed = df / act.feed_step if act.allow_retraction else 2.0 * df / act.feed_step - 1.0
+        return np.concatenate([[a_feed], np.clip((cmd - physics.q) / act.max_joint_step,
+                                                 -1.0, 1.0)])
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3's ``predict``: ``(action, state)``, the action float64 (as the baseline's)."""
+        if episode_start is not None and np.any(episode_start):
+            self.reset()
+        return self.action(), state
+
+
+class IntegralPeer(PeerPolicy):
+    """The exact baseline with an integral term on each joint's measured error (module
+    docstring). ``ki``: integral gain per step, in [0, 2]; default 0.2 (tuned on a
+    training path)."""
+
+    name = "integral"
+
+    def __init__(self, env, *, ki: float = 0.2):
+        super().__init__(env)
+        self.ki = check_real("ki", ki, low=0.0, high=2.0)
+        self.integral = np.zeros(self.env.robot.n_joints)
+
+    def reset(self) -> None:
+        self.integral[:] = 0.0
+
+    def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        # the error at the current feed: the reference there minus the measured angles
+        error = self.follower().joint_angles(physics.feed) - physics.sim.joint_angles()
+        self.integral += self.ki * error
+        self.integral[~np.repeat(physics.sim.free_sections(feed), 2)] = 0.0
+        return self.integral
+
+
+class CompensatedPeer(PeerPolicy):
+    """The exact baseline commanded ``theta_ref + K^-1 tau`` (module docstring).
+    ``iterations``: refinements on the model's cable statics, 1..50 (1: the formula
+    alone); default 8."""
+
+    name = "compensated"
+
+    def __init__(self, env, *, iterations: int = 8):
+        super().__init__(env)
+        self.iterations = check_int("iterations", iterations, low=1, high=50)
+        self._scratch: dict = {}  # per model: (MjData, (2n,) 1/K)
+
+    def _model_parts(self, sim):
+        held = self._scratch.get(id(sim.model))
+        if held is None or held[0] is not sim.model:
+            r = self.env.robot.cable_radius
+            k = np.repeat(np.asarray(sim.index.section_stiffness, dtype=float), 2)
+            held = self._scratch[id(sim.model)] = (sim.model, mujoco.MjData(sim.model),
+                                                   1.0 / (2.0 * k * r * r))
+        return held[1], held[2]
+
+    def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        if physics.backend != "mujoco":
+            return np.zeros_like(reference)
+        from cdslm_gym.sim import joints_to_ctrl
+
+        sim = physics.sim
+        model, ix, robot = sim.model, sim.index, self.env.robot
+        data, k_inv = self._model_parts(sim)
+        dof, free = ix.joint_dof, np.repeat(sim.free_sections(feed), 2)
+        data.qpos[:] = sim.data.qpos
+        data.qpos[ix.feed_qpos] = feed
+        data.qpos[ix.joint_qpos] = reference
+        data.qvel[:] = 0.0
+        cmd = reference.copy()
+        lim = robot.joint_limit
+        for _ in range(self.iterations):  # theta <- theta - K^-1 net, at rest at the reference
+            joints_to_ctrl(model, np.clip(np.where(free, cmd, 0.0), -lim, lim), feed,
+                           robot=robot, index=ix, chain=physics.config.command_chain,
+                           out=data.ctrl)
+            mujoco.mj_forward(model, data)
+            net = data.qfrc_actuator[dof] + data.qfrc_passive[dof] - data.qfrc_bias[dof]
+            cmd = cmd - np.where(free, net, 0.0) * k_inv
+        return cmd - reference
+
+
+#: The peers by name (``agents.evaluate --model peer:<name>``).
+PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer}
+
+
+def make_peer(name: str, env, **kwargs) -> PeerPolicy:
+    """The peer ``name`` (a key of :data:`PEERS`) for ``env`` (``action_mode="full"``)."""
+    if name not in PEERS:
+        raise ValueError(f"peer must be one of {sorted(PEERS)}, got {name!r}")
+    return PEERS[name](env, **kwargs)
