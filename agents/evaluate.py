@@ -20,6 +20,13 @@ Writes ``report.md`` (Markdown table), ``metrics.csv`` (the table), ``episodes.c
 row per method and episode), ``steps.csv`` (one row per step), ``trajectory_3d.png`` (the
 first episode's arm and tip trajectory against the path, one panel per method) and
 ``tip_error_vs_feed.png``.
+
+Beside the baseline, the closed-loop scripted peers of :mod:`cdslm_gym.envs.peers`
+(``peer (integral)``, ``peer (compensated)``; ``--no-peers`` skips them, ``--model
+peer:<name>`` evaluates one alone) run on the same scenes in ``action_mode="full"``; the
+table gives every method's tip RMSE over the baseline's and over each peer's
+(``RMSE / baseline``, ...). ``--suite heldout`` runs named cases that training never draws
+instead of seeds, ``--path`` the user's own path (:mod:`agents.suite`).
 """
 
 from __future__ import annotations
@@ -37,7 +44,7 @@ if not __package__:  # run as a file (python agents/evaluate.py): make the packa
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from agents.common import EnvSetup, algo_class, bare_env_id, parse_key_values, resolve_env
-from agents.report import TABLE_COLUMNS, format_table, write_report
+from agents.report import SUITE_COLUMNS, TABLE_COLUMNS, format_table, write_report
 from agents.runfolder import (
     INCOMPLETE,
     load_run_config,
@@ -57,7 +64,8 @@ from cdslm_gym.tools.cliutil import (
 
 __all__ = ["TABLE_COLUMNS", "EpisodeLog", "Method", "baseline_method", "load_agent",
            "agent_method", "run_episodes", "summarize", "evaluate", "compare",
-           "evaluate_methods", "eval_setup", "build_methods", "format_table", "main"]
+           "evaluate_methods", "eval_setup", "build_methods", "format_table", "main",
+           "DEFAULT_PEERS", "peer_method", "run_methods", "add_ratios", "ratio_references"]
 
 # ----------------------------------------------------------------------------- methods
 @dataclass(frozen=True)
@@ -67,6 +75,29 @@ class Method:
     name: str
     bind: Callable
     info: dict = field(default_factory=dict)
+    env_kwargs: dict = field(default_factory=dict)  # on top of the evaluation's env
+
+
+#: The scripted peers every evaluation runs beside the baseline by default
+#: (:data:`cdslm_gym.envs.peers.PEERS`; ``--no-peers`` skips them).
+DEFAULT_PEERS = ("integral", "compensated")
+
+
+def peer_method(name: str) -> Method:
+    """The closed-loop scripted peer ``name`` (:data:`cdslm_gym.envs.peers.PEERS`) as a
+    :class:`Method`; its env is the evaluation's with ``action_mode="full"`` (same scenes
+    and seeds)."""
+    from cdslm_gym.envs.peers import PEERS, make_peer
+
+    if name not in PEERS:
+        raise ValueError(f"peer must be one of {sorted(PEERS)}, got {name!r}")
+
+    def bind(env):
+        pol = make_peer(name, env)
+        return lambda obs: pol.predict(obs, deterministic=True)[0]
+
+    return Method(f"peer ({name})", bind, {"kind": "peer", "peer": name},
+                  {"action_mode": "full"})
 
 
 def baseline_method(method: str = "exact", *, spacing: float = 1e-3) -> Method:
@@ -282,6 +313,7 @@ def summarize(logs: Sequence[EpisodeLog]) -> dict:
         "body_deviation_max_mm": 1e3 * max(float(lg.body_deviation.max()) for lg in logs),
         "success_rate": float(np.mean([lg.is_success for lg in logs])),
         "collisions": int(sum(bool(lg.collision.any()) for lg in logs)),
+        "collision_free": float(np.mean([not lg.collision.any() for lg in logs])),
         "progress": float(np.mean([lg.progress[-1] for lg in logs])),
         "episode_length": float(np.mean([lg.length for lg in logs])),
         "return": float(np.mean([lg.reward.sum() for lg in logs])),
@@ -303,19 +335,52 @@ def evaluate_methods(methods: Sequence[Method], setup: EnvSetup, *, episodes: in
     seeds = [int(seed) + i for i in range(int(episodes))]
     names = [m.name for m in methods]
     names = [n if names.count(n) == 1 else f"{n} #{i + 1}" for i, n in enumerate(names)]
-    envs = [setup.make() for _ in methods]
-    try:  # bind every method before running any, so that a bad one fails first
-        bound = [m.bind(env) for m, env in zip(methods, envs, strict=True)]
-        logs = {n: _rollouts(env, n, p, seeds) for n, env, p in zip(names, envs, bound,
-                                                                      strict=True)}
-    finally:
-        for env in envs:
-            env.close()
-    rows = [summarize(v) for v in logs.values()]
+    logs = run_methods(methods, names, setup, seeds)
+    rows = add_ratios([summarize(v) for v in logs.values()], methods)
     if out is not None:
         write_report(out, rows, logs, setup, methods, seeds, plots=plots,
                      wall=time.perf_counter() - t0)
     return rows
+
+
+def run_methods(methods: Sequence[Method], names: Sequence[str], setup: EnvSetup,
+                seeds: Sequence[int], **overrides) -> dict:
+    """``{name: [EpisodeLog, ...]}``: every method on a fresh env of ``setup`` (with
+    ``overrides`` and the method's own ``env_kwargs``), one episode per seed."""
+    envs = [setup.make(**{**overrides, **m.env_kwargs}) for m in methods]
+    try:  # bind every method before running any, so that a bad one fails first
+        bound = [m.bind(env) for m, env in zip(methods, envs, strict=True)]
+        return {n: _rollouts(env, n, p, seeds) for n, env, p in zip(names, envs, bound,
+                                                                     strict=True)}
+    finally:
+        for env in envs:
+            env.close()
+
+
+def ratio_references(methods: Sequence[Method]) -> dict[str, int]:
+    """``{"baseline": i, "<peer>": j, ...}``: the index of the first baseline and of each
+    peer among ``methods``, the references of the ratio columns."""
+    refs = {}
+    for i, m in enumerate(methods):
+        key = "baseline" if m.info.get("kind") == "baseline" else m.info.get("peer")
+        if key is not None and key not in refs:
+            refs[key] = i
+    return refs
+
+
+def add_ratios(rows: Sequence[dict], methods: Sequence[Method]) -> list[dict]:
+    """``rows`` (one per method, in order) with ``vs_<reference>``: each row's tip RMSE
+    over the reference's (the first baseline, each peer: :func:`ratio_references`) on the
+    same episodes; NaN where the reference's RMSE is 0."""
+    refs = ratio_references(methods)
+    out = []
+    for r in rows:
+        r = dict(r)
+        for key, i in refs.items():
+            ref = rows[i]["tip_rmse_mm"]
+            r[f"vs_{key}"] = r["tip_rmse_mm"] / ref if ref > 0 else float("nan")
+        out.append(r)
+    return out
 
 
 def eval_setup(agents: Sequence[Agent], env_id: str | None = None, *, config=None,
@@ -331,34 +396,75 @@ def eval_setup(agents: Sequence[Agent], env_id: str | None = None, *, config=Non
 
 
 def build_methods(models: Sequence, *, baseline_methods: Sequence[str] = ("exact",),
-                  which: str = "final", device: str = "cpu",
-                  trust_pickle: bool = False) -> tuple[list[Agent], list[Method]]:
-    """Load the models (run folders or ``.zip``; the word ``"baseline"`` is skipped) and
-    add one baseline per solver in ``baseline_methods``."""
+                  which: str = "final", device: str = "cpu", trust_pickle: bool = False,
+                  peers: Sequence[str] = DEFAULT_PEERS) -> tuple[list[Agent], list[Method]]:
+    """Load the models (run folders or ``.zip``; the word ``"baseline"`` is skipped,
+    ``"peer:<name>"`` is that scripted peer), then add one baseline per solver in
+    ``baseline_methods`` and the ``peers`` not already named."""
+    named = [str(m)[5:] for m in models if str(m).startswith("peer:")]
     agents = [load_agent(m, which=which, device=device, trust_pickle=trust_pickle)
-              for m in models if str(m) != "baseline"]
-    methods = [agent_method(a) for a in agents]
+              for m in models if str(m) != "baseline" and not str(m).startswith("peer:")]
+    methods = [agent_method(a) for a in agents] + [peer_method(p) for p in named]
     methods += [baseline_method(b) for b in baseline_methods]
+    methods += [peer_method(p) for p in peers if p not in named]
     return agents, methods
 
 
 def compare(models: Sequence, env_id: str | None = None, *, config=None, episodes: int = 3,
             seed: int = 0, out=None, baseline_methods: Sequence[str] = ("exact",),
             backend: str | None = None, env_kwargs=None, which: str = "final",
-            device: str = "cpu", plots: bool = True, trust_pickle: bool = False) -> list[dict]:
-    """Evaluate every model (run folders or ``.zip``; ``"baseline"`` entries are skipped)
-    and one baseline per solver in ``baseline_methods`` on the same seeds (the env:
+            device: str = "cpu", plots: bool = True, trust_pickle: bool = False,
+            peers: Sequence[str] = DEFAULT_PEERS, suite: str | None = None,
+            path: str | None = None) -> list[dict]:
+    """Evaluate every model (run folders or ``.zip``; ``"baseline"`` entries are skipped,
+    ``"peer:<name>"`` is a scripted peer), one baseline per solver in
+    ``baseline_methods`` and the scripted ``peers`` on the same seeds (the env:
     :func:`eval_setup`); write the report into ``out`` if given; return the table rows
-    (models first, in order, then the baselines; keys of :func:`summarize`).
-    ``trust_pickle``: see :func:`load_agent`."""
+    (models first, in order, then the baselines and peers; keys of :func:`summarize` and
+    the ``vs_*`` ratios of :func:`add_ratios`). ``trust_pickle``: see :func:`load_agent`.
+
+    With ``suite`` (a name of :data:`cdslm_gym.envs.suites.SUITES`) or ``path`` (the user's
+    path, :func:`agents.suite.load_user_path`) the methods run on those cases instead of
+    ``episodes`` seeds (:func:`agents.suite.evaluate_cases`) and the aggregated rows are
+    returned; a suite without an env (no ``env_id``, config or model) runs every id it
+    covers, each into ``out/<id's name>``."""
     _check_count("episodes", episodes, 1)
     _check_count("seed", seed, 0)
+    if suite is not None and path is not None:
+        raise ValueError("give --suite or --path, not both")
     if out is not None:
         check_writable(out, what="out")
     agents, methods = build_methods(models, baseline_methods=baseline_methods, which=which,
-                                    device=device, trust_pickle=trust_pickle)
+                                    device=device, trust_pickle=trust_pickle, peers=peers)
+    if suite is not None or path is not None:
+        return _compare_cases(agents, methods, env_id, config, env_kwargs, backend, seed,
+                              out, suite, path)
     setup = eval_setup(agents, env_id, config=config, env_kwargs=env_kwargs, backend=backend)
     return evaluate_methods(methods, setup, episodes=episodes, seed=seed, out=out, plots=plots)
+
+
+def _compare_cases(agents, methods, env_id, config, env_kwargs, backend, seed, out, suite,
+                   path) -> list[dict]:
+    """:func:`compare` on a suite's cases or the user's path."""
+    from agents.suite import TIP_FOLLOW, evaluate_cases, user_case
+    from cdslm_gym.envs.suites import suite_cases
+
+    if path is not None:
+        setup = eval_setup(agents, env_id or (None if agents or config else TIP_FOLLOW),
+                           config=config, env_kwargs=env_kwargs, backend=backend)
+        case = user_case(path, setup.env_id, seed)
+        return evaluate_cases(methods, setup, [case], out=out, title=f"path {path}")[1]
+    if env_id is None and config is None and not agents:
+        ids = sorted({c.env_id for c in suite_cases(suite)})
+        rows = []
+        for eid in ids:
+            sub = None if out is None else Path(out) / eid.split("/")[-1]
+            rows += [{"env_id": eid, **r} for r in _compare_cases(
+                agents, methods, eid, None, env_kwargs, backend, seed, sub, suite, None)]
+        return rows
+    setup = eval_setup(agents, env_id, config=config, env_kwargs=env_kwargs, backend=backend)
+    cases = suite_cases(suite, setup.env_id)
+    return evaluate_cases(methods, setup, cases, out=out, title=f"suite {suite!r}")[1]
 
 
 def _check_count(name: str, value, low: int) -> None:
@@ -371,15 +477,19 @@ def _check_count(name: str, value, low: int) -> None:
 def evaluate(model=None, env_id: str | None = None, *, config=None, episodes: int = 3,
              seed: int = 0, out=None, baseline_method: str | None = "exact",
              backend: str | None = None, env_kwargs=None, which: str = "final",
-             device: str = "cpu", plots: bool = True, trust_pickle: bool = False) -> list[dict]:
-    """Evaluate a saved policy (run folder, ``.zip``, or None / ``"baseline"`` for the
-    baseline alone) and the baseline (``baseline_method``; None for none) on the same
-    seeds: :func:`compare` with one model."""
+             device: str = "cpu", plots: bool = True, trust_pickle: bool = False,
+             peers: Sequence[str] = DEFAULT_PEERS, suite: str | None = None,
+             path: str | None = None) -> list[dict]:
+    """Evaluate a saved policy (run folder, ``.zip``, ``"peer:<name>"``, or None /
+    ``"baseline"`` for the scripted methods alone), the baseline (``baseline_method``;
+    None for none) and the ``peers`` on the same seeds (or ``suite`` / ``path`` cases):
+    :func:`compare` with one model."""
     return compare([] if model is None else [model], env_id, config=config,
                    episodes=episodes, seed=seed, out=out,
                    baseline_methods=() if baseline_method is None else (baseline_method,),
                    backend=backend, env_kwargs=env_kwargs, which=which, device=device,
-                   plots=plots, trust_pickle=trust_pickle)
+                   plots=plots, trust_pickle=trust_pickle, peers=peers, suite=suite,
+                   path=path)
 
 
 #: What ``--help`` of evaluate and compare says about loading files.
@@ -409,6 +519,14 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--device", default="cpu",
                     help="torch device for the policy: cpu, auto, cuda[:<index>]")
     ap.add_argument("--no-plots", action="store_true", help="tables and CSVs only")
+    ap.add_argument("--no-peers", action="store_true",
+                    help="skip the closed-loop scripted peers (peer:integral, "
+                    "peer:compensated) run beside the baseline by default")
+    ap.add_argument("--suite", help="evaluate on a named suite of cases instead of seeds: "
+                    "heldout (paths, courses and targets that training never draws)")
+    ap.add_argument("--path", help="evaluate on your own path (TipFollow): module:function "
+                    "returning a cdslm_gym Path, or a .npy / .csv file of (m, 3) waypoints "
+                    "in metres starting at the origin")
     ap.add_argument("--trust-pickle", action="store_true",
                     help="load statistics that exist only as SB3's vecnormalize.pkl "
                     "(unpickling runs the file's code) and write vecnormalize.npz beside it")
@@ -426,8 +544,11 @@ def run_cli(args, models: Sequence, default_out: str, prog: str) -> int:
                        seed=args.seed, out=out, baseline_methods=baselines,
                        backend=args.backend, env_kwargs=parse_key_values(args.env_kwargs),
                        which=args.which, device=args.device, plots=not args.no_plots,
-                       trust_pickle=args.trust_pickle)
-        print(format_table(rows))
+                       trust_pickle=args.trust_pickle,
+                       peers=() if args.no_peers else DEFAULT_PEERS, suite=args.suite,
+                       path=args.path)
+        cases = args.suite or args.path
+        print(format_table(rows, SUITE_COLUMNS if cases else TABLE_COLUMNS))
         print(f"\nreport: {out / 'report.md'}")
         return 0
 
@@ -438,6 +559,8 @@ EPILOG = """examples:
   python -m agents.evaluate --model runs/ppo --episodes 5 --out reports/ppo
   python -m agents.evaluate --model runs/ppo --which best --baseline-method exact yardstick
   python -m agents.evaluate --model baseline --env cdslm_gym/TipFollow-v0 --backend kinematic
+  python -m agents.evaluate --model runs/ppo --suite heldout --out reports/ppo-heldout
+  python -m agents.evaluate --model peer:integral --env cdslm_gym/TipFollow-v0 --path my.npy
 
 """ + TRUST_NOTE
 
@@ -447,7 +570,8 @@ def main(argv: list[str] | None = None) -> int:
                                  description=plain(__doc__.split("\n\n")[0]),
                                  formatter_class=HelpFormatter, epilog=EPILOG)
     ap.add_argument("--model", default="baseline",
-                    help="run folder of agents.train, a model .zip, or 'baseline'")
+                    help="run folder of agents.train, a model .zip, 'baseline', or "
+                    "'peer:<name>' (integral, compensated)")
     add_common_args(ap)
     args = ap.parse_args(argv)
     name = "baseline" if args.model == "baseline" else Path(args.model).name

@@ -14,7 +14,8 @@ import numpy as np
 
 from agents.common import EnvSetup
 
-__all__ = ["TABLE_COLUMNS", "format_table", "write_report"]
+__all__ = ["TABLE_COLUMNS", "SUITE_COLUMNS", "format_table", "table_columns", "write_report",
+           "write_csv"]
 
 #: Row keys of the table, their headers and formats.
 TABLE_COLUMNS = (
@@ -25,6 +26,7 @@ TABLE_COLUMNS = (
     ("body_deviation_max_mm", "body dev. max (mm)", "{:.4g}"),
     ("success_rate", "success", "{:.0%}"),
     ("collisions", "collisions", "{:d}"),
+    ("collision_free", "collision-free", "{:.0%}"),
     ("progress", "path completed", "{:.1%}"),
     ("episode_length", "ep. length", "{:.1f}"),
     ("return", "return", "{:.1f}"),
@@ -41,24 +43,56 @@ def write_report(out, rows: Sequence[dict], logs_by_method: dict, setup, methods
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    files = [_write_csv(out / "metrics.csv", rows),
-             _write_csv(out / "episodes.csv", _episode_rows(logs_by_method, summarize)),
-             _write_csv(out / "steps.csv", _step_rows(logs_by_method))]
+    files = [write_csv(out / "metrics.csv", rows),
+             write_csv(out / "episodes.csv", _episode_rows(logs_by_method, summarize)),
+             write_csv(out / "steps.csv", step_rows(logs_by_method))]
     if plots:
         files += _plots(out, logs_by_method)
     report = out / "report.md"
     report.write_text(_report_md(rows, setup, methods, seeds, [report, *files], wall))
     return [report, *files]
 
-def format_table(rows: Sequence[dict]) -> str:
-    """The rows as a Markdown table (:data:`TABLE_COLUMNS`)."""
-    head = "| " + " | ".join(h for _, h, _ in TABLE_COLUMNS) + " |"
-    sep = "|" + "|".join("---" if k == "method" else "---:" for k, _, _ in TABLE_COLUMNS) + "|"
-    body = ["| " + " | ".join(f.format(r[k]) for k, _, f in TABLE_COLUMNS) + " |" for r in rows]
+#: The columns of a suite's tables (:mod:`agents.suite`): per case and aggregated.
+SUITE_COLUMNS = (
+    ("case", "case", "{}"),
+    ("method", "method", "{}"),
+    ("tip_rmse_mm", "tip RMSE (mm)", "{:.4g}"),
+    ("tip_max_mm", "tip max (mm)", "{:.4g}"),
+    ("progress", "path completed", "{:.1%}"),
+    ("collision_free", "collision-free", "{:.0%}"),
+    ("success_rate", "success", "{:.0%}"),
+    ("episode_length", "steps", "{:.1f}"),
+)
+
+
+def table_columns(rows: Sequence[dict], columns=TABLE_COLUMNS) -> tuple:
+    """``columns`` with a ratio column after the tip RMSE for every ``vs_<reference>`` key
+    of the rows (:func:`agents.evaluate.add_ratios`: RMSE / the reference's RMSE), and
+    without ``case`` where the rows have none."""
+    ratios = [k for k in (rows[0] if rows else {}) if k.startswith("vs_")]
+    out = []
+    for col in columns:
+        if col[0] == "case" and rows and "case" not in rows[0]:
+            continue
+        out.append(col)
+        if col[0] == "tip_rmse_mm":
+            out += [(k, f"RMSE / {k[3:]}", "{:.3g}") for k in ratios]
+    return tuple(out)
+
+
+def format_table(rows: Sequence[dict], columns=TABLE_COLUMNS) -> str:
+    """The rows as a Markdown table (``columns``, default :data:`TABLE_COLUMNS`, with the
+    ratio columns of :func:`table_columns`)."""
+    cols = table_columns(rows, columns)
+    text = {"method", "case"}
+    head = "| " + " | ".join(h for _, h, _ in cols) + " |"
+    sep = "|" + "|".join("---" if k in text else "---:" for k, _, _ in cols) + "|"
+    body = ["| " + " | ".join(f.format(r[k]) for k, _, f in cols) + " |" for r in rows]
     return "\n".join([head, sep, *body])
 
 
-def _write_csv(path: Path, rows: Sequence[dict]) -> Path:
+def write_csv(path: Path, rows: Sequence[dict]) -> Path:
+    """``rows`` (dicts with the same keys) as a CSV file at ``path``."""
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))
         w.writeheader()
@@ -71,7 +105,7 @@ def _episode_rows(logs_by_method: dict, summarize) -> list[dict]:
              "truncated": lg.truncated} for logs in logs_by_method.values() for lg in logs]
 
 
-def _step_rows(logs_by_method: dict) -> list[dict]:
+def step_rows(logs_by_method: dict) -> list[dict]:
     rows = []
     for logs in logs_by_method.values():
         for lg in logs:
@@ -155,10 +189,21 @@ def _report_md(rows, setup: EnvSetup, methods, seeds, files, wall) -> str:
                          f"`{m.info['trained_env']['env_id']}` with env_kwargs "
                          f"`{m.info['trained_env'].get('env_kwargs')}`")
         else:
-            lines.append(f"* **{m.name}**: `YardstickPolicy(env, method="
-                         f"\"{m.info.get('solver')}\")`")
+            lines.append(method_line(m))
+    lines += ["", "Ratios: a method's tip RMSE over the reference's (the first baseline, "
+              "each scripted peer) on the same episodes."] if any(
+        k.startswith("vs_") for k in rows[0]) else []
     lines += ["", "## Files", ""] + [f"* `{f.name}`" for f in files]
     lines += ["", f"Command: `{shlex.join(sys.orig_argv)}`", "",
               f"Evaluation time (these rollouts and files, not the whole command): "
               f"{wall:.1f} s", ""]
     return "\n".join(lines)
+
+
+def method_line(m) -> str:
+    """The report's line on a scripted method (baseline or peer)."""
+    if m.info.get("kind") == "peer":
+        return (f"* **{m.name}**: `cdslm_gym.envs.peers.PEERS[\"{m.info['peer']}\"]`, "
+                f"closed loop on the measured joint angles, env with "
+                f"`action_mode=\"full\"` (same scenes)")
+    return f"* **{m.name}**: `YardstickPolicy(env, method=\"{m.info.get('solver')}\")`"
