@@ -136,7 +136,8 @@ def test_same_seed_same_run(tmp_path, ppo_run):
 def test_evaluate_writes_table_and_plots(tmp_path, ppo_run):
     out = tmp_path / "report"
     rows = ev.evaluate(ppo_run, episodes=2, out=out)
-    assert [r["method"] for r in rows] == [f"ppo ({ppo_run.name})", "baseline (exact)"]
+    assert [r["method"] for r in rows] == [f"ppo ({ppo_run.name})", "baseline (exact)",
+                                           "peer (integral)", "peer (compensated)"]
     for r in rows:
         assert r["episodes"] == 2 and r["tip_max_mm"] >= r["tip_rmse_mm"] >= r["tip_mean_mm"] > 0
         assert 0 <= r["success_rate"] <= 1 and 0 <= r["progress"] <= 1 and r["policy_ms"] > 0
@@ -160,7 +161,8 @@ def test_baseline_equals_the_core_in_the_kinematic_backend():
     (log,) = ev.run_episodes(setup, ev.baseline_method("exact"), [0])
     assert log.is_success and log.length == 125
     np.testing.assert_allclose(log.tip_error, core.tip_error, rtol=0, atol=1e-11)
-    (row,) = ev.evaluate(None, "cdslm_gym/TipFollow-v0", backend="kinematic", episodes=1)
+    (row,) = ev.evaluate(None, "cdslm_gym/TipFollow-v0", backend="kinematic", episodes=1,
+                         peers=())
     assert row["tip_rmse_mm"] == pytest.approx(1e3 * core.tip_rmse, rel=0, abs=1e-8)
     assert row["tip_max_mm"] == pytest.approx(1e3 * core.tip_error[1:].max(), rel=0, abs=1e-8)
 
@@ -173,7 +175,7 @@ def test_cli_compare_and_baseline_only(tmp_path, ppo_run, capsys):
     printed = capsys.readouterr().out
     assert "baseline (yardstick)" in printed and f"ppo ({ppo_run.name}) #2" in printed
     with open(out / "metrics.csv") as fh:
-        assert len(list(csv.DictReader(fh))) == 4
+        assert len(list(csv.DictReader(fh))) == 6  # 2 models, 2 baselines, 2 peers
     out = tmp_path / "base"
     assert ev.main(["--model", "baseline", "--config", str(KINEMATIC), "--env-kwargs",
                     "max_feed:0.12", "--episodes", "1", "--out", str(out)]) == 0

@@ -1,0 +1,61 @@
+"""The closed-loop scripted peers (cdslm_gym.envs.peers): the exact baseline when there is
+no error to correct (kinematic backend), better than the open-loop baseline in the physics
+on a training path."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cdslm_gym  # noqa: F401
+from cdslm_gym.courses import random_smooth_path
+from cdslm_gym.envs import PEERS, IntegralPeer, make_peer
+from cdslm_gym.envs.baseline import YardstickPolicy
+
+TIP = "cdslm_gym/TipFollow-v0"
+
+
+def rollout(env, policy, seed=0):
+    obs, _ = env.reset(seed=seed)
+    actions, errors, done = [], [], False
+    while not done:
+        a = policy.predict(obs)[0]
+        obs, _, term, trunc, info = env.step(a)
+        actions.append(a)
+        errors.append(info["tip_error"])
+        done = term or trunc
+    return np.array(actions), np.array(errors)
+
+
+@pytest.mark.parametrize("name", sorted(PEERS))
+def test_peer_is_the_exact_baseline_without_error(name):
+    full = gym.make(TIP, backend="kinematic", action_mode="full")
+    base_actions, base_errors = rollout(full, YardstickPolicy(full))
+    peer = make_peer(name, full)
+    actions, errors = rollout(full, peer)
+    np.testing.assert_array_equal(actions, base_actions)
+    terminal = gym.make(TIP, backend="kinematic")
+    np.testing.assert_allclose(errors, rollout(terminal, YardstickPolicy(terminal))[1],
+                               rtol=0, atol=1e-12)
+    if isinstance(peer, IntegralPeer):
+        assert np.abs(peer.integral).max() < 1e-15  # nothing to integrate
+
+
+@pytest.mark.parametrize("name", sorted(PEERS))
+def test_peer_improves_on_the_open_loop_baseline_in_the_physics(name):
+    path = random_smooth_path(np.random.default_rng(1))  # a training path (gains tuned here)
+    base = gym.make(TIP, path=path)
+    base_rmse = np.sqrt(np.mean(rollout(base, YardstickPolicy(base))[1] ** 2))
+    env = gym.make(TIP, path=path, action_mode="full")
+    rmse = np.sqrt(np.mean(rollout(env, make_peer(name, env))[1] ** 2))
+    assert rmse < base_rmse
+    if name == "integral":
+        assert rmse < 0.7 * base_rmse  # 8.8 mm against 14.3 mm, measured
+
+
+def test_peers_refuse_what_they_cannot_drive():
+    with pytest.raises(ValueError, match="action_mode='full'"):
+        make_peer("integral", gym.make(TIP, backend="kinematic"))
+    with pytest.raises(ValueError, match="peer must be one of"):
+        make_peer("derivative", gym.make(TIP, backend="kinematic", action_mode="full"))
+    with pytest.raises(ValueError, match="ki"):
+        IntegralPeer(gym.make(TIP, backend="kinematic", action_mode="full"), ki=-1.0)
