@@ -106,7 +106,7 @@ def user_case(spec: str, env_id: str, seed: int = 0):
     TipFollow follows a given path; the other tasks make their own)."""
     from cdslm_gym.envs.suites import EvalCase
 
-    if bare_env_id(env_id) != TIP_FOLLOW:
+    if bare_env_id(env_id).replace("Kinematic-v0", "-v0") != TIP_FOLLOW:
         raise ValueError(f"--path is for {TIP_FOLLOW} (ObstacleCourse and Reach make their own "
                          f"paths), got --env {env_id!r}")
     path = load_user_path(spec)

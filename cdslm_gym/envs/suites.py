@@ -141,7 +141,7 @@ SUITES: dict[str, tuple[EvalCase, ...]] = {"heldout": _heldout()}
 
 def suite_cases(suite: str, env_id: str | None = None) -> tuple[EvalCase, ...]:
     """The cases of ``suite`` (a key of :data:`SUITES`), those of ``env_id`` only if given
-    (a ``"module:"`` prefix ignored).
+    (a ``"module:"`` prefix ignored; ``...Kinematic-v0`` runs its task's cases).
 
     Raises:
         ValueError: an unknown suite, or one without cases for ``env_id``.
@@ -152,6 +152,7 @@ def suite_cases(suite: str, env_id: str | None = None) -> tuple[EvalCase, ...]:
     if env_id is None:
         return cases
     bare = env_id.split(":", 1)[1] if ":" in env_id else env_id
+    bare = bare.replace("Kinematic-v0", "-v0")  # the per-backend ids run the same cases
     mine = tuple(c for c in cases if c.env_id == bare)
     if not mine:
         raise ValueError(f"suite {suite!r} has no cases for {bare!r}; it covers "
