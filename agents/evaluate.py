@@ -21,9 +21,10 @@ row per method and episode), ``steps.csv`` (one row per step), ``trajectory_3d.p
 first episode's arm and tip trajectory against the path, one panel per method) and
 ``tip_error_vs_feed.png``.
 
-Beside the baseline, the closed-loop scripted peers of :mod:`cdslm_gym.envs.peers`
-(``peer (integral)``, ``peer (compensated)``; ``--no-peers`` skips them, ``--model
-peer:<name>`` evaluates one alone) run on the same scenes in ``action_mode="full"``; the
+On the command line, beside the baseline, the closed-loop scripted peers of
+:mod:`cdslm_gym.envs.peers` (``peer (integral)``, ``peer (compensated)``; ``--no-peers``
+skips them; ``peers=`` in Python, none by default; ``--model peer:<name>`` evaluates one
+alone) run on the same scenes in ``action_mode="full"``; the
 table gives every method's tip RMSE over the baseline's and over each peer's
 (``RMSE / baseline``, ...). ``--suite heldout`` runs named cases that training never draws
 instead of seeds, ``--path`` the user's own path (:mod:`agents.suite`).
@@ -397,7 +398,7 @@ def eval_setup(agents: Sequence[Agent], env_id: str | None = None, *, config=Non
 
 def build_methods(models: Sequence, *, baseline_methods: Sequence[str] = ("exact",),
                   which: str = "final", device: str = "cpu", trust_pickle: bool = False,
-                  peers: Sequence[str] = DEFAULT_PEERS) -> tuple[list[Agent], list[Method]]:
+                  peers: Sequence[str] = ()) -> tuple[list[Agent], list[Method]]:
     """Load the models (run folders or ``.zip``; the word ``"baseline"`` is skipped,
     ``"peer:<name>"`` is that scripted peer), then add one baseline per solver in
     ``baseline_methods`` and the ``peers`` not already named."""
@@ -414,7 +415,7 @@ def compare(models: Sequence, env_id: str | None = None, *, config=None, episode
             seed: int = 0, out=None, baseline_methods: Sequence[str] = ("exact",),
             backend: str | None = None, env_kwargs=None, which: str = "final",
             device: str = "cpu", plots: bool = True, trust_pickle: bool = False,
-            peers: Sequence[str] = DEFAULT_PEERS, suite: str | None = None,
+            peers: Sequence[str] = (), suite: str | None = None,
             path: str | None = None) -> list[dict]:
     """Evaluate every model (run folders or ``.zip``; ``"baseline"`` entries are skipped,
     ``"peer:<name>"`` is a scripted peer), one baseline per solver in
@@ -422,6 +423,8 @@ def compare(models: Sequence, env_id: str | None = None, *, config=None, episode
     :func:`eval_setup`); write the report into ``out`` if given; return the table rows
     (models first, in order, then the baselines and peers; keys of :func:`summarize` and
     the ``vs_*`` ratios of :func:`add_ratios`). ``trust_pickle``: see :func:`load_agent`.
+    ``peers``: none by default here (the rows callers count stay as they were); the
+    command lines run :data:`DEFAULT_PEERS` unless ``--no-peers``.
 
     With ``suite`` (a name of :data:`cdslm_gym.envs.suites.SUITES`) or ``path`` (the user's
     path, :func:`agents.suite.load_user_path`) the methods run on those cases instead of
@@ -478,7 +481,7 @@ def evaluate(model=None, env_id: str | None = None, *, config=None, episodes: in
              seed: int = 0, out=None, baseline_method: str | None = "exact",
              backend: str | None = None, env_kwargs=None, which: str = "final",
              device: str = "cpu", plots: bool = True, trust_pickle: bool = False,
-             peers: Sequence[str] = DEFAULT_PEERS, suite: str | None = None,
+             peers: Sequence[str] = (), suite: str | None = None,
              path: str | None = None) -> list[dict]:
     """Evaluate a saved policy (run folder, ``.zip``, ``"peer:<name>"``, or None /
     ``"baseline"`` for the scripted methods alone), the baseline (``baseline_method``;

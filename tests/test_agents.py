@@ -136,8 +136,7 @@ def test_same_seed_same_run(tmp_path, ppo_run):
 def test_evaluate_writes_table_and_plots(tmp_path, ppo_run):
     out = tmp_path / "report"
     rows = ev.evaluate(ppo_run, episodes=2, out=out)
-    assert [r["method"] for r in rows] == [f"ppo ({ppo_run.name})", "baseline (exact)",
-                                           "peer (integral)", "peer (compensated)"]
+    assert [r["method"] for r in rows] == [f"ppo ({ppo_run.name})", "baseline (exact)"]
     for r in rows:
         assert r["episodes"] == 2 and r["tip_max_mm"] >= r["tip_rmse_mm"] >= r["tip_mean_mm"] > 0
         assert 0 <= r["success_rate"] <= 1 and 0 <= r["progress"] <= 1 and r["policy_ms"] > 0

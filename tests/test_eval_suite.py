@@ -145,7 +145,8 @@ def test_bad_path_inputs_exit_2_with_one_line(tmp_path, monkeypatch, capsys):
 def test_report_ratios_are_rmse_over_the_references(tmp_path):
     out = tmp_path / "rep"
     rows = ev.evaluate("peer:integral", "cdslm_gym/TipFollow-v0",
-                       env_kwargs={"max_feed": 0.12}, episodes=2, out=out, plots=False)
+                       env_kwargs={"max_feed": 0.12}, episodes=2, out=out, plots=False,
+                       peers=ev.DEFAULT_PEERS)
     assert [r["method"] for r in rows] == ["peer (integral)", "baseline (exact)",
                                            "peer (compensated)"]
     with open(out / "steps.csv") as fh:
