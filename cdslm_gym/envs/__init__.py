@@ -21,7 +21,9 @@ from gymnasium.envs.registration import register, registry
 
 from cdslm_gym.envs.base import CDSLMEnv, StepMetrics
 from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig, RewardConfig
+from cdslm_gym.envs.peers import PEERS, CompensatedPeer, IntegralPeer, PeerPolicy, make_peer
 from cdslm_gym.envs.physics import Physics
+from cdslm_gym.envs.suites import RESERVED_SEED_START, SUITES, EvalCase, suite_cases
 from cdslm_gym.envs.task import TASK_IDS, TASK_SPECS, PathTask, Task
 from cdslm_gym.envs.tasks.obstacle_course import ObstacleCourse, ObstacleCourseEnv
 from cdslm_gym.envs.tasks.tip_follow import TipFollow, TipFollowEnv
@@ -29,7 +31,9 @@ from cdslm_gym.envs.tasks.tip_follow import TipFollow, TipFollowEnv
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_IDS",
            "ALL_ENV_IDS",
            "register_envs", "Physics", "Task", "PathTask", "TipFollow", "ObstacleCourse",
-           "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig"]
+           "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
+           "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "make_peer",
+           "SUITES", "EvalCase", "suite_cases", "RESERVED_SEED_START"]
 
 ENV_IDS = tuple(TASK_IDS)  # one per task, the mujoco backend by default
 ALL_ENV_IDS = tuple(TASK_SPECS)  # and the per-backend ids
