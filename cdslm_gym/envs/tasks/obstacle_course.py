@@ -5,6 +5,7 @@ baseline's body in this env's physics (:meth:`ObstacleCourse.baseline_states`)."
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from gymnasium.utils import EzPickle
@@ -13,7 +14,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
-from cdslm_gym.envs.config import PhysicsConfig, check_bool
+from cdslm_gym.envs.config import PHYSICS_VERSIONS, check_bool
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import PathTask, register
 from cdslm_gym.tipfollow import ReferenceTable
@@ -109,12 +110,9 @@ class ObstacleCourse(PathTask):
         p = self._baseline
         if p is None:
             cfg = env.physics_config
-            p = self._baseline = Physics(
-                env.robot, PhysicsConfig(backend="mujoco", water=cfg.water,
-                                         current=cfg.current, drive=cfg.drive,
-                                         command_chain=cfg.command_chain,
-                                         reference_resolution=cfg.reference_resolution),
-                env.action_config, env.observation_config)
+            # this env's physics settings (drive, its options, period) in the mujoco backend
+            p = self._baseline = Physics(env.robot, replace(cfg, backend="mujoco"),
+                                         env.action_config, env.observation_config)
         p.load(path, None, max_feed, reference)
         follower = baseline_follower(p)  # YardstickPolicy(env)'s: the same angles
         limit = 100 * math.ceil(p.max_feed / p.action.feed_step) + 10
@@ -153,6 +151,22 @@ class ObstacleCourseEnv(CDSLMEnv):
     ``make_obstacle_course(numpy.random.default_rng(k), ...)`` (the same k, the same course
     in any env with the same arguments), generated once and kept with its MuJoCo model;
     ``start_course`` >= 0. Evaluate on unseen courses with another ``start_course``.
+
+    ## Version History
+    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep`` 0.008 (issue
+      #13): the paper's pair unit with a 300 N preloaded spring in series with every
+      cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
+      an 8 ms MuJoCo step. The exact baseline's TipFollow spiral tip error (``cdslm-gym
+      physics``):
+      RMSE 0.71 mm, max 1.65 mm, against 58.2 / 115.2 mm for v0's untensioned pair at 20
+      ms (whose slack cables give its joints play) and 2.62 / 6.31 mm for the ideal drive
+      at 160 ms; 8 ms gives the same RMSE as 4 ms (max 1.44 mm) at half the MuJoCo steps.
+      What is left is lag (0.91 of 0.91 mm RMS of the tip's deviation; gravity 0.07,
+      static deflection 0.05, backlash 0: no cable went slack). ``info`` adds
+      ``cable_tensions``, ``drive_limits``, ``feed_limited`` and ``feed_scale``; every
+      result differs from v0's.
+    * v0: initial release (``drive="pair"``, 20 ms period, 4 ms step).
+      v1's courses are designed around the exact baseline in v1's physics.
     """
 
     task_class = ObstacleCourse
@@ -207,5 +221,7 @@ for _name in ("course_kind", "course_clearance", "course_physics", "num_courses"
               "start_course", "courses"):
     setattr(ObstacleCourseEnv, _name, _task_setting(_name))
 
-register("cdslm_gym/ObstacleCourse-v0", "cdslm_gym.envs.tasks.obstacle_course:ObstacleCourseEnv",
-         backends=("mujoco", "kinematic"), max_episode_steps=400)
+for _version, _physics in PHYSICS_VERSIONS.items():  # v0, v1: cdslm_gym.envs.config
+    register(f"cdslm_gym/ObstacleCourse-{_version}",
+             "cdslm_gym.envs.tasks.obstacle_course:ObstacleCourseEnv", kwargs=dict(_physics),
+             backends=("mujoco", "kinematic"), max_episode_steps=400)
