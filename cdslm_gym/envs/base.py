@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
@@ -18,7 +19,9 @@ from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs import baseline as _baseline
 from cdslm_gym.envs.config import split_groups
 from cdslm_gym.envs.physics import Physics, StepMetrics, feed_limit
-from cdslm_gym.envs.task import REWARD_NAMES, total_reward
+from cdslm_gym.envs.randomization import PhysicsRandomizer, as_randomization
+from cdslm_gym.envs.residual import ResidualCommand
+from cdslm_gym.envs.task import REWARD_NAMES, body_observation_entries, total_reward
 from cdslm_gym.tipfollow import TipFollower
 
 # TipFollowEnv and ObstacleCourseEnv are also importable from here (module __getattr__)
@@ -184,20 +187,22 @@ class CDSLMEnv(gym.Env, EzPickle):
     def __init__(self, path=None, *, random_path: bool = False, backend: str = "mujoco",
                  robot=None, max_feed: float | None = None, feed_step: float = 0.006,
                  max_joint_step: float = math.radians(8.0), allow_retraction: bool = False,
-                 action_mode: str = "terminal", n_lookahead: int = 5,
+                 action_mode: str = "terminal", residual_scale: float = 0.25,
+                 n_lookahead: int = 5,
                  lookahead_spacing: float = 0.02, tip_weight: float = 0.2,
                  body_weight: float = 0.1, progress_weight: float = 1.0,
                  collision_weight: float = 10.0, limit_weight: float = 0.1,
                  ctrl_weight: float = 0.01, tip_scale: float = 0.01, body_scale: float = 0.01,
                  progress_tolerance: float = 0.02,
                  terminate_on_collision: bool = True, terminate_on_divergence: bool = True,
-                 clearance_radius: float = 0.05, water: bool = True, current=(0.0, 0.0, 0.0),
+                 clearance_radius: float = 0.05, observe_body: bool = False,
+                 water: bool = True, current=(0.0, 0.0, 0.0),
                  drive: str = "pair", command_chain: str = "universal",
                  success_tolerance: float = 0.01,
                  reference_resolution: float = 5e-4, render_mode: str | None = None,
                  width: int = 480, height: int = 480, camera: str = "overview",
                  reward=None, physics=None, observation=None, action=None,
-                 task_kwargs: dict | None = None):
+                 randomize=None, task_kwargs: dict | None = None):
         flat = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         EzPickle.__init__(self, **{k: v for k, v in flat.items() if k != "task_kwargs"})
         self.robot = _robot_from(robot)
@@ -210,6 +215,12 @@ class CDSLMEnv(gym.Env, EzPickle):
         for group in groups.values():  # each setting also read as the env's attribute
             self.__dict__.update(vars(group))
         self.weights = self.reward_config.weights
+        self.randomization = as_randomization(randomize)
+        self._randomizer = (PhysicsRandomizer(self.randomization, self.physics_config)
+                            if self.randomization.active else None)
+        self._residual = (ResidualCommand(self.action_config.residual_scale)
+                          if self.action_config.residual else None)
+        self._body_obs = None  # the last finite state's body observation (observe_body)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
@@ -236,12 +247,15 @@ class CDSLMEnv(gym.Env, EzPickle):
         """The action space, and the observation space and ``observation_structure`` (a
         slice per name) from the task's entries."""
         n = self.robot.n_sections
-        act_dim = 3 if self.action_mode == "terminal" else 1 + 2 * n
+        act_dim = 3 if self.action_config.plain_mode == "terminal" else 1 + 2 * n
         self.action_space = spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
         self.observation_structure: dict[str, slice] = {}
         low, high = [], []
         start = 0
-        for entry in self.task.observation_entries():
+        entries = self.task.observation_entries()
+        if self.observe_body:
+            entries = entries + body_observation_entries(self)
+        for entry in entries:
             self.observation_structure[entry.name] = slice(start, start + entry.size)
             start += entry.size
             low += [entry.low] * entry.size
@@ -317,9 +331,14 @@ class CDSLMEnv(gym.Env, EzPickle):
         super().reset(seed=seed)
         physics = self.physics
         self.task.initialize_episode(physics, self.np_random)
+        draw = self._randomize(options)
+        if self._residual is not None:
+            self._residual.reset(physics)
         self._state_ready = True
-        obs = self.task.get_observation(physics)
+        obs = self._observation()
         info = self._info(physics.metrics, dict.fromkeys(self.task.reward_names, 0.0), 0, 0)
+        if draw is not None:
+            info["physics_draw"] = draw
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -329,6 +348,8 @@ class CDSLMEnv(gym.Env, EzPickle):
             raise RuntimeError("call reset() before step()")
         a = self._action_array(action)
         physics, task = self.physics, self.task
+        if self._residual is not None:
+            return self._residual_step(a)
         action_sq, clipped, limit_hits = physics.step(a)
         if physics.diverged:
             return self._diverged_step(action_sq, clipped, limit_hits)
@@ -336,12 +357,60 @@ class CDSLMEnv(gym.Env, EzPickle):
         reward, terms = task.get_reward(physics, m.foot_arc - physics.prev_foot_arc,
                                         action_sq, limit_hits)
         terminated, success = task.get_termination(physics)
-        obs = task.get_observation(physics)
+        obs = self._observation() if self.observe_body else task.get_observation(physics)
         info = self._info(m, terms, clipped, limit_hits)
         info["is_success"] = success
         if self.render_mode == "human":
             self.render()
         return obs, reward, terminated, False, info
+
+    def _residual_step(self, a: np.ndarray):
+        """:meth:`step` in a residual mode: the command is the exact baseline's action plus
+        the correction (:class:`~cdslm_gym.envs.residual.ResidualCommand`), both in
+        ``info`` (``baseline_action``, ``residual``); ``reward_ctrl`` and
+        ``action_clipped`` are the agent's action's (the correction), plus the command's
+        clipped entries."""
+        physics, task = self.physics, self.task
+        command, base, residual, action_sq, res_clipped = self._residual.command(physics, a)
+        _, clipped, limit_hits = physics.step(command)
+        clipped += res_clipped
+        if physics.diverged:
+            out = self._diverged_step(action_sq, clipped, limit_hits)
+        else:
+            m = physics.metrics
+            reward, terms = task.get_reward(physics, m.foot_arc - physics.prev_foot_arc,
+                                            action_sq, limit_hits)
+            terminated, success = task.get_termination(physics)
+            info = self._info(m, terms, clipped, limit_hits)
+            info["is_success"] = success
+            out = self._observation(), reward, terminated, False, info
+            if self.render_mode == "human":
+                self.render()
+        out[4]["baseline_action"], out[4]["residual"] = base, residual
+        return out
+
+    def _observation(self) -> np.ndarray:
+        """The task's observation, with ``observe_body`` the body's entries after it."""
+        obs = self.task.get_observation(self.physics)
+        if not self.observe_body:
+            return obs
+        self._body_obs = self.physics.body_observation()
+        return np.concatenate([obs, self._body_obs])
+
+    def _randomize(self, options: dict | None) -> dict | None:
+        """The episode's physics draw (``randomize``), applied to its model; None where
+        randomization is off (``options={"randomize": False}`` at reset: the nominal
+        model this episode)."""
+        rnd = self._randomizer
+        if rnd is None:
+            return None
+        if options is not None and not options.get("randomize", True):
+            sim = self.physics.sim
+            rnd.restore(sim)
+            mujoco.mj_forward(sim.model, sim.data)
+            return None
+        physics = self.physics
+        return rnd.apply(physics.sim, physics.tip_body, self.np_random)
 
     def _diverged_step(self, action_sq: float, clipped: int, limit_hits: int):
         """The step's return when the physics diverged (``terminate_on_divergence``; else
@@ -354,7 +423,10 @@ class CDSLMEnv(gym.Env, EzPickle):
             raise physics.divergence
         reward, terms = self.task.get_reward(physics, 0.0, action_sq, limit_hits)
         info = self._info(physics.metrics, terms, clipped, limit_hits)
-        return self.task.get_observation(physics).copy(), reward, True, False, info
+        obs = self.task.get_observation(physics).copy()
+        if self.observe_body:  # the last finite state's (the data may hold NaN)
+            obs = np.concatenate([obs, self._body_obs])
+        return obs, reward, True, False, info
 
     def _action_array(self, action) -> np.ndarray:
         """The action as a float64 array, after checking its shape (its finiteness is

@@ -39,7 +39,7 @@ def baseline_action(physics, follower: TipFollower) -> np.ndarray:
     frac = 1.0
     for _ in range(30):  # slow the feed down where one step cannot reach the angles
         f = feed + frac * (target_feed - feed)
-        if act.action_mode == "terminal":
+        if act.plain_mode == "terminal":
             dq = follower.solve(f).angles - q_now[-2:]
         else:
             dq = follower.joint_angles(f) - q_now

@@ -14,7 +14,10 @@ from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int, check_real
 
 __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig", "GROUPS",
-           "split_groups"]
+           "ACTION_MODES", "split_groups"]
+
+#: The action modes: the plain ones and their residual forms on the exact baseline.
+ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
 
 
 def _choice(name: str, value, allowed: tuple) -> None:
@@ -118,11 +121,13 @@ class ObservationConfig:
     | n_lookahead | 5 | - | [0, 100], path points ahead of the tip's foot point |
     | lookahead_spacing | 0.02 | m | (0, 1], arc between them |
     | clearance_radius | 0.05 | m | (0, 10], clearances are capped there |
+    | observe_body | False | - | append the whole body's entries (the env's Body Observation) |
     """
 
     n_lookahead: int = 5
     lookahead_spacing: float = 0.02
     clearance_radius: float = 0.05
+    observe_body: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "n_lookahead",
@@ -131,6 +136,8 @@ class ObservationConfig:
             "lookahead_spacing", self.lookahead_spacing, low=0.0, high=1.0, low_open=True))
         object.__setattr__(self, "clearance_radius", check_real(
             "clearance_radius", self.clearance_radius, low=0.0, high=10.0, low_open=True))
+        if not isinstance(self.observe_body, bool):
+            raise TypeError(f"observe_body must be a bool, got {self.observe_body!r}")
 
 
 @dataclass(frozen=True)
@@ -142,23 +149,44 @@ class ActionConfig:
     | feed_step | 0.006 | m per step at full action (the paper's s) | (0, link length] |
     | max_joint_step | 8 deg | rad per step | (0, joint limit] |
     | allow_retraction | False | - | the feed in [-feed_step, feed_step] |
-    | action_mode | ``"terminal"`` | - | ``"terminal"`` (terminal pair) or ``"full"`` (2n) |
+    | action_mode | ``"terminal"`` | - | one of :data:`ACTION_MODES` (below) |
+    | residual_scale | 0.25 | - | (0, 2], a residual mode's +-1 correction in plain units |
+
+    ``action_mode``: ``"terminal"`` (the feed and the terminal pair, the body replayed),
+    ``"full"`` (the feed and all 2n joints), or their residual forms
+    ``"residual_terminal"`` and ``"residual_full"``: the action is a correction added to
+    the exact baseline's action in the plain mode (:mod:`cdslm_gym.envs.residual`),
+    ``command = baseline_action + residual_scale * clip(action, -1, 1)``, so that a
+    correction of +-1 spans ``residual_scale`` of the plain action's range (+-1): the
+    feed by ``residual_scale * feed_step / 2`` m (``residual_scale * feed_step`` with
+    retraction), a joint by ``residual_scale * max_joint_step`` rad.
     """
 
     feed_step: float = 0.006
     max_joint_step: float = math.radians(8.0)
     allow_retraction: bool = False
     action_mode: str = "terminal"
+    residual_scale: float = 0.25
 
     def __post_init__(self):
-        if self.action_mode not in ("terminal", "full"):
-            raise ValueError(f"action_mode must be 'terminal' or 'full', got "
-                             f"{self.action_mode!r}")
+        _choice("action_mode", self.action_mode, ACTION_MODES)
+        object.__setattr__(self, "residual_scale", check_real(
+            "residual_scale", self.residual_scale, low=0.0, high=2.0, low_open=True))
         object.__setattr__(self, "feed_step", check_real(
             "feed_step", self.feed_step, low=0.0, low_open=True))
         object.__setattr__(self, "max_joint_step", check_real(
             "max_joint_step", self.max_joint_step, low=0.0, low_open=True))
         object.__setattr__(self, "allow_retraction", bool(self.allow_retraction))
+
+    @property
+    def plain_mode(self) -> str:
+        """The mode the command is applied in: ``"terminal"`` or ``"full"``."""
+        return self.action_mode.removeprefix("residual_")
+
+    @property
+    def residual(self) -> bool:
+        """The action is a correction to the exact baseline's (a residual mode)."""
+        return self.action_mode.startswith("residual_")
 
     def check(self, robot: RobotConfig) -> None:
         """The checks that need the robot: a step within a link and the joint limit."""

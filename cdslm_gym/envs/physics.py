@@ -147,7 +147,7 @@ class Physics:
         # the lookahead points are every stride-th row of an equal-arc table (~0.25 mm)
         self._look_stride = max(1, round(observation.lookahead_spacing / 2.5e-4))
         self.obs_dim = 18 + 3 * observation.n_lookahead
-        self._terminal = action.action_mode == "terminal"
+        self._terminal = action.plain_mode == "terminal"
         self._is_mujoco = self.backend == "mujoco"
         # derived once per model / reference and kept with it (weakly: freed with it)
         self._views: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -413,6 +413,28 @@ class Physics:
                            out.reference_key_points, r.reference_tip_error,
                            r.body_deviation, r.mean_body_deviation, clear_tip, clear_body,
                            collision, list(r.cable_slack), r.pulling_slack, r.progress)
+
+    def body_observation(self) -> np.ndarray:
+        """The whole body's state (float32, ``observe_body``; the env's Body Observation):
+        the measured joint angles (2n, rad: ``data.qpos`` at the universal joints, in the
+        kinematic backend the commanded ones), the commanded ones (2n, rad, ``q``), every
+        key point's deviation from the reference's (3(n+1), m, world, ``metrics.key_points
+        - metrics.reference_key_points`` row by row) and every cable's slack (4n, m,
+        section by section, cables as Table 1: with the mujoco backend the actuator's rest
+        length less the tendon's length, ``ctrl - ten_length``, at least 0, as the
+        terminal section's ``cable_slack``; in the kinematic backend the geometric slack of
+        the commanded angles, :meth:`geometric_slack_many`)."""
+        view, m = self._view, self.metrics
+        d = self._sim.data
+        if self._is_mujoco:
+            ix = self._sim.index
+            slack = np.maximum(d.ctrl[ix.cable_actuators] - d.ten_length[ix.cable_tendons],
+                               0.0)
+        else:
+            slack = self.geometric_slack_many(self.q[0::2], self.q[1::2])
+        return np.concatenate([d.qpos[view["joint_qpos"]], self.q,
+                               (m.key_points - m.reference_key_points).ravel(),
+                               slack.ravel()]).astype(np.float32)
 
     def geometric_slack_many(self, t1: np.ndarray, t2: np.ndarray) -> np.ndarray:
         """Slack (m) of the terminal section's four cables, ``(m, 4)``, for ``(m,)`` arrays

@@ -25,7 +25,8 @@ from cdslm_gym.envs.config import ObservationConfig, RewardConfig
 from cdslm_gym.envs.physics import Physics
 
 __all__ = ["Task", "PathTask", "ObservationEntry", "REWARD_NAMES", "total_reward",
-           "register", "TASK_SPECS", "path_observation_entries", "safety_terms"]
+           "register", "TASK_SPECS", "path_observation_entries", "body_observation_entries",
+           "safety_terms"]
 
 # the path-following reward terms, in the order they are summed
 REWARD_NAMES = ("reward_tip", "reward_body", "reward_progress", "reward_collision",
@@ -79,6 +80,21 @@ def path_observation_entries(env) -> tuple[ObservationEntry, ...]:
             ObservationEntry("reference_tip", 3, "m", -span, span),
             ObservationEntry("clearance", 2, "m", -1.0, obs.clearance_radius),
             ObservationEntry("cable_slack", 4, "m", 0.0, 1.0))
+
+
+def body_observation_entries(env) -> tuple[ObservationEntry, ...]:
+    """The body observation's entries (``observe_body=True``, appended after the task's;
+    :meth:`Physics.body_observation <cdslm_gym.envs.physics.Physics.body_observation>`'s
+    layout): measured joint angles (within +-pi: MuJoCo's soft joint limits let them pass
+    +-joint_limit a little), commanded ones (held at +-joint_limit), the key points'
+    deviations from the reference (within 10 m) and every cable's slack."""
+    r = env.robot
+    n = r.n_sections
+    return (ObservationEntry("body_joint_angles", 2 * n, "rad", -math.pi, math.pi),
+            ObservationEntry("body_joint_commands", 2 * n, "rad", -r.joint_limit,
+                             r.joint_limit),
+            ObservationEntry("body_key_point_deviation", 3 * (n + 1), "m", -10.0, 10.0),
+            ObservationEntry("body_cable_slack", 4 * n, "m", 0.0, 1.0))
 
 
 # Gymnasium registrations, filed by the tasks' modules (cdslm_gym.envs.register_envs)

@@ -38,7 +38,8 @@ _INFO_KEYS = ("tip_error", "reference_tip_error", "progress", "collision", "clea
               "body_deviation", "action_clipped", "limit_clipped", "diverged", "is_success")
 # keyword arguments of CDSLMEnv the batched env cannot take (other values than these)
 _UNBATCHED = {"backend": "kinematic", "random_path": False, "action_mode": "terminal",
-              "allow_retraction": False, "render_mode": None}
+              "allow_retraction": False, "render_mode": None, "observe_body": False,
+              "randomize": None}
 
 
 def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,

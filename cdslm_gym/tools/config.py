@@ -15,6 +15,8 @@ A file holds ``env_id`` and ``env_kwargs`` (any keyword of the env class), and m
       action: {feed_step: 0.006}                     # ActionConfig
       reward: {tip_weight: 0.2}                      # RewardConfig
       observation: {n_lookahead: 5}                  # ObservationConfig
+      randomize: {current: 0.3, payload: 0.2}        # RandomizationConfig, or a preset:
+                                                     # randomize: default
 """
 
 from __future__ import annotations

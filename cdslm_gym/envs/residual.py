@@ -1,0 +1,58 @@
+"""Residual control on the exact baseline (``action_mode="residual_terminal"`` or
+``"residual_full"``): the agent's action is a correction added to the action the exact
+tip-following baseline would take (:func:`~cdslm_gym.envs.baseline.baseline_action`, Sect.
+3) in the plain mode (``"terminal"`` or ``"full"``). The analytic command and the learned
+correction stay two named terms, ``info["baseline_action"]`` and ``info["residual"]``,
+whose sum is the command, so that a zero correction is the baseline to the bit and both
+can be logged apart.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cdslm_gym.envs.baseline import baseline_action, baseline_follower
+
+__all__ = ["ResidualCommand"]
+
+
+class ResidualCommand:
+    """The residual modes' command, owned by the env: an exact follower of the episode's
+    path (made at reset, :func:`~cdslm_gym.envs.baseline.baseline_follower`, the same as
+    :class:`~cdslm_gym.envs.baseline.YardstickPolicy`'s default) and the correction's
+    scale.
+
+    Args:
+        scale: the :class:`~cdslm_gym.envs.config.ActionConfig`'s ``residual_scale``: the
+            fraction of the plain action's range (+-1) a +-1 correction spans.
+    """
+
+    def __init__(self, scale: float):
+        self.scale = float(scale)
+        self.follower = None
+        self._path = None
+
+    def reset(self, physics) -> None:
+        """A follower of ``physics.path`` (kept while the path is the same object)."""
+        if self.follower is None or physics.path is not self._path:
+            self.follower = baseline_follower(physics)
+            self._path = physics.path
+
+    def command(self, physics, action: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                             np.ndarray, float, int]:
+        """``(command, baseline, residual, |clipped action|^2, clipped entries)`` for the
+        agent's ``action`` (float64, finite, the action space's shape) in the current
+        state: ``baseline`` is the exact baseline's plain action, ``residual =
+        scale * clip(action, -1, 1)`` and ``command = baseline + residual`` (float64, in
+        plain action units; the step clips it to [-1, 1] as any plain action).
+
+        Raises:
+            ValueError: the action is not finite.
+        """
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite, got {action.tolist()}")
+        clipped_action = np.clip(action, -1.0, 1.0)
+        clipped = int(np.count_nonzero(clipped_action != action))
+        base = baseline_action(physics, self.follower)
+        residual = self.scale * clipped_action
+        return base + residual, base, residual, float(clipped_action @ clipped_action), clipped
