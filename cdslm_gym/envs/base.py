@@ -72,6 +72,27 @@ class CDSLMEnv(gym.Env, EzPickle):
     ``info["action_clipped"]``; NaN or inf raises ``ValueError``. A joint command beyond
     +-joint_limit is held at the limit and counted in ``info["limit_clipped"]``.
 
+    Residual modes: the action ``r`` is a correction to the exact tip-following
+    baseline's plain action ``b`` (:func:`~cdslm_gym.envs.baseline.baseline_action` with
+    an exact follower of the episode's path, made by the env at reset), the command
+    ``b + residual_scale * clip(r, -1, 1)`` applied as a plain action (clipped to +-1):
+
+    | action_mode | space | entries |
+    |-------------|-------|---------|
+    | ``"residual_terminal"`` | ``Box(-1, 1, (3,))`` | corrections of ``"terminal"``'s |
+    | ``"residual_full"`` | ``Box(-1, 1, (1 + 2n,))`` | corrections of ``"full"``'s |
+
+    A +-1 correction moves the feed by ``residual_scale * feed_step / 2`` m
+    (``residual_scale * feed_step`` with retraction) and a joint by ``residual_scale *
+    max_joint_step`` rad.
+
+    A zero correction is the baseline to the bit (:class:`~cdslm_gym.envs.baseline.
+    YardstickPolicy` in the plain mode). ``info["baseline_action"]`` and
+    ``info["residual"]`` (the scaled correction, plain action units) are the two terms;
+    ``reward_ctrl`` is on the agent's action ``r`` (its distance from the baseline), and
+    ``action_clipped`` counts ``r``'s clipped entries and the command's. The baseline
+    costs one exact tip-following solve per step (about 30-40 us).
+
     ## Observation Space
     ``Box(low, high, (18 + 3 * n_lookahead,), float32)`` with the physical bounds of each
     entry; slices by name in ``observation_structure`` (vectors in the tip frame: x along
@@ -88,6 +109,20 @@ class CDSLMEnv(gym.Env, EzPickle):
     | reference_tip | 3 | m, reference tip minus tip |
     | clearance | 2 | m, tip and body to the nearest obstacle (capped at clearance_radius) |
     | cable_slack | 4 | m, the terminal section's cables |
+
+    ``observe_body=True`` appends the whole body (:meth:`Physics.body_observation
+    <cdslm_gym.envs.physics.Physics.body_observation>`), ``11 n + 3`` entries:
+
+    | slice | size | unit | bounds |
+    |-------|------|------|--------|
+    | body_joint_angles | 2n | rad, measured (``data.qpos``; kinematic: commanded) | +-pi |
+    | body_joint_commands | 2n | rad, commanded | +-joint_limit |
+    | body_key_point_deviation | 3(n+1) | m, K_j - K_j^ref (world), j = 1..n+1 | +-10 |
+    | body_cable_slack | 4n | m, every cable (see below) | [0, 1] |
+
+    The slack is section by section, cables as ``cable_slack``'s: with the mujoco backend
+    ``max(ctrl - ten_length, 0)`` (rest length less length), in the kinematic backend the
+    geometric slack of the commanded angles.
 
     ## Rewards
     ``reward = reward_tip + reward_body + reward_progress + reward_collision + reward_limit
@@ -116,6 +151,18 @@ class CDSLMEnv(gym.Env, EzPickle):
     reference's), ``is_success``, ``action_clipped``,
     ``limit_clipped``, ``diverged`` and the ``reward_*`` terms.
 
+    ## Randomization
+    ``randomize`` (mujoco backend; :mod:`cdslm_gym.envs.randomization`): None (off, the
+    default), ``"default"`` (current up to 0.3 m/s, tip payload up to 0.2 kg, water
+    density +-3 %, cable stiffness +-20 %, joint damping +-50 %, joint friction up to
+    0.05 N m, cable pretension +-50 %), a
+    :class:`~cdslm_gym.envs.randomization.RandomizationConfig` or a dict of its fields.
+    At every reset, after the task's world, one draw from the env's generator is applied
+    to the episode's ``MjModel`` in place (the nominal values restored first), and is in
+    ``info["physics_draw"]`` (SI units); the same seed gives the same draw.
+    ``reset(options={"randomize": False})`` runs an episode on the nominal model. The
+    kinematic backend refuses a non-zero range; current and density need ``water``.
+
     ## Episode End
     Terminated when the feed reaches ``max_feed`` (``is_success`` if then the tip is within
     ``success_tolerance`` of the path and nothing collided), on collision
@@ -143,7 +190,8 @@ class CDSLMEnv(gym.Env, EzPickle):
     | feed_step | 0.006 | m per step at full action (the paper's s) |
     | max_joint_step | 8 deg | rad per step (the spiral's exact following needs 5.3 deg) |
     | allow_retraction | False | the feed action spans [-feed_step, feed_step] |
-    | action_mode | ``"terminal"`` | ``"terminal"`` or ``"full"`` |
+    | action_mode | ``"terminal"`` | or ``"full"``, ``"residual_terminal"``, ``"residual_full"`` |
+    | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
 
     Observation (``observation=``, :class:`~cdslm_gym.envs.config.ObservationConfig`):
 
@@ -152,6 +200,7 @@ class CDSLMEnv(gym.Env, EzPickle):
     | n_lookahead | 5 | path points ahead of the tip's foot point |
     | lookahead_spacing | 0.02 | m between them |
     | clearance_radius | 0.05 | m, clearances are capped there |
+    | observe_body | False | append the body observation |
 
     Reward (``reward=``, :class:`~cdslm_gym.envs.config.RewardConfig`): tip_weight=0.2,
     body_weight=0.1, progress_weight=1.0, collision_weight=10.0, limit_weight=0.1,
@@ -172,6 +221,8 @@ class CDSLMEnv(gym.Env, EzPickle):
     become motor angles for the pair drive: ``"universal"`` keeps the pulling cable exact
     for both angles of a universal joint, ``"paper"`` is Eq. 2-4 for each angle alone.
     | reference_resolution | 5e-4 | m |
+
+    ``randomize`` (None): the physics' domain randomization (## Randomization).
 
     A group given whole (a dataclass or a dict of its fields) takes the place of its flat
     arguments, which must then stay at their defaults. Rendering: render_mode

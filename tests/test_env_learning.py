@@ -1,0 +1,328 @@
+"""The env's learning features (issue #14): residual action modes on the exact baseline,
+the body observation, and domain randomization of the physics."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import cdslm_gym  # noqa: F401 - registers the ids
+from cdslm_gym.envs import CDSLMEnv
+from cdslm_gym.envs.baseline import YardstickPolicy, baseline_follower
+from cdslm_gym.envs.randomization import PRESETS, RandomizationConfig
+from cdslm_gym.tools.config import load_env_config
+
+SCALARS = ("tip_error", "reference_tip_error", "progress", "collision", "clearance", "feed",
+           "body_deviation", "action_clipped", "limit_clipped", "diverged", "is_success",
+           "reward_tip", "reward_body", "reward_progress", "reward_collision", "reward_limit")
+
+
+def _make(task: str, **kw):
+    if task == "ObstacleCourse":
+        kw.setdefault("course_physics", False)  # a course in a fraction of the time
+    return gym.make(f"cdslm_gym/{task}-v0", **kw).unwrapped
+
+
+# ---------------------------------------------------------------- residual control
+@pytest.mark.parametrize("task", ["TipFollow", "ObstacleCourse"])
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+@pytest.mark.parametrize("mode", ["terminal", "full"])
+def test_zero_residual_is_the_baseline_to_the_bit(task, backend, mode):
+    plain = _make(task, backend=backend, action_mode=mode)
+    resid = _make(task, backend=backend, action_mode=f"residual_{mode}")
+    assert resid.action_space.shape == plain.action_space.shape
+    o1, _ = plain.reset(seed=3)
+    o2, _ = resid.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)
+    policy = YardstickPolicy(plain)
+    zero = np.zeros(resid.action_space.shape, dtype=np.float32)
+    for _ in range(40):
+        a = policy.action(plain)
+        o1, r1, te1, tr1, i1 = plain.step(a)
+        o2, r2, te2, tr2, i2 = resid.step(zero)
+        np.testing.assert_array_equal(o1, o2)
+        assert (te1, tr1) == (te2, tr2)
+        for k in SCALARS:
+            assert i1[k] == i2[k], k
+        np.testing.assert_array_equal(i1["tip_position"], i2["tip_position"])
+        np.testing.assert_array_equal(i2["baseline_action"], a)  # the two named terms
+        np.testing.assert_array_equal(i2["residual"], np.zeros_like(a))
+        # the correction's effort is the agent's (zero), the baseline's is the plain's
+        assert i2["reward_ctrl"] == 0.0
+        assert r1 - i1["reward_ctrl"] == pytest.approx(r2, abs=1e-12)
+        if te1:
+            break
+    assert plain.physics.feed == resid.physics.feed
+    np.testing.assert_array_equal(plain.physics.q, resid.physics.q)
+    plain.close()
+    resid.close()
+
+
+def test_residual_scale_maps_as_documented():
+    scale = 0.5
+    env = CDSLMEnv(backend="kinematic", action_mode="residual_terminal",
+                   residual_scale=scale)
+    env.reset(seed=0)
+    follower = baseline_follower(env.physics)
+    for _ in range(5):
+        env.step(np.zeros(3))
+    p = env.physics
+    feed0, q0 = p.feed, p.q.copy()
+    base = env.baseline_action(follower)
+    a = np.array([-0.6, 0.4, 3.0])  # the last one out of range: clipped to 1 and counted
+    _, _, _, _, info = env.step(a)
+    np.testing.assert_array_equal(info["baseline_action"], base)
+    np.testing.assert_array_equal(info["residual"], scale * np.clip(a, -1, 1))
+    command = np.clip(base + scale * np.clip(a, -1, 1), -1, 1)
+    assert p.feed == pytest.approx(feed0 + (command[0] + 1) / 2 * env.feed_step, abs=1e-9)
+    np.testing.assert_allclose(p.q[-2:], q0[-2:] + command[1:] * env.max_joint_step,
+                               atol=1e-12)
+    assert info["action_clipped"] >= 1
+    assert info["reward_ctrl"] == pytest.approx(-env.ctrl_weight * (0.36 + 0.16 + 1.0))
+    # a +-1 feed correction spans scale of the plain range: scale * feed_step / 2 m
+    assert scale * env.feed_step / 2 == pytest.approx(scale * 2 / 2 * env.feed_step / 2)
+
+
+def test_residual_options_are_validated():
+    with pytest.raises(ValueError, match="action_mode"):
+        CDSLMEnv(backend="kinematic", action_mode="residual")
+    for bad in (0.0, -0.1, 2.5, math.nan):
+        with pytest.raises(ValueError, match="residual_scale"):
+            CDSLMEnv(backend="kinematic", action_mode="residual_full", residual_scale=bad)
+    env = CDSLMEnv(backend="kinematic", action_mode="residual_terminal")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0.0, np.nan, 0.0]))
+
+
+# ---------------------------------------------------------------- body observation
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_body_observation_entries_are_the_physics(backend):
+    env = CDSLMEnv(backend=backend, observe_body=True)
+    plain = CDSLMEnv(backend=backend)
+    n = env.robot.n_sections
+    s = env.observation_structure
+    for name, size in (("body_joint_angles", 2 * n), ("body_joint_commands", 2 * n),
+                       ("body_key_point_deviation", 3 * (n + 1)),
+                       ("body_cable_slack", 4 * n)):
+        assert s[name].stop - s[name].start == size
+    assert env.observation_space.shape[0] == plain.observation_space.shape[0] + 11 * n + 3
+    obs, _ = env.reset(seed=0)
+    plain.reset(seed=0)
+    policy = YardstickPolicy(env)
+    ix = env.sim.index
+    for _ in range(60):
+        obs, *_ = env.step(policy.action(env))
+        o_plain, *_ = plain.step(policy.action(plain))
+        # the default entries first, unchanged
+        np.testing.assert_array_equal(obs[:o_plain.size], o_plain)
+        assert env.observation_space.contains(obs) and np.all(np.isfinite(obs))
+        d, m = env.data, env.metrics
+        np.testing.assert_array_equal(obs[s["body_joint_angles"]],
+                                      d.qpos[ix.joint_qpos].astype(np.float32))
+        np.testing.assert_array_equal(obs[s["body_joint_commands"]],
+                                      env.physics.q.astype(np.float32))
+        dev = env.sim.key_points() - m.reference_key_points
+        np.testing.assert_array_equal(obs[s["body_key_point_deviation"]],
+                                      dev.ravel().astype(np.float32))
+        slack = obs[s["body_cable_slack"]].reshape(n, 4)
+        if backend == "mujoco":
+            want = np.maximum(d.ctrl[ix.cable_actuators] - d.ten_length[ix.cable_tendons],
+                              0.0)
+        else:
+            q = env.physics.q
+            want = env.geometric_slack_many(q[0::2], q[1::2])
+        np.testing.assert_array_equal(slack, want.astype(np.float32))
+        # the terminal section's are the default observation's cable_slack
+        np.testing.assert_array_equal(slack[-1], obs[s["cable_slack"]])
+    if backend == "kinematic":
+        np.testing.assert_array_equal(obs[s["body_joint_angles"]],
+                                      obs[s["body_joint_commands"]])
+    assert np.ptp(obs[s["body_key_point_deviation"]]) > 0
+
+
+# ---------------------------------------------------------------- randomization
+_FIELDS_CHANGED = {
+    "current": {"wind"},
+    "payload": {"body_mass", "body_ipos", "body_inertia", "body_iquat", "body_gravcomp"},
+    "density": {"density", "body_gravcomp"},
+    "cable_stiffness": {"actuator_gainprm", "actuator_biasprm"},
+    "joint_damping": {"dof_damping"},
+    "frictionloss": {"dof_frictionloss"},
+    "pretension": {"actuator_biasprm"},
+}
+_MODEL_FIELDS = ("body_mass", "body_ipos", "body_inertia", "body_iquat", "body_gravcomp",
+                 "actuator_gainprm", "actuator_biasprm", "dof_damping", "dof_frictionloss")
+
+
+def _model_fields(model) -> dict:
+    out = {name: getattr(model, name).copy() for name in _MODEL_FIELDS}
+    out["wind"], out["density"] = model.opt.wind.copy(), np.array(model.opt.density)
+    return out
+
+
+def _changed(a: dict, b: dict) -> set:
+    return {k for k in a if not np.array_equal(a[k], b[k])}
+
+
+@pytest.fixture(scope="module")
+def nominal_fields():
+    env = CDSLMEnv()
+    env.reset(seed=0)
+    return _model_fields(env.model), env.physics.tip_body
+
+
+@pytest.mark.parametrize("field", sorted(_FIELDS_CHANGED))
+def test_each_randomized_field_changes_the_model_field_it_claims(field, nominal_fields):
+    nominal, tip = nominal_fields
+    value = PRESETS["default"].__dict__[field]
+    env = CDSLMEnv(randomize={field: value})
+    _, info = env.reset(seed=1)
+    draw = info["physics_draw"]
+    now = _model_fields(env.model)
+    assert _changed(nominal, now) == _FIELDS_CHANGED[field]
+    m, ix = env.model, env.sim.index
+    joints, cables = ix.joint_dof, ix.cable_actuators.ravel()
+    if field == "current":
+        np.testing.assert_allclose(np.linalg.norm(m.opt.wind), draw["current_speed"])
+        assert 0 < draw["current_speed"] <= value
+    elif field == "payload":
+        assert m.body_mass[tip] == pytest.approx(nominal["body_mass"][tip] + draw["payload"])
+        # the link's buoyancy force is kept: gravcomp x mass
+        assert m.body_gravcomp[tip] * m.body_mass[tip] == pytest.approx(
+            nominal["body_gravcomp"][tip] * nominal["body_mass"][tip])
+        assert _changed({k: v[tip] for k, v in nominal.items() if k.startswith("body")},
+                        {k: v[tip] for k, v in now.items() if k.startswith("body")}) == \
+            _FIELDS_CHANGED["payload"]
+    elif field == "density":
+        f = draw["water_density"] / nominal["density"]
+        assert abs(f - 1) <= value
+        np.testing.assert_allclose(m.body_gravcomp, nominal["body_gravcomp"] * f)
+    elif field == "cable_stiffness":
+        kp = m.actuator_gainprm[cables, 0]
+        np.testing.assert_allclose(kp, nominal["actuator_gainprm"][cables, 0]
+                                   * draw["cable_stiffness_scale"])
+        np.testing.assert_allclose(m.actuator_biasprm[cables, 1], -kp)
+        # the same pretension on the straight cable: kp' (h - ctrl) - bias0 = T0
+        o = env.robot.disc_spacing - ix.rest_straight
+        t0 = nominal["actuator_gainprm"][cables, 0] * o
+        np.testing.assert_allclose(kp * o - m.actuator_biasprm[cables, 0], t0, rtol=1e-9)
+    elif field == "joint_damping":
+        f = m.dof_damping[joints] / nominal["dof_damping"][joints]
+        assert np.all(np.abs(f - 1) <= value) and np.ptp(f) < 1e-12
+        np.testing.assert_array_equal(m.dof_damping[joints], draw["joint_damping"])
+    elif field == "frictionloss":
+        fr = m.dof_frictionloss[joints]
+        assert np.all((fr >= 0) & (fr <= value)) and np.ptp(fr) > 0
+    elif field == "pretension":
+        o = env.robot.disc_spacing - ix.rest_straight
+        kp = m.actuator_gainprm[cables, 0]
+        np.testing.assert_allclose(kp * o - m.actuator_biasprm[cables, 0], draw["pretension"])
+    env.close()
+
+
+def _rollout(env, seed, steps=30):
+    obs, info = env.reset(seed=seed)
+    policy = YardstickPolicy(env)
+    out = [obs]
+    for _ in range(steps):
+        obs, r, *_ = env.step(policy.action(env))
+        out.append(np.append(obs, r))
+    return info.get("physics_draw"), np.concatenate(out)
+
+
+def test_randomization_same_seed_same_draw_and_rollout():
+    a, b = CDSLMEnv(randomize="default"), CDSLMEnv(randomize="default")
+    draw_a, roll_a = _rollout(a, 7)
+    draw_b, roll_b = _rollout(b, 7)
+    assert draw_a == draw_b
+    np.testing.assert_array_equal(roll_a, roll_b)
+    draw_c, roll_c = _rollout(b, 8)
+    assert draw_c != draw_a
+    assert draw_c["payload"] != draw_a["payload"]
+    nominal = CDSLMEnv()
+    _, roll_n = _rollout(nominal, 7)
+    assert not np.array_equal(roll_n, roll_a)  # the draw changes the dynamics
+
+
+def test_randomization_restores_the_nominal_model(nominal_fields):
+    nominal, _ = nominal_fields
+    env = CDSLMEnv(randomize="default")
+    for seed in (1, 2, 3):  # draws do not accumulate
+        env.reset(seed=seed)
+        assert _changed(nominal, _model_fields(env.model))
+    _, info = env.reset(seed=4, options={"randomize": False})
+    assert "physics_draw" not in info
+    assert not _changed(nominal, _model_fields(env.model))
+    # the nominal episode's rollout is the plain env's, to the bit
+    _, roll = _rollout(CDSLMEnv(), 4)
+    env.reset(seed=4, options={"randomize": False})
+    policy = YardstickPolicy(env)
+    out = [env.physics.obs]
+    for _ in range(30):
+        obs, r, *_ = env.step(policy.action(env))
+        out.append(np.append(obs, r))
+    np.testing.assert_array_equal(np.concatenate(out), roll)
+
+
+def test_randomization_refused_where_it_cannot_apply():
+    with pytest.raises(ValueError, match="backend='mujoco'"):
+        CDSLMEnv(backend="kinematic", randomize="default")
+    CDSLMEnv(backend="kinematic", randomize="off")  # the default is fine
+    with pytest.raises(ValueError, match="water=True"):
+        CDSLMEnv(water=False, randomize={"current": 0.1})
+    for field, bad in (("current", -0.1), ("payload", 6.0), ("density", 0.6),
+                       ("cable_stiffness", 1.0), ("frictionloss", math.inf),
+                       ("pretension", 1.5), ("joint_damping", -1)):
+        with pytest.raises(ValueError, match=f"RandomizationConfig.{field}"):
+            RandomizationConfig(**{field: bad})
+    with pytest.raises(ValueError, match="unknown fields"):
+        CDSLMEnv(randomize={"gravity": 0.1})
+    with pytest.raises(ValueError, match="randomize must be one of"):
+        CDSLMEnv(randomize="wild")
+    with pytest.raises(TypeError, match="randomize"):
+        CDSLMEnv(randomize=3)
+
+
+def test_yaml_config_maps_to_the_new_options():
+    cfg = load_env_config(Path(__file__).parents[1] / "configs" / "tipfollow_random_dr.yaml")
+    env = cfg.make().unwrapped
+    assert env.randomization == PRESETS["default"] and env.task.random_path
+    _, info = env.reset(seed=0)
+    assert set(info["physics_draw"]) >= {"current", "payload", "water_density"}
+    cfg = load_env_config({"env_id": "cdslm_gym/TipFollow-v0", "env_kwargs": {
+        "backend": "mujoco", "randomize": {"payload": 0.1},
+        "action": {"action_mode": "residual_full", "residual_scale": 0.5},
+        "observation": {"observe_body": True}}})
+    env = cfg.make().unwrapped
+    assert env.randomization == RandomizationConfig(payload=0.1)
+    assert env.action_config.residual_scale == 0.5 and env.observe_body
+    assert env.action_space.shape == (1 + 2 * env.robot.n_sections,)
+
+
+# ---------------------------------------------------------------- checkers
+@pytest.mark.parametrize("kw", [
+    {"action_mode": "residual_terminal", "observe_body": True, "randomize": "default"},
+    {"action_mode": "residual_full", "backend": "kinematic", "observe_body": True},
+])
+def test_env_checker_passes_for_the_new_modes(kw):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = gym.make("cdslm_gym/TipFollow-v0", **kw)
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check(env.unwrapped, warn=True)
+    env.close()
+
+
+def test_vector_env_falls_back_for_the_new_options():
+    venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
+                        observe_body=True)
+    assert isinstance(venv, gym.vector.SyncVectorEnv)
+    venv.close()
+    assert mujoco.mjtDisableBit  # mujoco imported for the model's fields
