@@ -326,3 +326,19 @@ def test_vector_env_falls_back_for_the_new_options():
     assert isinstance(venv, gym.vector.SyncVectorEnv)
     venv.close()
     assert mujoco.mjtDisableBit  # mujoco imported for the model's fields
+
+
+def test_docstring_body_table_matches_the_structure():
+    import re
+
+    env = CDSLMEnv(backend="kinematic", observe_body=True)
+    n = env.robot.n_sections
+    doc = CDSLMEnv.__doc__
+    sizes = {"2n": 2 * n, "3(n+1)": 3 * (n + 1), "4n": 4 * n}
+    body = {k: sl for k, sl in env.observation_structure.items() if k.startswith("body_")}
+    assert len(body) == 4
+    for name, sl in body.items():
+        size = re.search(rf"\| {name} \| (\S+) \|", doc).group(1)
+        assert sizes[size] == sl.stop - sl.start, name
+    assert "``11 n + 3`` entries" in doc
+    assert sum(sl.stop - sl.start for sl in body.values()) == 11 * n + 3

@@ -110,8 +110,9 @@ class CDSLMEnv(gym.Env, EzPickle):
     | clearance | 2 | m, tip and body to the nearest obstacle (capped at clearance_radius) |
     | cable_slack | 4 | m, the terminal section's cables |
 
-    ``observe_body=True`` appends the whole body (:meth:`Physics.body_observation
-    <cdslm_gym.envs.physics.Physics.body_observation>`), ``11 n + 3`` entries:
+    With ``observe_body`` set, the observation ends with the whole body
+    (:meth:`Physics.body_observation <cdslm_gym.envs.physics.Physics.body_observation>`),
+    ``11 n + 3`` entries:
 
     | slice | size | unit | bounds |
     |-------|------|------|--------|
