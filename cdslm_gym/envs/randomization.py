@@ -75,10 +75,10 @@ class RandomizationConfig:
     pretension: float = 0.0
 
     def __post_init__(self):
-        for f in fields(self):
-            object.__setattr__(self, f.name, check_real(
-                f"RandomizationConfig.{f.name}", getattr(self, f.name), low=0.0,
-                high=_HIGH[f.name]))
+        for name, high in _HIGH.items():  # every field: a range from 0
+            value = check_real(f"RandomizationConfig.{name}", getattr(self, name), low=0.0,
+                               high=high)
+            object.__setattr__(self, name, value)
 
     @property
     def active(self) -> bool:
