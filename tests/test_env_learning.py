@@ -94,6 +94,10 @@ def test_residual_options_are_validated():
     for bad in (0.0, -0.1, 2.5, math.nan):
         with pytest.raises(ValueError, match="residual_scale"):
             CDSLMEnv(backend="kinematic", action_mode="residual_full", residual_scale=bad)
+    with pytest.raises(ValueError, match="residual_scale = 0.5 has no effect"):
+        CDSLMEnv(backend="kinematic", residual_scale=0.5)
+    with pytest.raises(TypeError, match="observe_body must be a bool"):
+        CDSLMEnv(backend="kinematic", observe_body="False")
     env = CDSLMEnv(backend="kinematic", action_mode="residual_terminal")
     env.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):

@@ -1,0 +1,80 @@
+"""The env's learning features (issue #14), joined to :class:`~cdslm_gym.envs.CDSLMEnv`
+as a mixin: the residual modes' step (:mod:`cdslm_gym.envs.residual`), the body
+observation appended to the task's (``observe_body``) and the physics' randomization per
+reset (:mod:`cdslm_gym.envs.randomization`). Each is off by default and then costs the
+default step one attribute test.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from cdslm_gym.envs.randomization import PhysicsRandomizer, as_randomization
+from cdslm_gym.envs.residual import ResidualCommand
+
+__all__ = ["LearningFeatures"]
+
+
+class LearningFeatures:
+    """The env's residual step, body observation and randomization (the env's Action
+    Space, Observation Space and Randomization sections)."""
+
+    def _init_learning(self, randomize) -> None:
+        """After the argument groups: the randomizer (None: off) and the residual command
+        (None: a plain mode)."""
+        self.randomization = as_randomization(randomize)
+        self._randomizer = (PhysicsRandomizer(self.randomization, self.physics_config)
+                            if self.randomization.active else None)
+        self._residual = (ResidualCommand(self.action_config.residual_scale)
+                          if self.action_config.residual else None)
+        self._body_obs = None  # the last finite state's body observation (observe_body)
+
+    def _residual_step(self, a: np.ndarray):
+        """:meth:`step` in a residual mode: the command is the exact baseline's action plus
+        the correction (:class:`~cdslm_gym.envs.residual.ResidualCommand`), both in
+        ``info`` (``baseline_action``, ``residual``); ``reward_ctrl`` and
+        ``action_clipped`` are the agent's action's (the correction), plus the command's
+        clipped entries."""
+        physics, task = self.physics, self.task
+        command, base, residual, action_sq, res_clipped = self._residual.command(physics, a)
+        _, clipped, limit_hits = physics.step(command)
+        clipped += res_clipped
+        if physics.diverged:
+            out = self._diverged_step(action_sq, clipped, limit_hits)
+        else:
+            m = physics.metrics
+            reward, terms = task.get_reward(physics, m.foot_arc - physics.prev_foot_arc,
+                                            action_sq, limit_hits)
+            terminated, success = task.get_termination(physics)
+            self._terminated = self._terminated or terminated
+            info = self._info(m, terms, clipped, limit_hits)
+            info["is_success"] = success
+            out = self._observation(), reward, terminated, False, info
+            if self.render_mode == "human":
+                self.render()
+        out[4]["baseline_action"], out[4]["residual"] = base, residual
+        return out
+
+    def _observation(self) -> np.ndarray:
+        """The task's observation, with ``observe_body`` the body's entries after it."""
+        obs = self.task.get_observation(self.physics)
+        if not self.observe_body:
+            return obs
+        self._body_obs = self.physics.body_observation()
+        return np.concatenate([obs, self._body_obs])
+
+    def _randomize(self, options: dict | None) -> dict | None:
+        """The episode's physics draw (``randomize``), applied to its model; None where
+        randomization is off (``options={"randomize": False}`` at reset: the nominal
+        model this episode)."""
+        rnd = self._randomizer
+        if rnd is None:
+            return None
+        if options is not None and not options.get("randomize", True):
+            sim = self.physics.sim
+            rnd.restore(sim)
+            mujoco.mj_forward(sim.model, sim.data)
+            return None
+        physics = self.physics
+        return rnd.apply(physics.sim, physics.tip_body, self.np_random)
