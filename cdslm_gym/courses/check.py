@@ -61,6 +61,19 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     distmax = check_real("distmax", distmax, low=0.0, high=1e3, low_open=True)
     if extra is not None:
         extra = as_configurations("extra", extra, robot)
+    feeds, angles = _check_configurations(path, robot, max_feed, step, reference, extra)
+    # dry and with the default drive: the geometry is all the check needs, and the model is
+    # then the one the kinematic env builds (build_model keeps it for that second call)
+    model = build_model(robot, scene, water=None, physics=RobotPhysics())
+    index = ModelIndex.from_model(model, robot, scene)
+    return _replay_clearance(model, index, scene, feeds, angles, distmax)
+
+
+def _check_configurations(path: Path, robot: RobotConfig, max_feed: float, step: float,
+                          reference: ReferenceTable | None, extra) -> tuple[list, list]:
+    """The configurations :func:`course_clearance` replays: ``(feeds, angles)``, lists of
+    feeds (m) and joint-angle arrays ((2n,) rad), the grid's (from ``reference``'s records
+    where given, else a fresh exact follower's) then ``extra``'s."""
     if reference is not None:
         if not isinstance(reference, ReferenceTable):
             raise TypeError(f"reference must be a ReferenceTable or None, got "
@@ -83,24 +96,33 @@ def course_clearance(path: Path, scene: Scene, robot: RobotConfig | None = None,
     if extra is not None:
         feeds = list(feeds) + extra[0].tolist()
         angles = list(angles) + list(extra[1])
-    # dry and with the default drive: the geometry is all the check needs, and the model is
-    # then the one the kinematic env builds (build_model keeps it for that second call)
-    model = build_model(robot, scene, water=None, physics=RobotPhysics())
-    index = ModelIndex.from_model(model, robot, scene)
+    return feeds, angles
+
+
+def _no_contact_above(model: mujoco.MjModel, index: ModelIndex) -> float:
+    """Distance (m) above which MuJoCo makes no robot-obstacle contact: the largest margin
+    of a robot or obstacle geom (plus ``o_margin`` where the override is on) plus 2 mm."""
+    # MuJoCo makes a contact only for a pair nearer than its margin (the collider's
+    # distance is within a fraction of a millimetre of mj_geomDistance's): while the
+    # smallest distance so far (a lower bound on this feed's) stays above the largest
+    # margin plus 2 mm, no robot-obstacle contact can arise and mj_collision is skipped
+    pairs = index.robot_geoms, index.world_geoms
+    return 2e-3 + max((float(model.geom_margin[g].max()) for g in pairs
+                       if g.size), default=0.0) + float(model.opt.o_margin) * \
+        bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_OVERRIDE)
+
+
+def _replay_clearance(model: mujoco.MjModel, index: ModelIndex, scene: Scene, feeds: list,
+                      angles: list, distmax: float) -> tuple[float, int]:
+    """Replay ``(feeds, angles)`` on ``model``: ``(min_distance m capped at distmax,
+    n_contacts)`` as :func:`course_clearance` returns them."""
     data = mujoco.MjData(model)
     query = DistanceQuery.for_scene(model, index, scene)
     is_robot = np.zeros(model.ngeom, dtype=bool)
     is_robot[index.robot_geoms] = True
     is_obstacle = np.zeros(model.ngeom, dtype=bool)
     is_obstacle[index.world_geoms] = True
-    # MuJoCo makes a contact only for a pair nearer than its margin (the collider's
-    # distance is within a fraction of a millimetre of mj_geomDistance's): while the
-    # smallest distance so far (a lower bound on this feed's) stays above the largest
-    # margin plus 2 mm, no robot-obstacle contact can arise and mj_collision is skipped
-    pairs = index.robot_geoms, index.world_geoms
-    no_contact_above = 2e-3 + max((float(model.geom_margin[g].max()) for g in pairs
-                                   if g.size), default=0.0) + float(model.opt.o_margin) * \
-        bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_OVERRIDE)
+    no_contact_above = _no_contact_above(model, index)
     best, contacts, hint = distmax, 0, None
     for f, q in zip(feeds, angles, strict=True):
         data.qpos[index.feed_qpos] = f

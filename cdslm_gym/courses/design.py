@@ -152,6 +152,27 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
     """
     rng = check_rng(rng)
     robot = as_robot(robot)
+    clearance, max_feed, n_obstacles, lead_in, max_tries = _course_arguments(
+        robot, kind, clearance, max_feed, n_obstacles, lead_in, verify, max_tries)
+    if kind is None:  # drawn uniformly
+        kind = tuple(COURSE_DESIGNERS)[int(rng.integers(len(COURSE_DESIGNERS)))]
+    designer = COURSE_DESIGNERS[kind]
+    count = designer.n_obstacles if n_obstacles is None else n_obstacles
+    failures = []
+    for _ in range(max_tries):
+        made = _draw_course(rng, designer, kind, robot, clearance, max_feed, count, lead_in,
+                            verify, also_clear)
+        if isinstance(made, Course):
+            return made
+        failures.append(made)
+    raise RuntimeError(f"make_obstacle_course(kind={kind!r}) found no valid course in "
+                       f"max_tries={max_tries} draws: {failures}")
+
+
+def _course_arguments(robot: RobotConfig, kind, clearance, max_feed, n_obstacles, lead_in,
+                      verify, max_tries) -> tuple[float, float, int | None, float, int]:
+    """:func:`make_obstacle_course`'s arguments checked: ``(clearance, max_feed,
+    n_obstacles, lead_in, max_tries)`` (``max_feed`` default ``0.75 n L`` m)."""
     if kind is not None and kind not in COURSE_DESIGNERS:
         raise ValueError(f"kind must be one of {tuple(COURSE_DESIGNERS)} or None, got "
                          f"{kind!r}")
@@ -163,34 +184,30 @@ def make_obstacle_course(rng: np.random.Generator, *, robot: RobotConfig | None 
     max_tries = check_int("max_tries", max_tries, low=1, high=100)
     if not isinstance(verify, bool):
         raise TypeError(f"verify must be a bool, got {verify!r}")
-    if kind is None:
-        kinds = tuple(COURSE_DESIGNERS)
-        kind = kinds[int(rng.integers(len(kinds)))]
-    designer = COURSE_DESIGNERS[kind]
-    count = designer.n_obstacles if n_obstacles is None else n_obstacles
+    return clearance, max_feed, n_obstacles, lead_in, max_tries
 
-    failures = []
-    for _ in range(max_tries):
-        made = designer.design(rng, robot, clearance, max_feed, n_obstacles=count,
-                               lead_in=lead_in, also_clear=also_clear)
-        if isinstance(made, str):
-            failures.append(made)
-            continue
-        path, spec, obstacles, table, extra = made
-        scene = Scene(obstacles=tuple(obstacles))
-        if not verify:
-            return Course(kind, path, scene, max_feed, clearance, robot, None, spec,
-                          math.nan, table, extra)
-        try:
-            dist, contacts = course_clearance(path, scene, robot, max_feed=max_feed,
-                                              distmax=clearance + _PROBE, reference=table,
-                                              extra=extra)
-        except ValueError as exc:  # build_model: overlap with the start configuration
-            failures.append(f"build_model: {exc}")
-            continue
-        if contacts == 0 and dist >= clearance:
-            return Course(kind, path, scene, max_feed, clearance, robot, None, spec, dist,
-                          table, extra)
-        failures.append(f"MuJoCo clearance {dist:.6f} m with {contacts} contacts")
-    raise RuntimeError(f"make_obstacle_course(kind={kind!r}) found no valid course in "
-                       f"max_tries={max_tries} draws: {failures}")
+
+def _draw_course(rng: np.random.Generator, designer: CourseKind, kind: str,
+                 robot: RobotConfig, clearance: float, max_feed: float, count: int,
+                 lead_in: float, verify: bool, also_clear) -> Course | str:
+    """One draw of :func:`make_obstacle_course`: the designed :class:`Course` (checked in
+    MuJoCo where ``verify``), or why the draw failed (a str)."""
+    made = designer.design(rng, robot, clearance, max_feed, n_obstacles=count,
+                           lead_in=lead_in, also_clear=also_clear)
+    if isinstance(made, str):
+        return made
+    path, spec, obstacles, table, extra = made
+    scene = Scene(obstacles=tuple(obstacles))
+    if not verify:
+        return Course(kind, path, scene, max_feed, clearance, robot, None, spec,
+                      math.nan, table, extra)
+    try:
+        dist, contacts = course_clearance(path, scene, robot, max_feed=max_feed,
+                                          distmax=clearance + _PROBE, reference=table,
+                                          extra=extra)
+    except ValueError as exc:  # build_model: overlap with the start configuration
+        return f"build_model: {exc}"
+    if contacts == 0 and dist >= clearance:
+        return Course(kind, path, scene, max_feed, clearance, robot, None, spec, dist,
+                      table, extra)
+    return f"MuJoCo clearance {dist:.6f} m with {contacts} contacts"

@@ -126,6 +126,34 @@ def random_smooth_path(rng: np.random.Generator, *, robot: RobotConfig | None = 
     rng = check_rng(rng)
     robot = as_robot(robot)
     max_feed = course_max_feed(max_feed, robot)
+    walk = _walk_arguments(max_feed, length=length, lead_in=lead_in, segment=segment,
+                           max_turn=max_turn, max_initial_angle=max_initial_angle,
+                           max_heading=max_heading)
+    max_joint_angle = check_real("max_joint_angle", max_joint_angle, low=0.0,
+                                 high=robot.joint_limit, low_open=True)
+    resolution = check_real("resolution", resolution, low=0.0, high=0.05, low_open=True)
+    max_tries = check_int("max_tries", max_tries, low=1, high=10000)
+
+    step, n_steps = feed_grid(max_feed, _PATH_CHECK_STEP)
+    reasons: dict[str, int] = {}
+    for _ in range(max_tries):
+        waypoints, h0 = _random_walk(rng, **walk)
+        path = _spline(waypoints, h0, resolution)
+        path.start_tangent = h0
+        why = _path_rejection(path, robot, step=step, n_steps=n_steps,
+                              max_heading=walk["max_heading"], max_joint_angle=max_joint_angle)
+        if why is None:
+            return path
+        reasons[why] = reasons.get(why, 0) + 1
+    raise RuntimeError(
+        f"random_smooth_path found no followable path in max_tries={max_tries} draws "
+        f"(rejections: {reasons}); raise max_joint_angle or max_tries, or lower max_turn")
+
+
+def _walk_arguments(max_feed: float, *, length, lead_in, segment, max_turn, max_initial_angle,
+                    max_heading) -> dict[str, float]:
+    """:func:`random_smooth_path`'s walk arguments checked (``length`` default
+    ``max_feed + 0.15`` m), as :func:`_random_walk`'s keyword arguments."""
     if length is None:
         length = max_feed + 0.15
     length = check_real("length", length, low=max_feed + 0.05, high=100.0)
@@ -136,27 +164,8 @@ def random_smooth_path(rng: np.random.Generator, *, robot: RobotConfig | None = 
                                    high=math.pi / 3)
     max_heading = check_real("max_heading", max_heading, low=max_initial_angle,
                              high=math.pi / 2, low_open=True, high_open=True)
-    max_joint_angle = check_real("max_joint_angle", max_joint_angle, low=0.0,
-                                 high=robot.joint_limit, low_open=True)
-    resolution = check_real("resolution", resolution, low=0.0, high=0.05, low_open=True)
-    max_tries = check_int("max_tries", max_tries, low=1, high=10000)
-
-    step, n_steps = feed_grid(max_feed, _PATH_CHECK_STEP)
-    reasons: dict[str, int] = {}
-    for _ in range(max_tries):
-        waypoints, h0 = _random_walk(rng, length=length, lead_in=lead_in, segment=segment,
-                                     max_turn=max_turn, max_initial_angle=max_initial_angle,
-                                     max_heading=max_heading)
-        path = _spline(waypoints, h0, resolution)
-        path.start_tangent = h0
-        why = _path_rejection(path, robot, step=step, n_steps=n_steps,
-                              max_heading=max_heading, max_joint_angle=max_joint_angle)
-        if why is None:
-            return path
-        reasons[why] = reasons.get(why, 0) + 1
-    raise RuntimeError(
-        f"random_smooth_path found no followable path in max_tries={max_tries} draws "
-        f"(rejections: {reasons}); raise max_joint_angle or max_tries, or lower max_turn")
+    return dict(length=length, lead_in=lead_in, segment=segment, max_turn=max_turn,
+                max_initial_angle=max_initial_angle, max_heading=max_heading)
 
 
 def _random_walk(rng, *, length, lead_in, segment, max_turn, max_initial_angle, max_heading):
