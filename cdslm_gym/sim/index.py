@@ -4,6 +4,7 @@ name once."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import mujoco
 import numpy as np
@@ -61,58 +62,25 @@ class ModelIndex:
                    scene: Scene | None) -> ModelIndex:
         """Look the elements up by name; ``scene=None`` leaves the world geoms out."""
         n = robot.n_sections
-
-        def id_(obj, name):
-            i = mujoco.mj_name2id(model, obj, name)
-            if i < 0:
-                raise ValueError(f"the model has no {obj.name[6:].lower()} named {name!r}; "
-                                 f"was it built for this RobotConfig and Scene?")
-            return i
-
+        id_ = partial(_name_id, model)
         J, S, T, A, B = (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_SITE,
                          mujoco.mjtObj.mjOBJ_TENDON, mujoco.mjtObj.mjOBJ_ACTUATOR,
                          mujoco.mjtObj.mjOBJ_BODY)
         feed = id_(J, "feed")
         joints = [id_(J, joint_name(i)) for i in range(1, 2 * n + 1)]
-        motors_act = np.zeros((2 * n, 2), dtype=int)
-        motors_prm = np.zeros((2 * n, 2))
-        for i in range(1, 2 * n + 1):
-            tid = id_(mujoco.mjtObj.mjOBJ_TUPLE, motor_name(i))
-            adr, num = model.tuple_adr[tid], model.tuple_size[tid]
-            if num != 2:
-                raise ValueError(f"tuple {motor_name(i)!r} must list 2 actuators, has {num}")
-            motors_act[i - 1] = model.tuple_objid[adr:adr + 2]
-            motors_prm[i - 1] = model.tuple_objprm[adr:adr + 2]
+        motors_act, motors_prm = _motor_tuples(model, n)
         cables = np.array([[id_(A, cable_name(k, c)) for c in range(4)]
                            for k in range(1, n + 1)])
-        cell_of_act = {int(a): j for j, a in enumerate(cables.reshape(-1))}
-        cells = np.vectorize(cell_of_act.__getitem__)(motors_act)
-        gain = np.zeros((4 * n, 2 * n))
-        for i in range(2 * n):
-            gain[cells[i], i] = motors_prm[i]
-        drive_id = id_(mujoco.mjtObj.mjOBJ_TEXT, "drive")
-        adr, size = model.text_adr[drive_id], model.text_size[drive_id]
-        drive = bytes(model.text_data[adr:adr + size - 1]).decode()
+        cells, gain = _motor_map(cables, motors_act, motors_prm)
+        drive = _text(model, "drive")
         rests = np.asarray(model.numeric("cable_rest_straight").data, dtype=np.float64)
         rest_straight = float(rests[0])
         # robot geoms: every geom in the subtree of the carriage
         carriage = id_(B, "carriage")
         robot_bodies = [b for b in range(model.nbody) if _in_subtree(model, b, carriage)]
-        rg = [g for b in robot_bodies for g in range(model.body_geomadr[b],
-                                                     model.body_geomadr[b] + model.body_geomnum[b])]
-        wg, owner = [], []
-        scene = Scene(floor=None) if scene is None else scene
-        if scene.floor is not None:
-            wg.append(id_(mujoco.mjtObj.mjOBJ_GEOM, "floor"))
-            owner.append("floor")
-        for obs in scene.obstacles:
-            b = id_(B, obs.name)
-            for g in range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b]):
-                wg.append(g)
-                owner.append(obs.name)
-        guide = id_(B, "guide")
-        gg = list(range(model.body_geomadr[guide],
-                        model.body_geomadr[guide] + model.body_geomnum[guide]))
+        rg = [g for b in robot_bodies for g in _body_geoms(model, b)]
+        wg, owner = _world_geoms(model, scene)
+        gg = list(_body_geoms(model, id_(B, "guide")))
         return cls(
             n_sections=n,
             feed_qpos=int(model.jnt_qposadr[feed]),
@@ -172,6 +140,68 @@ class ModelIndex:
             field_ = "Scene.floor" if owner == "floor" else f"obstacle {owner!r}"
             raise ValueError(f"{field_} overlaps the arm in {what}: it penetrates geom "
                              f"{model.geom(gb).name!r} by {-d * 1e3:.3f} mm")
+
+
+def _name_id(model: mujoco.MjModel, obj: mujoco.mjtObj, name: str) -> int:
+    """The id of the element ``name`` of type ``obj``; ValueError where there is none."""
+    i = mujoco.mj_name2id(model, obj, name)
+    if i < 0:
+        raise ValueError(f"the model has no {obj.name[6:].lower()} named {name!r}; "
+                         f"was it built for this RobotConfig and Scene?")
+    return i
+
+
+def _body_geoms(model: mujoco.MjModel, body: int) -> range:
+    """The geom ids of body ``body``."""
+    return range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
+
+
+def _motor_tuples(model: mujoco.MjModel, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each motor's tuple: the actuator ids of its (pulled, released) cables (2n, 2) and
+    their rest-length rates (2n, 2) m/rad."""
+    motors_act = np.zeros((2 * n, 2), dtype=int)
+    motors_prm = np.zeros((2 * n, 2))
+    for i in range(1, 2 * n + 1):
+        tid = _name_id(model, mujoco.mjtObj.mjOBJ_TUPLE, motor_name(i))
+        adr, num = model.tuple_adr[tid], model.tuple_size[tid]
+        if num != 2:
+            raise ValueError(f"tuple {motor_name(i)!r} must list 2 actuators, has {num}")
+        motors_act[i - 1] = model.tuple_objid[adr:adr + 2]
+        motors_prm[i - 1] = model.tuple_objprm[adr:adr + 2]
+    return motors_act, motors_prm
+
+
+def _motor_map(cables: np.ndarray, motors_act: np.ndarray,
+               motors_prm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The motors' cables as flat indices into the (n, 4) cable array (2n, 2), and the
+    linear map motors -> cells (4n, 2n) m/rad."""
+    cell_of_act = {int(a): j for j, a in enumerate(cables.reshape(-1))}
+    cells = np.vectorize(cell_of_act.__getitem__)(motors_act)
+    gain = np.zeros((cables.size, len(motors_act)))
+    for i in range(len(motors_act)):
+        gain[cells[i], i] = motors_prm[i]
+    return cells, gain
+
+
+def _text(model: mujoco.MjModel, name: str) -> str:
+    """The model's text element ``name``."""
+    tid = _name_id(model, mujoco.mjtObj.mjOBJ_TEXT, name)
+    adr, size = model.text_adr[tid], model.text_size[tid]
+    return bytes(model.text_data[adr:adr + size - 1]).decode()
+
+
+def _world_geoms(model: mujoco.MjModel, scene: Scene | None) -> tuple[list, list]:
+    """The world geoms (the floor's, then each obstacle's) and the owner name of each."""
+    wg, owner = [], []
+    scene = Scene(floor=None) if scene is None else scene
+    if scene.floor is not None:
+        wg.append(_name_id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor"))
+        owner.append("floor")
+    for obs in scene.obstacles:
+        for g in _body_geoms(model, _name_id(model, mujoco.mjtObj.mjOBJ_BODY, obs.name)):
+            wg.append(g)
+            owner.append(obs.name)
+    return wg, owner
 
 
 def _in_subtree(model: mujoco.MjModel, body: int, root: int) -> bool:

@@ -148,6 +148,65 @@ def _eq9(pts: list, centre: list, m: int, length: float) -> list:
     return [p - r * (p - q) for p, q in zip(pts[m], pts[nb], strict=True)]
 
 
+def _check_reading(path: Path, robot: RobotConfig, step, n_steps, spacing, discretisation,
+                   interpolate) -> tuple[float, int, float]:
+    """:func:`follow_fig8_literal`'s arguments checked: ``(step m, n_steps, spacing m)``."""
+    length = robot.link_length
+    step = check_real("step", step, low=0.0, high=length, low_open=True)
+    n_steps = check_int("n_steps", n_steps, low=1)
+    spacing = check_real("spacing", spacing, low=1e-5, high=length / 2)
+    if discretisation not in DISCRETISATIONS:
+        raise ValueError(f"discretisation must be one of {DISCRETISATIONS}, "
+                         f"got {discretisation!r}")
+    if not isinstance(interpolate, bool):
+        raise TypeError(f"interpolate must be a bool, got {interpolate!r}")
+    max_steps = int(math.floor(robot.total_length / step + 1e-9))
+    if n_steps > max_steps:
+        raise ValueError(f"n_steps must be <= {max_steps} for step = {step} m (n_steps * step "
+                         f"<= n L = {robot.total_length} m), got {n_steps}")
+    if n_steps * step > path.length + 1e-12:
+        raise ValueError(f"n_steps * step = {n_steps * step:.6f} m must not exceed the path's "
+                         f"length {path.length:.6f} m")
+    if np.linalg.norm(path.start) > 1e-9:
+        raise ValueError(f"path must start at the entry port (the origin), got start "
+                         f"{path.start.tolist()} m; use path.shifted(-path.start)")
+    return step, n_steps, spacing
+
+
+def _fig8_links(points: np.ndarray, pts: list, f: float, theta_row: np.ndarray,
+                length: float, spacing: float, a_l: int, discretisation: str,
+                interpolate: bool) -> tuple[list, list]:
+    """One feed ``f`` (m) of :func:`follow_fig8_literal`: the ``q`` links on the path, base
+    side first (steps 1-3 there); writes their joint angles (rad) into ``theta_row`` (2n,)
+    and returns the stored key points ``X`` (q lists of 3, m) and the found indices ``m``."""
+    n = theta_row.size // 2
+    q = int(math.ceil(f / length - 1e-12))
+    centre = [f - q * length, 0.0, 0.0]
+    prev_x, prev_m = centre, -1
+    r = np.eye(3).tolist()
+    xs, ms = [], []
+    for k in range(q):
+        floor = max(prev_m + 1, 1)
+        if discretisation == "t":
+            d = np.linalg.norm(points[floor:] - centre, axis=1)
+            if not np.any(d >= length):
+                raise PathTooShortError("the path ends before the yardstick finds the next "
+                                        "key point: lengthen the path or take fewer steps")
+            m0 = floor + int(np.argmax(d >= length))
+        else:
+            m0 = int(math.ceil(f / spacing - 1e-9)) if prev_m < 0 else prev_m + a_l
+        m = _fig8_search(pts, centre, m0, floor, length)
+        x = _eq9(pts, centre, m, length) if interpolate else list(pts[m])
+        t1, t2, _ = section_inverse(*(a - b for a, b in zip(x, prev_x, strict=True)), r)
+        col = 2 * (n - q + k)
+        theta_row[col], theta_row[col + 1] = t1, t2
+        r = section_frame(r, t1, t2)
+        centre, prev_x, prev_m = list(pts[m]), x, m
+        xs.append(x)
+        ms.append(m)
+    return xs, ms
+
+
 def follow_fig8_literal(path: Path, robot: RobotConfig | None = None, *, step: float = 0.006,
                         n_steps: int = 125, spacing: float = 0.001,
                         discretisation: str = "arc", interpolate: bool = True) -> ReadingResult:
@@ -195,26 +254,9 @@ def follow_fig8_literal(path: Path, robot: RobotConfig | None = None, *, step: f
     if not isinstance(path, Path):
         raise TypeError(f"path must be a cdslm_gym.core.paths.Path, got {type(path).__name__}")
     robot = as_robot(robot)
+    step, n_steps, spacing = _check_reading(path, robot, step, n_steps, spacing,
+                                            discretisation, interpolate)
     length, n = robot.link_length, robot.n_sections
-    step = check_real("step", step, low=0.0, high=length, low_open=True)
-    n_steps = check_int("n_steps", n_steps, low=1)
-    spacing = check_real("spacing", spacing, low=1e-5, high=length / 2)
-    if discretisation not in DISCRETISATIONS:
-        raise ValueError(f"discretisation must be one of {DISCRETISATIONS}, "
-                         f"got {discretisation!r}")
-    if not isinstance(interpolate, bool):
-        raise TypeError(f"interpolate must be a bool, got {interpolate!r}")
-    max_steps = int(math.floor(robot.total_length / step + 1e-9))
-    if n_steps > max_steps:
-        raise ValueError(f"n_steps must be <= {max_steps} for step = {step} m (n_steps * step "
-                         f"<= n L = {robot.total_length} m), got {n_steps}")
-    if n_steps * step > path.length + 1e-12:
-        raise ValueError(f"n_steps * step = {n_steps * step:.6f} m must not exceed the path's "
-                         f"length {path.length:.6f} m")
-    if np.linalg.norm(path.start) > 1e-9:
-        raise ValueError(f"path must start at the entry port (the origin), got start "
-                         f"{path.start.tolist()} m; use path.shifted(-path.start)")
-
     points = discrete_points(path, spacing, discretisation)
     pts = points.tolist()
     a_l = int(round(length / spacing))
@@ -222,31 +264,8 @@ def follow_fig8_literal(path: Path, robot: RobotConfig | None = None, *, step: f
     theta = np.zeros((n_steps + 1, 2 * n))
     targets, found = [np.empty((0, 3))], [np.empty(0, dtype=int)]
     for i in range(1, n_steps + 1):
-        f = float(feeds[i])
-        q = int(math.ceil(f / length - 1e-12))
-        centre = [f - q * length, 0.0, 0.0]
-        prev_x, prev_m = centre, -1
-        r = np.eye(3).tolist()
-        xs, ms = [], []
-        for k in range(q):
-            floor = max(prev_m + 1, 1)
-            if discretisation == "t":
-                d = np.linalg.norm(points[floor:] - centre, axis=1)
-                if not np.any(d >= length):
-                    raise PathTooShortError("the path ends before the yardstick finds the next "
-                                            "key point: lengthen the path or take fewer steps")
-                m0 = floor + int(np.argmax(d >= length))
-            else:
-                m0 = int(math.ceil(f / spacing - 1e-9)) if prev_m < 0 else prev_m + a_l
-            m = _fig8_search(pts, centre, m0, floor, length)
-            x = _eq9(pts, centre, m, length) if interpolate else list(pts[m])
-            t1, t2, _ = section_inverse(*(a - b for a, b in zip(x, prev_x, strict=True)), r)
-            col = 2 * (n - q + k)
-            theta[i, col], theta[i, col + 1] = t1, t2
-            r = section_frame(r, t1, t2)
-            centre, prev_x, prev_m = list(pts[m]), x, m
-            xs.append(x)
-            ms.append(m)
+        xs, ms = _fig8_links(points, pts, float(feeds[i]), theta[i], length, spacing, a_l,
+                             discretisation, interpolate)
         targets.append(np.asarray(xs))
         found.append(np.asarray(ms, dtype=int))
     kp = key_points(theta, robot, feed=feeds)
