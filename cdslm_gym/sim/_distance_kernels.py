@@ -164,20 +164,13 @@ def _candidates(xpos, xmat, rows, geo, cutoff, scr):
     memo less ``e`` reaches the cutoff is skipped: the same pairs as computing every bound
     afresh, for one test per pair. The memo is renewed once the centre has moved 10 mm.
     """
-    moving, sph, sph_start, outer = geo.moving, geo.sph, geo.sph_start, geo.outer
-    box, is_plane, grp, grp_start = geo.box, geo.is_plane, geo.grp, geo.grp_start
-    members, single = geo.members, geo.single
-    centres, ring, memo_centre, memo_low = scr.centres, scr.ring, scr.memo_centre, \
-        scr.memo_low
-    out_bound, out_pair = scr.out_bound, scr.out_pair
-    _sphere_centres(xpos, xmat, moving, rows, sph, sph_start, centres)
+    moving, sph_start, outer = geo.moving, geo.sph_start, geo.outer
+    memo_centre, memo_low = scr.memo_centre, scr.memo_low
+    _sphere_centres(xpos, xmat, moving, rows, geo.sph, sph_start, scr.centres)
     thr = max(cutoff, 0.0)
     n = 0
-    n_grp = grp.shape[0]
     for r in range(rows.size):
         i = rows[r]
-        s0, s1 = sph_start[i], sph_start[i + 1]
-        many = s1 - s0 > 1
         g = moving[i]
         lx, ly, lz, rad = outer[i, 0], outer[i, 1], outer[i, 2], outer[i, 3]
         ox = xpos[g, 0] + xmat[g, 0] * lx + xmat[g, 1] * ly + xmat[g, 2] * lz
@@ -186,74 +179,110 @@ def _candidates(xpos, xmat, rows, geo, cutoff, scr):
         ex, ey, ez = ox - memo_centre[i, 0], oy - memo_centre[i, 1], oz - memo_centre[i, 2]
         moved = math.sqrt(ex * ex + ey * ey + ez * ez)
         if not moved <= 0.01:  # also NaN: no memo yet
-            for gi in range(n_grp):
-                memo_low[i, gi] = _ring_bound(grp, gi, ox, oy, oz, rad)
-            for m in range(single.size):
-                memo_low[i, n_grp + m] = _point_box(ox, oy, oz, rad, box, is_plane,
-                                                    single[m])
+            _renew_memo(geo, memo_low, i, ox, oy, oz, rad)
             memo_centre[i, 0], memo_centre[i, 1], memo_centre[i, 2] = ox, oy, oz
             moved = 0.0
         moved += 1e-12  # rounding
-        for gi in range(n_grp):
-            if memo_low[i, gi] - moved >= thr:
-                continue  # the memo already puts the group beyond thr
-            if many and _ring_bound(grp, gi, ox, oy, oz, rad) >= thr:
-                continue  # the bounding sphere is beyond thr of every box of the group
-            near = False
-            for s in range(s0, s1):
-                b = _ring_bound(grp, gi, centres[s, 0], centres[s, 1], centres[s, 2],
-                                sph[s, 3])
-                ring[s] = b
-                if b < thr:
-                    near = True
-            if not near:
-                continue
-            # this loop and the singles' below differ only in the ring filter; one helper
-            # for both ran 3x slower in numba (forest clearance 10 -> 27-33 us a step,
-            # inline="always" too), so they stay written out
-            for m in range(grp_start[gi], grp_start[gi + 1]):
-                j = members[m]
-                best = _point_box(ox, oy, oz, rad, box, is_plane, j)
-                if best >= thr:
-                    continue
-                if many:
-                    low = np.inf
-                    for s in range(s0, s1):
-                        if ring[s] < thr:  # otherwise every box of the group is beyond thr
-                            b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
-                            if b < low:
-                                low = b
-                    best = max(best, low)
-                if best < thr:
-                    out_bound[n] = best
-                    out_pair[n, 0] = i
-                    out_pair[n, 1] = j
-                    n += 1
-        for m in range(single.size):
-            if memo_low[i, n_grp + m] - moved >= thr:
-                continue
-            j = single[m]
-            best = _point_box(ox, oy, oz, rad, box, is_plane, j)
-            if best >= thr:
-                continue
-            if many:
-                low = np.inf
-                for s in range(s0, s1):
-                    b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
-                    if b < low:
-                        low = b
-                best = max(best, low)
-            if best < thr:
-                out_bound[n] = best
-                out_pair[n, 0] = i
-                out_pair[n, 1] = j
-                n += 1
+        n = _group_pairs(geo, scr, i, ox, oy, oz, rad, moved, thr, n)
+        n = _single_pairs(geo, scr, i, ox, oy, oz, rad, moved, thr, n)
     if n > 1:
+        out_bound, out_pair = scr.out_bound, scr.out_pair
         order = np.argsort(out_bound[:n], kind="mergesort")
         b_sorted = out_bound[:n][order]
         p_sorted = out_pair[:n][order]
         out_bound[:n] = b_sorted
         out_pair[:n] = p_sorted
+    return n
+
+
+@njit(cache=True, inline="always")
+def _renew_memo(geo, memo_low, i, ox, oy, oz, rad):
+    """Moving geom i's memo row: its bounding sphere's (centre (ox, oy, oz), radius rad)
+    bound (m) to each group, then to each single box (:func:`_candidates`)."""
+    n_grp = geo.grp.shape[0]
+    for gi in range(n_grp):
+        memo_low[i, gi] = _ring_bound(geo.grp, gi, ox, oy, oz, rad)
+    for m in range(geo.single.size):
+        memo_low[i, n_grp + m] = _point_box(ox, oy, oz, rad, geo.box, geo.is_plane,
+                                            geo.single[m])
+
+
+@njit(cache=True, inline="always")
+def _push_pair(scr, n, best, i, j):
+    """Append the candidate ``(i, j)`` with bound ``best`` (m) at ``n``: returns n + 1."""
+    scr.out_bound[n] = best
+    scr.out_pair[n, 0] = i
+    scr.out_pair[n, 1] = j
+    return n + 1
+
+
+@njit(cache=True, inline="always")
+def _spheres_low(centres, sph, s0, s1, box, is_plane, j, ring, thr):
+    """The smallest bound (m) of the covering spheres ``s0:s1`` to static geom j (inf if
+    none): with ``ring`` (S,), only the spheres whose group bound ``ring[s]`` is below
+    ``thr``; ``ring=None`` (numba prunes the test at compile time): all of them."""
+    low = np.inf
+    for s in range(s0, s1):
+        if ring is None or ring[s] < thr:
+            b = _sphere_box(centres, s, sph[s, 3], box, is_plane, j)
+            if b < low:
+                low = b
+    return low
+
+
+@njit(cache=True, inline="always")
+def _group_pairs(geo, scr, i, ox, oy, oz, rad, moved, thr, n):
+    """:func:`_candidates`' pairs of moving geom i (bounding sphere about (ox, oy, oz),
+    radius rad; its centre ``moved`` m from the memo's) with the boxes of the groups,
+    appended at ``n``: returns the new count."""
+    sph, box, is_plane, grp = geo.sph, geo.box, geo.is_plane, geo.grp
+    centres, ring = scr.centres, scr.ring
+    s0, s1 = geo.sph_start[i], geo.sph_start[i + 1]
+    many = s1 - s0 > 1
+    for gi in range(grp.shape[0]):
+        if scr.memo_low[i, gi] - moved >= thr:
+            continue  # the memo already puts the group beyond thr
+        if many and _ring_bound(grp, gi, ox, oy, oz, rad) >= thr:
+            continue  # the bounding sphere is beyond thr of every box of the group
+        near = False
+        for s in range(s0, s1):
+            b = _ring_bound(grp, gi, centres[s, 0], centres[s, 1], centres[s, 2], sph[s, 3])
+            ring[s] = b
+            if b < thr:
+                near = True
+        if not near:
+            continue
+        for m in range(geo.grp_start[gi], geo.grp_start[gi + 1]):
+            j = geo.members[m]
+            best = _point_box(ox, oy, oz, rad, box, is_plane, j)
+            if best >= thr:
+                continue
+            if many:  # spheres whose ring bound is beyond thr are beyond every box
+                best = max(best, _spheres_low(centres, sph, s0, s1, box, is_plane, j, ring,
+                                              thr))
+            if best < thr:
+                n = _push_pair(scr, n, best, i, j)
+    return n
+
+
+@njit(cache=True, inline="always")
+def _single_pairs(geo, scr, i, ox, oy, oz, rad, moved, thr, n):
+    """:func:`_group_pairs` for the single boxes (those in no group)."""
+    sph, box, is_plane, single = geo.sph, geo.box, geo.is_plane, geo.single
+    centres = scr.centres
+    s0, s1 = geo.sph_start[i], geo.sph_start[i + 1]
+    n_grp = geo.grp.shape[0]
+    for m in range(single.size):
+        if scr.memo_low[i, n_grp + m] - moved >= thr:
+            continue
+        j = single[m]
+        best = _point_box(ox, oy, oz, rad, box, is_plane, j)
+        if best >= thr:
+            continue
+        if s1 - s0 > 1:
+            best = max(best, _spheres_low(centres, sph, s0, s1, box, is_plane, j, None, thr))
+        if best < thr:
+            n = _push_pair(scr, n, best, i, j)
     return n
 
 
