@@ -336,8 +336,9 @@ def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None
     written; a start that fails later (the env refuses a value) removes its staging folder.
     Ctrl-C during training saves the model so far (``status: interrupted``).
     """
-    # (long for its docstring: the body is the run's sequence, checks, build and learn are
-    # the helpers _plan, _build and _save_run)
+    # Over 80 lines only for its docstring (each argument documented): the body is the
+    # run's sequence in about 40 lines, its steps in _plan (every check), _build (envs,
+    # model, callbacks) and _save_run.
     import torch
     from stable_baselines3.common.utils import set_random_seed
 

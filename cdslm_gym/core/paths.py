@@ -20,31 +20,12 @@ tip-following expects a path that starts at the entry port, the origin
 
 from __future__ import annotations
 
+from cdslm_gym.core import path_shapes
 from cdslm_gym.core.path_base import ParametricPath, Path, with_recipe
-from cdslm_gym.core.path_shapes import (
-    PolylinePath,
-    SplinePath,
-    arc_path,
-    as_path,
-    helix_path,
-    line_path,
-    sine_path,
-    spiral_path,
-)
+from cdslm_gym.core.path_shapes import *  # noqa: F403  (the shapes, by their __all__)
 
-__all__ = [
-    "Path",
-    "ParametricPath",
-    "SplinePath",
-    "PolylinePath",
-    "spiral_path",
-    "helix_path",
-    "line_path",
-    "arc_path",
-    "sine_path",
-    "as_path",
-    "with_recipe",
-]
+# the shapes' names from their module's own list, so that the two lists cannot drift apart
+__all__ = ["Path", "ParametricPath", *path_shapes.__all__, "with_recipe"]
 
 #: The old private name, still imported by :mod:`cdslm_gym.courses.design` until it switches
 #: to :func:`with_recipe`.
