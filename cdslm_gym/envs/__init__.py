@@ -28,11 +28,13 @@ from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.suites import RESERVED_SEED_START, SUITES, EvalCase, suite_cases
 from cdslm_gym.envs.task import TASK_IDS, TASK_SPECS, PathTask, Task
 from cdslm_gym.envs.tasks.obstacle_course import ObstacleCourse, ObstacleCourseEnv
+from cdslm_gym.envs.tasks.reach import Reach, ReachEnv
 from cdslm_gym.envs.tasks.tip_follow import TipFollow, TipFollowEnv
 
 __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_IDS",
            "ALL_ENV_IDS", "V1_ENV_IDS",
            "register_envs", "Physics", "Task", "PathTask", "TipFollow", "ObstacleCourse",
+           "Reach", "ReachEnv",
            "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
            "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "make_peer",
            "SUITES", "EvalCase", "suite_cases", "RESERVED_SEED_START"]
