@@ -3,8 +3,10 @@ forward kinematics of all of them in one numpy call, the single env's compiled k
 by row), the vector entry point of ``cdslm_gym/TipFollow-v0``.
 
 ``gymnasium.make_vec("cdslm_gym/TipFollow-v0", num_envs=64, backend="kinematic")`` returns a
-:class:`TipFollowVectorEnv`; for the MuJoCo backend (or options it does not batch) the
-vector entry point returns Gymnasium's ``SyncVectorEnv`` of single envs instead.
+:class:`TipFollowVectorEnv`; for the MuJoCo backend the vector entry point returns a
+:class:`~cdslm_gym.envs.vector_physics.PhysicsVectorEnv` (the arms' steps on a pool of
+threads); options neither batches fall back to a ``SyncVectorEnv`` of single envs with a
+warning that names them.
 :func:`sb3_vec_env` wraps it as a Stable-Baselines3 ``VecEnv``.
 
 Every quantity comes from the same home as in :class:`~cdslm_gym.envs.CDSLMEnv` (the
@@ -49,7 +51,7 @@ from cdslm_gym.envs.step_kernels import Measured, MeasureOut, ModelArrays
 from cdslm_gym.envs.task import REWARD_NAMES, total_reward
 
 __all__ = ["TipFollowVectorEnv", "CheckedSyncVectorEnv", "CheckedAsyncVectorEnv",
-           "check_batch", "make_vector_env", "sb3_vec_env"]
+           "check_batch", "make_vector_env", "sb3_vec_env", "unbatched_options"]
 
 _INFO_KEYS = ("tip_error", "reference_tip_error", "progress", "collision", "clearance", "feed",
               "body_deviation", "action_clipped", "limit_clipped", "diverged", "is_success")
@@ -98,27 +100,55 @@ class CheckedAsyncVectorEnv(gym.vector.AsyncVectorEnv):
 
 
 def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
-                    asynchronous: bool = False, **kwargs) -> VectorEnv:
-    """The vector entry point of ``cdslm_gym/TipFollow-v0``: :class:`TipFollowVectorEnv`
-    where the options allow (kinematic backend, fixed path, terminal actions, no
-    retraction, no rendering), else a :class:`CheckedSyncVectorEnv` of ``num_envs``
-    single envs with the same options (:class:`CheckedAsyncVectorEnv` with
-    ``asynchronous=True``, e.g. ``gymnasium.make_vec(id, n,
-    vectorization_mode="vector_entry_point", asynchronous=True)``). Each checks the whole
-    batch of actions before any env steps (the module's docstring says what state an
-    error leaves)."""
+                    asynchronous: bool = False, nthread: int | None = None,
+                    **kwargs) -> VectorEnv:
+    """The vector entry point of ``cdslm_gym/TipFollow-v0``: the batched env of the
+    backend where the options allow, else (with a warning naming the options) a
+    :class:`CheckedSyncVectorEnv` of ``num_envs`` single envs with the same options.
+
+    * ``backend="mujoco"`` (the default): a
+      :class:`~cdslm_gym.envs.vector_physics.PhysicsVectorEnv` (every action mode, path
+      and physics option; the envs' steps on ``nthread`` threads, default one per core);
+      rendering is not batched.
+    * ``backend="kinematic"``: :class:`TipFollowVectorEnv` for a fixed path, terminal
+      actions, no retraction and no rendering.
+    * ``asynchronous=True`` (e.g. ``gymnasium.make_vec(id, n,
+      vectorization_mode="vector_entry_point", asynchronous=True)``): a
+      :class:`CheckedAsyncVectorEnv`, as asked (no warning).
+
+    Each checks the whole batch of actions before any env steps (the module's
+    docstring says what state an error leaves)."""
     num_envs = check_int("num_envs", num_envs, low=1)
     asynchronous = check_bool("asynchronous", asynchronous)
     kwargs.setdefault("backend", "mujoco")  # the registered default
     _check_bools(kwargs)
-    if not asynchronous and all(kwargs.get(k, v) == v for k, v in _UNBATCHED.items()):
-        return TipFollowVectorEnv(num_envs, max_episode_steps=max_episode_steps, **kwargs)
 
     def single():
         return gym.make("cdslm_gym/TipFollow-v0", max_episode_steps=max_episode_steps, **kwargs)
 
-    cls = CheckedAsyncVectorEnv if asynchronous else CheckedSyncVectorEnv
-    return cls([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+    if asynchronous:
+        return CheckedAsyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+    unbatched = unbatched_options(kwargs)
+    if not unbatched:
+        if kwargs["backend"] == "mujoco":
+            from cdslm_gym.envs.vector_physics import PhysicsVectorEnv
+
+            return PhysicsVectorEnv([single] * num_envs, nthread=nthread)
+        return TipFollowVectorEnv(num_envs, max_episode_steps=max_episode_steps, **kwargs)
+    gym.logger.warn(f"cdslm_gym/TipFollow-v0 with {', '.join(unbatched)} is not batched: "
+                    f"make_vec returns a SyncVectorEnv of {num_envs} single envs, stepped "
+                    "one after another")
+    return CheckedSyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+
+
+def unbatched_options(kwargs: dict) -> list[str]:
+    """The options among ``kwargs`` (``CDSLMEnv``'s, ``backend`` included) that no batched
+    vector env takes, as ``"name=value"`` (empty: batched): rendering for either backend;
+    for the kinematic one also a random path, ``action_mode="full"`` and retraction."""
+    backend = kwargs.get("backend", "mujoco")
+    limits = _UNBATCHED if backend == "kinematic" else {"render_mode": None}
+    return [f"{k}={kwargs[k]!r}" for k, v in limits.items() if k != "backend"
+            and kwargs.get(k, v) != v]
 
 
 def _check_bools(kwargs: dict) -> None:
