@@ -17,8 +17,9 @@ from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs import baseline as _baseline
 from cdslm_gym.envs.config import check_bool, split_groups
+from cdslm_gym.envs.learning import LearningFeatures
 from cdslm_gym.envs.physics import Physics, StepMetrics, feed_limit
-from cdslm_gym.envs.task import REWARD_NAMES, total_reward
+from cdslm_gym.envs.task import REWARD_NAMES, body_observation_entries, total_reward
 from cdslm_gym.tipfollow import TipFollower
 
 # TipFollowEnv and ObstacleCourseEnv are also importable from here (module __getattr__)
@@ -75,7 +76,7 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-class CDSLMEnv(gym.Env, EzPickle):
+class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     """Tip-following with the cable-driven snake-like manipulator (Xue & Fan 2022).
 
     The arm (7 sections of 150 mm, universal joints limited to +-60 deg) enters the work
@@ -99,6 +100,27 @@ class CDSLMEnv(gym.Env, EzPickle):
     action ``TypeError``, and nothing steps. A joint command beyond
     +-joint_limit is held at the limit and counted in ``info["limit_clipped"]``.
 
+    Residual modes: the action ``r`` is a correction to the exact tip-following
+    baseline's plain action ``b`` (:func:`~cdslm_gym.envs.baseline.baseline_action` with
+    an exact follower of the episode's path, made by the env at reset), the command
+    ``b + residual_scale * clip(r, -1, 1)`` applied as a plain action (clipped to +-1):
+
+    | action_mode | space | entries |
+    |-------------|-------|---------|
+    | ``"residual_terminal"`` | ``Box(-1, 1, (3,))`` | corrections of ``"terminal"``'s |
+    | ``"residual_full"`` | ``Box(-1, 1, (1 + 2n,))`` | corrections of ``"full"``'s |
+
+    A +-1 correction moves the feed by ``residual_scale * feed_step / 2`` m
+    (``residual_scale * feed_step`` with retraction) and a joint by ``residual_scale *
+    max_joint_step`` rad.
+
+    A zero correction is the baseline to the bit (:class:`~cdslm_gym.envs.baseline.
+    YardstickPolicy` in the plain mode). ``info["baseline_action"]`` and
+    ``info["residual"]`` (the scaled correction, plain action units) are the two terms;
+    ``reward_ctrl`` is on the agent's action ``r`` (its distance from the baseline), and
+    ``action_clipped`` counts ``r``'s clipped entries and the command's. The baseline
+    costs one exact tip-following solve per step (about 30-40 us).
+
     ## Observation Space
     ``Box(low, high, (18 + 3 * n_lookahead,), float32)`` with the physical bounds of each
     entry; slices by name in ``observation_structure`` (vectors in the tip frame: x along
@@ -115,6 +137,21 @@ class CDSLMEnv(gym.Env, EzPickle):
     | reference_tip | 3 | m, reference tip minus tip |
     | clearance | 2 | m, tip and body to the nearest obstacle (capped at clearance_radius) |
     | cable_slack | 4 | m, the terminal section's cables |
+
+    With ``observe_body`` set, the observation ends with the whole body
+    (:meth:`Physics.body_observation <cdslm_gym.envs.physics.Physics.body_observation>`),
+    ``11 n + 3`` entries:
+
+    | slice | size | unit | bounds |
+    |-------|------|------|--------|
+    | body_joint_angles | 2n | rad, measured (``data.qpos``; kinematic: commanded) | +-pi |
+    | body_joint_commands | 2n | rad, commanded | +-joint_limit |
+    | body_key_point_deviation | 3(n+1) | m, K_j - K_j^ref (world), j = 1..n+1 | +-10 |
+    | body_cable_slack | 4n | m, every cable (see below) | [0, 1] |
+
+    The slack is section by section, cables as ``cable_slack``'s: with the mujoco backend
+    ``max(ctrl - ten_length, 0)`` (rest length less length), in the kinematic backend the
+    geometric slack of the commanded angles.
 
     ## Rewards
     ``reward = reward_tip + reward_body + reward_progress + reward_collision + reward_limit
@@ -141,7 +178,27 @@ class CDSLMEnv(gym.Env, EzPickle):
     exact baseline's at the same feed), ``progress``, ``collision``, ``clearance`` (m),
     ``feed`` (m), ``body_deviation`` (m, largest distance of a key point from the
     reference's), ``is_success``, ``action_clipped``,
-    ``limit_clipped``, ``diverged`` and the ``reward_*`` terms.
+    ``limit_clipped``, ``diverged`` and the ``reward_*`` terms. With ``drive="tensioned"``
+    in the mujoco backend (none in the kinematic one, which has no drive) also
+    ``cable_tensions`` ((n, 4) N, a copy; > 0 while taut), ``drive_limits`` (commands since
+    reset that met each motor / cable limit: speed, travel, torque, slack, tension),
+    ``feed_limited`` (steps of the episode scaled down to the racks' rate) and
+    ``feed_scale`` (this step's scale in [0, 1]): with ``drive_options["motor_speed"]``
+    (rad/s) a rack moves at most ``motor_speed D / (2 I)`` (Eq. 1) per control period, and
+    a step whose command (the replayed body included) would move one faster has its feed
+    advance and joint increments scaled down together to the largest that stays within it.
+
+    ## Randomization
+    ``randomize`` (mujoco backend; :mod:`cdslm_gym.envs.randomization`): None (off, the
+    default), ``"default"`` (current up to 0.3 m/s, tip payload up to 0.2 kg, water
+    density +-3 %, cable stiffness +-20 %, joint damping +-50 %, joint friction up to
+    0.05 N m, cable pretension +-50 %), a
+    :class:`~cdslm_gym.envs.randomization.RandomizationConfig` or a dict of its fields.
+    At every reset, after the task's world, one draw from the env's generator is applied
+    to the episode's ``MjModel`` in place (the nominal values restored first), and is in
+    ``info["physics_draw"]`` (SI units); the same seed gives the same draw.
+    ``reset(options={"randomize": False})`` runs an episode on the nominal model. The
+    kinematic backend refuses a non-zero range; current and density need ``water``.
 
     ## Episode End
     Terminated when the feed reaches ``max_feed`` (``is_success`` if then the tip is within
@@ -172,7 +229,8 @@ class CDSLMEnv(gym.Env, EzPickle):
     | feed_step | 0.006 | m per step at full action (the paper's s) |
     | max_joint_step | 8 deg | rad per step (the spiral's exact following needs 5.3 deg) |
     | allow_retraction | False | the feed action spans [-feed_step, feed_step] |
-    | action_mode | ``"terminal"`` | ``"terminal"`` or ``"full"`` |
+    | action_mode | ``"terminal"`` | or ``"full"``, ``"residual_terminal"``, ``"residual_full"`` |
+    | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
 
     Observation (``observation=``, :class:`~cdslm_gym.envs.config.ObservationConfig`):
 
@@ -181,6 +239,7 @@ class CDSLMEnv(gym.Env, EzPickle):
     | n_lookahead | 5 | path points ahead of the tip's foot point |
     | lookahead_spacing | 0.02 | m between them |
     | clearance_radius | 0.05 | m, clearances are capped there |
+    | observe_body | False | append the body observation |
 
     Reward (``reward=``, :class:`~cdslm_gym.envs.config.RewardConfig`): tip_weight=0.2,
     body_weight=0.1, progress_weight=1.0, collision_weight=10.0, limit_weight=0.1,
@@ -193,7 +252,10 @@ class CDSLMEnv(gym.Env, EzPickle):
     | backend | ``"mujoco"`` | or ``"kinematic"`` |
     | water | True | physics in water |
     | current | (0, 0, 0) | (3,) m/s water current (mujoco) |
-    | drive | ``"pair"`` | the paper's drive unit (Fig. 2) or ``"ideal"`` |
+    | drive | ``"pair"`` | the paper's drive unit (Fig. 2), ``"ideal"`` or ``"tensioned"`` |
+    | drive_options | None | dict: ``pretension``, ``spring_stiffness``, ``motor_speed``, ... |
+    | timestep | 0.004 | s, MuJoCo's step |
+    | control_period | 0.02 | s per env step (whole time steps), or ``"paper"``: 0.16 s |
     | command_chain | ``"universal"`` | ``"universal"`` or ``"paper"`` (Eq. 2-4) |
 
     ``drive="pair"``: one motor pulls one cable of a pair and lets the other out as much;
@@ -201,6 +263,8 @@ class CDSLMEnv(gym.Env, EzPickle):
     become motor angles for the pair drive: ``"universal"`` keeps the pulling cable exact
     for both angles of a universal joint, ``"paper"`` is Eq. 2-4 for each angle alone.
     | reference_resolution | 5e-4 | m |
+
+    ``randomize`` (None): the physics' domain randomization (## Randomization).
 
     A group given whole (a dataclass or a dict of its fields) takes the place of its flat
     arguments, which must then stay at their defaults. Every bool argument takes ``True``
@@ -214,7 +278,18 @@ class CDSLMEnv(gym.Env, EzPickle):
     height, camera.
 
     ## Version History
-    * v0: initial release.
+    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep`` 0.008 (issue
+      #13): the paper's pair unit with a 300 N preloaded spring in series with every
+      cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
+      an 8 ms MuJoCo step. The exact baseline's spiral tip error (``cdslm-gym physics``):
+      RMSE 0.71 mm, max 1.65 mm, against 58.2 / 115.2 mm for v0's untensioned pair at 20
+      ms (whose slack cables give its joints play) and 2.62 / 6.31 mm for the ideal drive
+      at 160 ms; 8 ms gives the same RMSE as 4 ms (max 1.44 mm) at half the MuJoCo steps.
+      What is left is lag (0.91 of 0.91 mm RMS of the tip's deviation; gravity 0.07,
+      static deflection 0.05, backlash 0: no cable went slack). ``info`` adds
+      ``cable_tensions``, ``drive_limits``, ``feed_limited`` and ``feed_scale``; every
+      result differs from v0's.
+    * v0: initial release (``drive="pair"``, 20 ms period, 4 ms step).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 25}
@@ -223,20 +298,23 @@ class CDSLMEnv(gym.Env, EzPickle):
     def __init__(self, path=None, *, random_path: bool = False, backend: str = "mujoco",
                  robot=None, max_feed: float | None = None, feed_step: float = 0.006,
                  max_joint_step: float = math.radians(8.0), allow_retraction: bool = False,
-                 action_mode: str = "terminal", n_lookahead: int = 5,
+                 action_mode: str = "terminal", residual_scale: float = 0.25,
+                 n_lookahead: int = 5,
                  lookahead_spacing: float = 0.02, tip_weight: float = 0.2,
                  body_weight: float = 0.1, progress_weight: float = 1.0,
                  collision_weight: float = 10.0, limit_weight: float = 0.1,
                  ctrl_weight: float = 0.01, tip_scale: float = 0.01, body_scale: float = 0.01,
                  progress_tolerance: float = 0.02,
                  terminate_on_collision: bool = True, terminate_on_divergence: bool = True,
-                 clearance_radius: float = 0.05, water: bool = True, current=(0.0, 0.0, 0.0),
+                 clearance_radius: float = 0.05, observe_body: bool = False,
+                 water: bool = True, current=(0.0, 0.0, 0.0),
                  drive: str = "pair", command_chain: str = "universal",
-                 success_tolerance: float = 0.01,
+                 drive_options: dict | None = None, timestep: float = 0.004,
+                 control_period: float | str = 0.02, success_tolerance: float = 0.01,
                  reference_resolution: float = 5e-4, render_mode: str | None = None,
                  width: int = 480, height: int = 480, camera: str = "overview",
                  reward=None, physics=None, observation=None, action=None,
-                 task_kwargs: dict | None = None):
+                 randomize=None, task_kwargs: dict | None = None):
         flat = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         EzPickle.__init__(self, **{k: v for k, v in flat.items() if k != "task_kwargs"})
         self.robot = _robot_from(robot)
@@ -249,6 +327,7 @@ class CDSLMEnv(gym.Env, EzPickle):
         for group in groups.values():  # each setting also read as the env's attribute
             self.__dict__.update(vars(group))
         self.weights = self.reward_config.weights
+        self._init_learning(randomize)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
@@ -295,12 +374,15 @@ class CDSLMEnv(gym.Env, EzPickle):
         """The action space, and the observation space and ``observation_structure`` (a
         slice per name) from the task's entries."""
         n = self.robot.n_sections
-        act_dim = 3 if self.action_mode == "terminal" else 1 + 2 * n
+        act_dim = 3 if self.action_config.plain_mode == "terminal" else 1 + 2 * n
         self.action_space = spaces.Box(-1.0, 1.0, (act_dim,), np.float32)
         self.observation_structure: dict[str, slice] = {}
         low, high = [], []
         start = 0
-        for entry in self.task.observation_entries():
+        entries = self.task.observation_entries()
+        if self.observe_body:
+            entries = entries + body_observation_entries(self)
+        for entry in entries:
             self.observation_structure[entry.name] = slice(start, start + entry.size)
             start += entry.size
             low += [entry.low] * entry.size
@@ -376,10 +458,15 @@ class CDSLMEnv(gym.Env, EzPickle):
         super().reset(seed=seed)
         physics = self.physics
         self.task.initialize_episode(physics, self.np_random)
+        draw = self._randomize(options)
+        if self._residual is not None:
+            self._residual.reset(physics)
         self._state_ready = True
         self._terminated = self._warned_terminated = False
-        obs = self.task.get_observation(physics)
+        obs = self._observation()
         info = self._info(physics.metrics, dict.fromkeys(self.task.reward_names, 0.0), 0, 0)
+        if draw is not None:
+            info["physics_draw"] = draw
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -391,6 +478,8 @@ class CDSLMEnv(gym.Env, EzPickle):
         if self._terminated and not self._warned_terminated:
             self._warn_terminated()
         physics, task = self.physics, self.task
+        if self._residual is not None:
+            return self._residual_step(a)
         action_sq, clipped, limit_hits = physics.step(a)
         if physics.diverged:
             return self._diverged_step(action_sq, clipped, limit_hits)
@@ -399,7 +488,7 @@ class CDSLMEnv(gym.Env, EzPickle):
                                         action_sq, limit_hits)
         terminated, success = task.get_termination(physics)
         self._terminated = self._terminated or terminated
-        obs = task.get_observation(physics)
+        obs = self._observation() if self.observe_body else task.get_observation(physics)
         info = self._info(m, terms, clipped, limit_hits)
         info["is_success"] = success
         if self.render_mode == "human":
@@ -418,7 +507,10 @@ class CDSLMEnv(gym.Env, EzPickle):
         reward, terms = self.task.get_reward(physics, 0.0, action_sq, limit_hits)
         info = self._info(physics.metrics, terms, clipped, limit_hits)
         self._terminated = True
-        return self.task.get_observation(physics).copy(), reward, True, False, info
+        obs = self.task.get_observation(physics).copy()
+        if self.observe_body:  # the last finite state's (the data may hold NaN)
+            obs = np.concatenate([obs, self._body_obs])
+        return obs, reward, True, False, info
 
     def _warn_terminated(self) -> None:
         """Once per episode, as Gymnasium's classic-control envs (CartPole's
@@ -451,6 +543,7 @@ class CDSLMEnv(gym.Env, EzPickle):
             "is_success": False,
         }
         info.update(terms)
+        info.update(self.physics.drive_info())  # the tensioned drive's (else none)
         info.update(self.task.extra_info(self.physics))  # the task's own entries
         return info
 

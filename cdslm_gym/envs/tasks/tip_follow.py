@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from cdslm_gym.envs.base import CDSLMEnv
+from cdslm_gym.envs.config import PHYSICS_VERSIONS
 from cdslm_gym.envs.task import PathTask, register
 
 __all__ = ["TipFollow", "TipFollowEnv"]
@@ -34,14 +35,17 @@ class TipFollow(PathTask):
 class TipFollowEnv(CDSLMEnv):
     """``cdslm_gym/TipFollow-v0``: follow a reference path (default the paper's spiral,
     Eq. 12; or any ``path=``, waypoints, or ``random_path=True``) in free water. See
-    :class:`~cdslm_gym.envs.CDSLMEnv` for spaces, rewards and arguments."""
+    :class:`~cdslm_gym.envs.CDSLMEnv` for spaces, rewards, arguments and the Version
+    History (v0, v1)."""
 
     task_class = TipFollow
 
 
 # max_feed 0.75 m: the paper's Sect. 4 experiment (125 steps of 6 mm).
 # the vector entry point batches the kinematic backend (cdslm_gym.envs.vector)
-register("cdslm_gym/TipFollow-v0", "cdslm_gym.envs.tasks.tip_follow:TipFollowEnv",
-         backends=("mujoco", "kinematic"),
-         vector_entry_point="cdslm_gym.envs.vector:make_vector_env",
-         kwargs={"max_feed": 0.75}, max_episode_steps=400)
+# one id per version of the physics defaults (v0 pair drive at 20 ms, v1 tensioned at 0.16 s)
+for _version, _physics in PHYSICS_VERSIONS.items():
+    register(f"cdslm_gym/TipFollow-{_version}", "cdslm_gym.envs.tasks.tip_follow:TipFollowEnv",
+             backends=("mujoco", "kinematic"),
+             vector_entry_point="cdslm_gym.envs.vector:make_vector_env",
+             kwargs={"max_feed": 0.75, **_physics}, max_episode_steps=400)
