@@ -30,9 +30,9 @@ def _assert_same(a, b, where="info"):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=where, strict=True)
 
 
-def _singles(n, **kw):
+def _singles(n, env_id="cdslm_gym/TipFollow-v0", **kw):
     def single():
-        return gym.make("cdslm_gym/TipFollow-v0", **kw)
+        return gym.make(env_id, **kw)
     return [single] * n
 
 
@@ -41,7 +41,11 @@ def _singles(n, **kw):
     {"random_path": True, "max_feed": 0.12, "max_episode_steps": 30},  # truncated too
     {"action_mode": "full", "max_feed": 0.12, "max_episode_steps": 35},
     {"action_mode": "full", "random_path": True, "max_feed": 0.12, "max_episode_steps": 400},
-], ids=["fixed-terminal", "random-terminal", "fixed-full", "random-full"])
+    {"action_mode": "residual_terminal", "randomize": "default", "max_feed": 0.12,
+     "max_episode_steps": 400},
+    {"env_id": "cdslm_gym/TipFollow-v1", "random_path": True, "max_feed": 0.12},
+], ids=["fixed-terminal", "random-terminal", "fixed-full", "random-full",
+        "residual-randomized", "v1-tensioned"])
 def test_batched_physics_equals_single_envs_to_the_bit(kw):
     """N = 4 arms, 200 steps of random actions (several episodes each, autoreset
     included): observations, rewards, episode ends and every info entry (final
