@@ -9,7 +9,9 @@ Trains PPO (``configs/hyperparams/ppo.yml``) on ``cdslm_gym/TipFollow-v0`` with
 ``configs/tipfollow_spiral_kinematic.yaml``: the kinematic backend (the commanded
 configuration is the configuration; no cable or water dynamics), chosen for speed (PPO
 trains about 1.5 times as many steps per second as with the MuJoCo physics on this
-machine). Then evaluates the trained policy deterministically against
+machine). It is the -v0 id on purpose: the release its hyperparameters and the README's
+figures are for (in the kinematic backend -v1 differs only in its 0.16 s control period).
+Then evaluates the trained policy deterministically against
 the exact and yardstick tip-following baselines on the same episode and prints the
 table and the report's location.
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 if not __package__:  # run as a file (python agents/demo.py): make the package importable
@@ -41,6 +44,15 @@ def demo(*, timesteps: int = DEFAULT_TIMESTEPS, seed: int = 0, out="runs/demo",
     """Train, evaluate, and return ``(rows, run_dir, report_dir, train_s, eval_s)``."""
     out = Path(out)
     t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        # the demo trains -v0 on purpose (the release its hyperparameters and the README's
+        # figures are for; in the kinematic backend v1 differs only in its control period),
+        # so Gymnasium's notice that a -v1 exists is said once, in the docstring, not per env
+        warnings.filterwarnings("ignore", message=".*TipFollow-v0 is out of date")
+        return _demo(out, timesteps, seed, episodes, baselines, progress_bar, t0)
+
+
+def _demo(out, timesteps, seed, episodes, baselines, progress_bar, t0):
     run = train("ppo", config=CONFIG, seed=seed, timesteps=timesteps,
                 out=out / f"ppo-{timesteps}-seed{seed}", overwrite=True,
                 progress_bar=progress_bar)
