@@ -12,8 +12,7 @@ import cdslm_gym
 from cdslm_gym.core.kinematics import key_points
 from cdslm_gym.core.paths import helix_path, spiral_path
 from cdslm_gym.envs import CDSLMEnv
-from cdslm_gym.envs.baseline import YardstickPolicy
-from cdslm_gym.envs.physics import feed_limit
+from cdslm_gym.envs.baseline import YardstickPolicy, feed_limit
 from cdslm_gym.tipfollow import follow_path
 
 BACKENDS = ("kinematic", "mujoco")
@@ -128,7 +127,8 @@ def test_a_diverged_physics_terminates_with_the_last_finite_state():
     assert np.all(np.isfinite(obs)) and np.array_equal(obs, last)
     assert np.isfinite(r) and r == pytest.approx(sum(info[t] for t in TERMS), abs=1e-12)
     assert info["reward_progress"] == 0.0
-    again = env.step(a)  # the simulator refuses to go on: diverged again, until reset
+    with pytest.warns(UserWarning, match="already returned terminated = True"):
+        again = env.step(a)  # the simulator refuses to go on: diverged again, until reset
     assert again[2] and again[4]["diverged"] and np.array_equal(again[0], last)
     obs, info = env.reset(seed=0)
     assert np.all(np.isfinite(obs)) and not env.step(a)[4]["diverged"]
@@ -334,7 +334,8 @@ def test_action_mapping_matches_its_statement(mode, retraction, seed, scale):
     (dict(action_mode="half"), "action_mode"),
     (dict(feed_step=0.0), "feed_step"),
     (dict(max_feed=2.0), "max_feed"),
-    (dict(render_mode="ascii"), "render_mode"),
+    pytest.param(dict(render_mode="ascii"), "render_mode", marks=pytest.mark.filterwarnings(
+        "ignore:.*render_mode='ascii' that is not in the possible")),  # gym.make's, before ours
 ])
 def test_bad_kwargs(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -536,14 +537,15 @@ def test_record_video(tmp_path):
     from gymnasium.wrappers import RecordVideo
 
     env = make(backend="kinematic", render_mode="rgb_array", width=64, height=64, max_feed=0.06)
-    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda e: True, disable_logger=True)
+    folder = tmp_path / "videos"  # not there yet: RecordVideo warns on an existing folder
+    env = RecordVideo(env, str(folder), episode_trigger=lambda e: True, disable_logger=True)
     env.reset(seed=0)
     done = False
     while not done:
         *_, term, trunc, _ = env.step(np.array([1.0, 0.0, 0.0], dtype=np.float32))
         done = term or trunc
     env.close()
-    videos = list(tmp_path.glob("*.mp4"))
+    videos = list(folder.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 0
 
 

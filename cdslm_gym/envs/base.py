@@ -16,9 +16,9 @@ from gymnasium.utils import EzPickle
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs import baseline as _baseline
-from cdslm_gym.envs.config import check_bool, split_groups
+from cdslm_gym.envs.config import check_bool, document_versions, split_groups
 from cdslm_gym.envs.learning import LearningFeatures
-from cdslm_gym.envs.physics import Physics, StepMetrics, feed_limit
+from cdslm_gym.envs.physics import Physics, StepMetrics
 from cdslm_gym.envs.task import REWARD_NAMES, body_observation_entries, total_reward
 from cdslm_gym.tipfollow import TipFollower
 
@@ -76,6 +76,7 @@ def __getattr__(name):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+@document_versions()
 class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     """Tip-following with the cable-driven snake-like manipulator (Xue & Fan 2022).
 
@@ -277,19 +278,6 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     Rendering: render_mode (``"rgb_array"``, ``"depth_array"`` or ``"human"``), width,
     height, camera.
 
-    ## Version History
-    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep`` 0.008 (issue
-      #13): the paper's pair unit with a 300 N preloaded spring in series with every
-      cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
-      an 8 ms MuJoCo step. The exact baseline's spiral tip error (``cdslm-gym physics``):
-      RMSE 0.71 mm, max 1.65 mm, against 58.2 / 115.2 mm for v0's untensioned pair at 20
-      ms (whose slack cables give its joints play) and 2.62 / 6.31 mm for the ideal drive
-      at 160 ms; 8 ms gives the same RMSE as 4 ms (max 1.44 mm) at half the MuJoCo steps.
-      What is left is lag (0.91 of 0.91 mm RMS of the tip's deviation; gravity 0.07,
-      static deflection 0.05, backlash 0: no cable went slack). ``info`` adds
-      ``cable_tensions``, ``drive_limits``, ``feed_limited`` and ``feed_scale``; every
-      result differs from v0's.
-    * v0: initial release (``drive="pair"``, 20 ms period, 4 ms step).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 25}
@@ -564,7 +552,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         return self.physics.geometric_slack_many(t1, t2)
 
     def _feed_limit(self, path) -> float:
-        return feed_limit(path, self.robot)
+        return _baseline.feed_limit(path, self.robot)
 
     def baseline_follower(self, method: str = "exact", *, spacing: float = 1e-3) -> TipFollower:
         """:func:`cdslm_gym.envs.baseline.baseline_follower` of this env's physics."""

@@ -11,7 +11,31 @@ from __future__ import annotations
 
 import numpy as np
 
-from cdslm_gym.tipfollow import METHODS, TipFollower
+from cdslm_gym.core.paths import Path
+from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.tipfollow import METHODS, PathTooShortError, TipFollower
+
+
+def feed_limit(path: Path, robot: RobotConfig) -> float:
+    """Largest feed (m) at which the exact tip-following of ``robot`` stays on ``path``:
+    ``robot.total_length`` where the path serves the whole arm, else the feed at which
+    the path runs out, by bisection (30 halvings of ``total_length``)."""
+    tf = TipFollower(path, robot)
+    hi = robot.total_length
+    try:
+        tf.solve(hi)
+        return hi
+    except PathTooShortError:
+        pass
+    lo = 0.0
+    for _ in range(30):  # bisection on the feed at which the path runs out
+        mid = 0.5 * (lo + hi)
+        try:  # records solved before a failure stay valid: one follower serves all
+            tf.solve(mid)
+            lo = mid
+        except PathTooShortError:
+            hi = mid
+    return lo
 
 
 def baseline_follower(physics, method: str = "exact", *, spacing: float = 1e-3) -> TipFollower:
@@ -50,7 +74,7 @@ def baseline_action(physics, follower: TipFollower) -> np.ndarray:
     a_feed = df / step if act.allow_retraction else 2.0 * df / step - 1.0
     return np.concatenate([[a_feed], np.clip(dq / max_dq, -1.0, 1.0)])
 
-__all__ = ["YardstickPolicy", "baseline_follower", "baseline_action"]
+__all__ = ["YardstickPolicy", "baseline_follower", "baseline_action", "feed_limit"]
 
 
 class YardstickPolicy:

@@ -19,7 +19,8 @@ from cdslm_gym.sim.options import DRIVES, PAPER_CONTROL_PERIOD, RobotPhysics, So
 from cdslm_gym.sim.simulator import substeps_for
 
 __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig", "GROUPS",
-           "ACTION_MODES", "split_groups", "check_bool", "DRIVE_OPTIONS", "PHYSICS_VERSIONS"]
+           "ACTION_MODES", "split_groups", "check_bool", "check_ranges", "DRIVE_OPTIONS",
+           "PHYSICS_VERSIONS", "VERSION_HISTORY", "document_versions"]
 
 #: The action modes: the plain ones and their residual forms on the exact baseline.
 ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
@@ -38,6 +39,18 @@ def check_bool(name: str, value) -> bool:
         return bool(value)
     raise TypeError(f"{name} must be a bool (True or False), got {value!r} "
                     f"({type(value).__name__})")
+
+
+def check_ranges(config, ranges: Mapping[str, tuple[float, bool]], prefix: str = "") -> None:
+    """Check the named fields of a frozen dataclass, each a real in [0, high] (in (0, high]
+    where ``low_open``), and store each as the float :func:`check_real` returns.
+
+    ``ranges``: field name -> (high, low_open); the error names ``prefix + name``.
+    """
+    for name, (high, low_open) in ranges.items():
+        value = check_real(prefix + name, getattr(config, name), low=0.0, high=high,
+                           low_open=low_open)
+        object.__setattr__(config, name, value)
 
 
 def _choice(name: str, value, allowed: tuple) -> None:
@@ -72,14 +85,9 @@ class RewardConfig:
     body_scale: float = 0.01
     progress_tolerance: float = 0.02
 
-    def __post_init__(self):
-        for f in fields(self):
-            if f.name.endswith("_weight"):
-                value = check_real(f.name, getattr(self, f.name), low=0.0, high=1e6)
-            else:
-                value = check_real(f.name, getattr(self, f.name), low=0.0, high=10.0,
-                                   low_open=True)
-            object.__setattr__(self, f.name, value)
+    def __post_init__(self):  # weights in [0, 1e6], scales and tolerances in (0, 10]
+        check_ranges(self, {f.name: (1e6, False) if f.name.endswith("_weight") else (10.0, True)
+                            for f in fields(self)})
 
     @property
     def weights(self) -> dict[str, float]:
@@ -103,6 +111,36 @@ PHYSICS_VERSIONS: dict[str, dict] = {
     "v0": {},
     "v1": {"drive": "tensioned", "control_period": "paper", "timestep": 0.008},
 }
+
+#: The envs' Version History (one text for every task's env class; :func:`document_versions`
+#: appends it to each class docstring at import, with the class's own note on v1).
+VERSION_HISTORY = """## Version History
+* v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep`` 0.008 (issue
+  #13): the paper's pair unit with a 300 N preloaded spring in series with every
+  cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
+  an 8 ms MuJoCo step. The exact baseline's TipFollow spiral tip error (``cdslm-gym
+  physics``): RMSE 0.71 mm, max 1.65 mm, against 58.2 / 115.2 mm for v0's untensioned
+  pair at 20 ms (whose slack cables give its joints play) and 2.62 / 6.31 mm for the
+  ideal drive at 160 ms; 8 ms gives the same RMSE as 4 ms (max 1.44 mm) at half the
+  MuJoCo steps. What is left is lag (0.91 of 0.91 mm RMS of the tip's deviation;
+  gravity 0.07, static deflection 0.05, backlash 0: no cable went slack). ``info``
+  adds ``cable_tensions``, ``drive_limits``, ``feed_limited`` and ``feed_scale``;
+  every result differs from v0's.{v1_note}
+* v0: initial release (``drive="pair"``, 20 ms period, 4 ms step)."""
+
+
+def document_versions(v1_note: str = ""):
+    """A class decorator: append :data:`VERSION_HISTORY` (and ``v1_note``, a sentence
+    added to the v1 entry) to the class docstring, indented as the docstring is."""
+    def add(cls):
+        if cls.__doc__ is None:  # python -OO
+            return cls
+        history = VERSION_HISTORY.format(v1_note=f"\n  {v1_note}" if v1_note else "")
+        indent = "    "
+        cls.__doc__ = (cls.__doc__.rstrip() + "\n\n" + indent
+                       + history.replace("\n", "\n" + indent) + "\n" + indent)
+        return cls
+    return add
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from cdslm_gym.core.kinematics import cable_coefficients
 from cdslm_gym.core.paths import Path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.envs import step_kernels
+from cdslm_gym.envs.baseline import feed_limit  # also this module's (it was defined here)
 from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig
 from cdslm_gym.envs.step_kernels import (
     CommandLimits,
@@ -72,28 +73,6 @@ def _as_slice(index) -> slice | np.ndarray:
     if idx.size and np.all(np.diff(idx) == 1):
         return slice(int(idx[0]), int(idx[-1]) + 1)
     return idx
-
-
-def feed_limit(path: Path, robot: RobotConfig) -> float:
-    """Largest feed (m) at which the exact tip-following stays on ``path``."""
-    from cdslm_gym.tipfollow import PathTooShortError, TipFollower
-
-    tf = TipFollower(path, robot)
-    hi = robot.total_length
-    try:
-        tf.solve(hi)
-        return hi
-    except PathTooShortError:
-        pass
-    lo = 0.0
-    for _ in range(30):  # bisection on the feed at which the path runs out
-        mid = 0.5 * (lo + hi)
-        try:  # records solved before a failure stay valid: one follower serves all
-            tf.solve(mid)
-            lo = mid
-        except PathTooShortError:
-            hi = mid
-    return lo
 
 
 class Physics:

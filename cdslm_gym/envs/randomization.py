@@ -42,7 +42,7 @@ from dataclasses import asdict, dataclass, fields
 import mujoco
 import numpy as np
 
-from cdslm_gym.core.validation import check_real
+from cdslm_gym.envs.config import check_ranges
 
 __all__ = ["RandomizationConfig", "PRESETS", "as_randomization", "PhysicsRandomizer"]
 
@@ -75,10 +75,8 @@ class RandomizationConfig:
     pretension: float = 0.0
 
     def __post_init__(self):
-        for name, high in _HIGH.items():  # every field: a range from 0
-            value = check_real(f"RandomizationConfig.{name}", getattr(self, name), low=0.0,
-                               high=high)
-            object.__setattr__(self, name, value)
+        check_ranges(self, {name: (high, False) for name, high in _HIGH.items()},
+                     prefix="RandomizationConfig.")  # every field: a range from 0
 
     @property
     def active(self) -> bool:

@@ -14,7 +14,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
-from cdslm_gym.envs.config import PHYSICS_VERSIONS, check_bool
+from cdslm_gym.envs.config import PHYSICS_VERSIONS, check_bool, document_versions
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import PathTask, register
 from cdslm_gym.tipfollow import ReferenceTable
@@ -125,6 +125,7 @@ class ObstacleCourse(PathTask):
             self._baseline.close()
 
 
+@document_versions("v1's courses are designed around the exact baseline in v1's physics.")
 class ObstacleCourseEnv(CDSLMEnv):
     """``cdslm_gym/ObstacleCourse-v0``: a reference path through a confined scene (a pipe
     bend, plates with holes, or a cylinder forest) generated from the seed, with a tube
@@ -152,21 +153,6 @@ class ObstacleCourseEnv(CDSLMEnv):
     in any env with the same arguments), generated once and kept with its MuJoCo model;
     ``start_course`` >= 0. Evaluate on unseen courses with another ``start_course``.
 
-    ## Version History
-    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep`` 0.008 (issue
-      #13): the paper's pair unit with a 300 N preloaded spring in series with every
-      cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
-      an 8 ms MuJoCo step. The exact baseline's TipFollow spiral tip error (``cdslm-gym
-      physics``):
-      RMSE 0.71 mm, max 1.65 mm, against 58.2 / 115.2 mm for v0's untensioned pair at 20
-      ms (whose slack cables give its joints play) and 2.62 / 6.31 mm for the ideal drive
-      at 160 ms; 8 ms gives the same RMSE as 4 ms (max 1.44 mm) at half the MuJoCo steps.
-      What is left is lag (0.91 of 0.91 mm RMS of the tip's deviation; gravity 0.07,
-      static deflection 0.05, backlash 0: no cable went slack). ``info`` adds
-      ``cable_tensions``, ``drive_limits``, ``feed_limited`` and ``feed_scale``; every
-      result differs from v0's.
-    * v0: initial release (``drive="pair"``, 20 ms period, 4 ms step).
-      v1's courses are designed around the exact baseline in v1's physics.
     """
 
     task_class = ObstacleCourse

@@ -15,7 +15,7 @@ from cdslm_gym.core.paths import Path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import as_float_array, check_int, check_real
 from cdslm_gym.envs.base import CDSLMEnv
-from cdslm_gym.envs.config import PHYSICS_VERSIONS, check_bool
+from cdslm_gym.envs.config import PHYSICS_VERSIONS, check_bool, document_versions
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import (
     ObservationEntry,
@@ -369,6 +369,7 @@ class Reach(Task):
         return {"target": self.target.copy(), "target_distance": self._target_state(physics)[1]}
 
 
+@document_versions()
 class ReachEnv(CDSLMEnv):
     """``cdslm_gym/Reach-v0``: reach a target point with the tip, the body following the
     tip through the port (Sect. 3's replay, as in every env of this package).
@@ -463,19 +464,6 @@ class ReachEnv(CDSLMEnv):
     progress_weight and their scales are not used. ``path``, ``random_path``, ``max_feed``
     and ``success_tolerance`` are refused (the plan sets them; see target_tolerance).
 
-    ## Version History
-    * v1: ``drive="tensioned"``, ``control_period="paper"``, ``timestep`` 0.008 (issue
-      #13): the paper's pair unit with a 300 N preloaded spring in series with every
-      cable and the load feed-forward, commanded every 0.16 s (the paper's period) with
-      an 8 ms MuJoCo step. The exact baseline's spiral tip error (``cdslm-gym physics``):
-      RMSE 0.71 mm, max 1.65 mm, against 58.2 / 115.2 mm for v0's untensioned pair at 20
-      ms (whose slack cables give its joints play) and 2.62 / 6.31 mm for the ideal drive
-      at 160 ms; 8 ms gives the same RMSE as 4 ms (max 1.44 mm) at half the MuJoCo steps.
-      What is left is lag (0.91 of 0.91 mm RMS of the tip's deviation; gravity 0.07,
-      static deflection 0.05, backlash 0: no cable went slack). ``info`` adds
-      ``cable_tensions``, ``drive_limits``, ``feed_limited`` and ``feed_scale``; every
-      result differs from v0's.
-    * v0: initial release (``drive="pair"``, 20 ms period, 4 ms step).
     """
 
     task_class = Reach
