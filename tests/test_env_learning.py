@@ -325,8 +325,9 @@ def test_env_checker_passes_for_the_new_modes(kw):
 
 
 def test_vector_env_falls_back_for_the_new_options():
-    venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
-                        observe_body=True)
+    with pytest.warns(UserWarning, match="observe_body=True is not batched"):
+        venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
+                            observe_body=True)
     assert isinstance(venv, gym.vector.SyncVectorEnv)
     venv.close()
     assert mujoco.mjtDisableBit  # mujoco imported for the model's fields

@@ -70,8 +70,9 @@ def test_make_vec_routes_by_backend():
     assert s.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
     obs, _ = s.reset(seed=0)
     assert obs.shape == (2, 33)
-    assert isinstance(make_vector_env(2, backend="kinematic", allow_retraction=True),
-                      gym.vector.SyncVectorEnv)
+    with pytest.warns(UserWarning, match="allow_retraction=True is not batched"):
+        unbatched = make_vector_env(2, backend="kinematic", allow_retraction=True)
+    assert isinstance(unbatched, gym.vector.SyncVectorEnv)
     s.close()
 
 
