@@ -28,6 +28,10 @@ alone) run on the same scenes in ``action_mode="full"``; the
 table gives every method's tip RMSE over the baseline's and over each peer's
 (``RMSE / baseline``, ...). ``--suite heldout`` runs named cases that training never draws
 instead of seeds, ``--path`` the user's own path (:mod:`agents.suite`).
+
+``--model pretrained:<name>`` evaluates a policy shipped in :mod:`cdslm_gym.pretrained`
+(each of its files checked against the package's sha256 manifest before it is loaded;
+``--pretrained-root`` names another folder of policies and manifest).
 """
 
 from __future__ import annotations
@@ -66,7 +70,8 @@ from cdslm_gym.tools.cliutil import (
 __all__ = ["TABLE_COLUMNS", "EpisodeLog", "Method", "baseline_method", "load_agent",
            "agent_method", "run_episodes", "summarize", "evaluate", "compare",
            "evaluate_methods", "eval_setup", "build_methods", "format_table", "main",
-           "DEFAULT_PEERS", "peer_method", "run_methods", "add_ratios", "ratio_references"]
+           "DEFAULT_PEERS", "peer_method", "run_methods", "add_ratios", "ratio_references",
+           "pretrained_method"]
 
 # ----------------------------------------------------------------------------- methods
 @dataclass(frozen=True)
@@ -234,6 +239,26 @@ def agent_method(agent: Agent) -> Method:
                                      "trained_env": agent.config["env"]})
 
 
+def pretrained_method(name: str, *, root=None, device: str = "cpu") -> tuple[Agent, Method]:
+    """The policy ``name`` shipped in :mod:`cdslm_gym.pretrained` (verified against the
+    manifest in ``root``, default the package's, then loaded from the checked bytes) as an
+    :class:`Agent` (for the env it was trained on) and its :class:`Method`."""
+    from cdslm_gym import pretrained
+
+    pol = pretrained.load(name, device=device, root=root)
+    agent = Agent(f"pretrained ({name})", pol.model, None, pol.config, pol.folder,
+                  pol.folder / "model.zip")
+
+    def bind(env):
+        _check_spaces(agent, env)
+        return pol.predict
+
+    return agent, Method(agent.name, bind, {
+        "kind": "agent", "algo": pol.config["algo"], "run": str(pol.folder),
+        "model": f"pretrained:{name} ({agent.model_path})", "pretrained": name,
+        "trained_env": pol.config["env"]})
+
+
 # ----------------------------------------------------------------------------- rollouts
 @dataclass
 class EpisodeLog:
@@ -398,14 +423,23 @@ def eval_setup(agents: Sequence[Agent], env_id: str | None = None, *, config=Non
 
 def build_methods(models: Sequence, *, baseline_methods: Sequence[str] = ("exact",),
                   which: str = "final", device: str = "cpu", trust_pickle: bool = False,
-                  peers: Sequence[str] = ()) -> tuple[list[Agent], list[Method]]:
+                  peers: Sequence[str] = (), pretrained_root=None
+                  ) -> tuple[list[Agent], list[Method]]:
     """Load the models (run folders or ``.zip``; the word ``"baseline"`` is skipped,
-    ``"peer:<name>"`` is that scripted peer), then add one baseline per solver in
-    ``baseline_methods`` and the ``peers`` not already named."""
+    ``"peer:<name>"`` is that scripted peer, ``"pretrained:<name>"`` a shipped policy of
+    :func:`pretrained_method` from ``pretrained_root``), then add one baseline per solver
+    in ``baseline_methods`` and the ``peers`` not already named."""
     named = [str(m)[5:] for m in models if str(m).startswith("peer:")]
-    agents = [load_agent(m, which=which, device=device, trust_pickle=trust_pickle)
-              for m in models if str(m) != "baseline" and not str(m).startswith("peer:")]
-    methods = [agent_method(a) for a in agents] + [peer_method(p) for p in named]
+    def loaded(m):
+        if str(m).startswith("pretrained:"):
+            return pretrained_method(str(m)[11:], root=pretrained_root, device=device)
+        agent = load_agent(m, which=which, device=device, trust_pickle=trust_pickle)
+        return agent, agent_method(agent)
+
+    pairs = [loaded(m) for m in models if str(m) != "baseline" and
+             not str(m).startswith("peer:")]
+    agents, methods = [a for a, _ in pairs], [m for _, m in pairs]
+    methods += [peer_method(p) for p in named]
     methods += [baseline_method(b) for b in baseline_methods]
     methods += [peer_method(p) for p in peers if p not in named]
     return agents, methods
@@ -416,9 +450,10 @@ def compare(models: Sequence, env_id: str | None = None, *, config=None, episode
             backend: str | None = None, env_kwargs=None, which: str = "final",
             device: str = "cpu", plots: bool = True, trust_pickle: bool = False,
             peers: Sequence[str] = (), suite: str | None = None,
-            path: str | None = None) -> list[dict]:
+            path: str | None = None, pretrained_root=None) -> list[dict]:
     """Evaluate every model (run folders or ``.zip``; ``"baseline"`` entries are skipped,
-    ``"peer:<name>"`` is a scripted peer), one baseline per solver in
+    ``"peer:<name>"`` is a scripted peer, ``"pretrained:<name>"`` a policy shipped in
+    :mod:`cdslm_gym.pretrained`, from ``pretrained_root`` if given), one baseline per solver in
     ``baseline_methods`` and the scripted ``peers`` on the same seeds (the env:
     :func:`eval_setup`); write the report into ``out`` if given; return the table rows
     (models first, in order, then the baselines and peers; keys of :func:`summarize` and
@@ -438,7 +473,8 @@ def compare(models: Sequence, env_id: str | None = None, *, config=None, episode
     if out is not None:
         check_writable(out, what="out")
     agents, methods = build_methods(models, baseline_methods=baseline_methods, which=which,
-                                    device=device, trust_pickle=trust_pickle, peers=peers)
+                                    device=device, trust_pickle=trust_pickle, peers=peers,
+                                    pretrained_root=pretrained_root)
     if suite is not None or path is not None:
         return _compare_cases(agents, methods, env_id, config, env_kwargs, backend, seed,
                               out, suite, path)
@@ -482,8 +518,9 @@ def evaluate(model=None, env_id: str | None = None, *, config=None, episodes: in
              backend: str | None = None, env_kwargs=None, which: str = "final",
              device: str = "cpu", plots: bool = True, trust_pickle: bool = False,
              peers: Sequence[str] = (), suite: str | None = None,
-             path: str | None = None) -> list[dict]:
-    """Evaluate a saved policy (run folder, ``.zip``, ``"peer:<name>"``, or None /
+             path: str | None = None, pretrained_root=None) -> list[dict]:
+    """Evaluate a saved policy (run folder, ``.zip``, ``"peer:<name>"``,
+    ``"pretrained:<name>"``, or None /
     ``"baseline"`` for the scripted methods alone), the baseline (``baseline_method``;
     None for none) and the ``peers`` on the same seeds (or ``suite`` / ``path`` cases):
     :func:`compare` with one model."""
@@ -492,14 +529,16 @@ def evaluate(model=None, env_id: str | None = None, *, config=None, episodes: in
                    baseline_methods=() if baseline_method is None else (baseline_method,),
                    backend=backend, env_kwargs=env_kwargs, which=which, device=device,
                    plots=plots, trust_pickle=trust_pickle, peers=peers, suite=suite,
-                   path=path)
+                   path=path, pretrained_root=pretrained_root)
 
 
 #: What ``--help`` of evaluate and compare says about loading files.
 TRUST_NOTE = """Trust: a model.zip is pickled code (SB3 zips hold pickled objects, run as they
 load): evaluate only models you trained or got from a source you trust. The observation
 statistics are read as plain arrays (vecnormalize.npz); a run folder that has them only as
-vecnormalize.pkl is refused unless --trust-pickle (which converts it once)."""
+vecnormalize.pkl is refused unless --trust-pickle (which converts it once). A policy shipped
+in cdslm_gym.pretrained (--model pretrained:<name>) is loaded only after every file matches
+the package's sha256 manifest."""
 
 
 def add_common_args(ap: argparse.ArgumentParser) -> None:
@@ -533,6 +572,9 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--trust-pickle", action="store_true",
                     help="load statistics that exist only as SB3's vecnormalize.pkl "
                     "(unpickling runs the file's code) and write vecnormalize.npz beside it")
+    ap.add_argument("--pretrained-root", metavar="DIR",
+                    help="folder of manifest.json and the policies that pretrained:<name> "
+                    "loads (default the package's own, cdslm_gym/pretrained)")
     add_debug_flag(ap)
 
 
@@ -549,7 +591,7 @@ def run_cli(args, models: Sequence, default_out: str, prog: str) -> int:
                        which=args.which, device=args.device, plots=not args.no_plots,
                        trust_pickle=args.trust_pickle,
                        peers=() if args.no_peers else DEFAULT_PEERS, suite=args.suite,
-                       path=args.path)
+                       path=args.path, pretrained_root=args.pretrained_root)
         cases = args.suite or args.path
         print(format_table(rows, SUITE_COLUMNS if cases else TABLE_COLUMNS))
         print(f"\nreport: {out / 'report.md'}")
@@ -564,6 +606,7 @@ EPILOG = """examples:
   python -m agents.evaluate --model baseline --env cdslm_gym/TipFollow-v0 --backend kinematic
   python -m agents.evaluate --model runs/ppo --suite heldout --out reports/ppo-heldout
   python -m agents.evaluate --model peer:integral --env cdslm_gym/TipFollow-v0 --path my.npy
+  python -m agents.evaluate --model pretrained:<name> --suite heldout
 
 """ + TRUST_NOTE
 
@@ -574,10 +617,13 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=HelpFormatter, epilog=EPILOG)
     ap.add_argument("--model", default="baseline",
                     help="run folder of agents.train, a model .zip, 'baseline', or "
-                    "'peer:<name>' (integral, compensated)")
+                    "'peer:<name>' (integral, compensated), or 'pretrained:<name>' (a policy "
+                    "shipped in cdslm_gym.pretrained: python -m cdslm_gym.pretrained list)")
     add_common_args(ap)
     args = ap.parse_args(argv)
     name = "baseline" if args.model == "baseline" else Path(args.model).name
+    if args.model.startswith("pretrained:"):
+        name = "pretrained-" + args.model[11:]
     return run_cli(args, [args.model], f"reports/{name}", "agents.evaluate")
 
 
