@@ -104,9 +104,9 @@ def load_user_path(spec: str):
 def user_case(spec: str, env_id: str, seed: int = 0):
     """The :class:`~cdslm_gym.envs.suites.EvalCase` of ``--path spec`` on ``env_id`` (only
     TipFollow follows a given path; the other tasks make their own)."""
-    from cdslm_gym.envs.suites import EvalCase
+    from cdslm_gym.envs.suites import EvalCase, task_of
 
-    if bare_env_id(env_id).replace("Kinematic-v0", "-v0") != TIP_FOLLOW:
+    if task_of(bare_env_id(env_id)) != task_of(TIP_FOLLOW):
         raise ValueError(f"--path is for {TIP_FOLLOW} (ObstacleCourse and Reach make their own "
                          f"paths), got --env {env_id!r}")
     path = load_user_path(spec)

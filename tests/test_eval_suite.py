@@ -180,3 +180,16 @@ def test_suite_from_the_command_line(tmp_path):
         assert [r["case"] for r in csv.DictReader(fh)] == [
             c.name for c in suite_cases("heldout", "cdslm_gym/Reach-v0")]
     assert "| all | baseline (exact) |" in res.stdout
+
+
+def test_every_version_and_backend_id_runs_its_tasks_cases():
+    """TipFollow-v1, its kinematic ids and v0 get the same cases; no task takes another's."""
+    from cdslm_gym.envs.suites import suite_cases, task_of
+
+    assert task_of("cdslm_gym/TipFollowKinematic-v1") == "cdslm_gym/TipFollow"
+    names = {i: [c.name for c in suite_cases("heldout", i)] for i in (
+        "cdslm_gym/TipFollow-v0", "cdslm_gym/TipFollow-v1", "cdslm_gym/TipFollowKinematic-v1",
+        "cdslm_gym:cdslm_gym/TipFollowKinematic-v0")}
+    assert len({tuple(v) for v in names.values()}) == 1 and names["cdslm_gym/TipFollow-v0"]
+    reach = {c.name for c in suite_cases("heldout", "cdslm_gym/Reach-v1")}
+    assert reach.isdisjoint(names["cdslm_gym/TipFollow-v0"])

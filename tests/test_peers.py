@@ -59,3 +59,19 @@ def test_peers_refuse_what_they_cannot_drive():
         make_peer("derivative", gym.make(TIP, backend="kinematic", action_mode="full"))
     with pytest.raises(ValueError, match="ki"):
         IntegralPeer(gym.make(TIP, backend="kinematic", action_mode="full"), ki=-1.0)
+
+
+def test_compensated_peer_adds_nothing_to_the_tensioned_drives_own_feed_forward():
+    """v1's drive balances the static load itself: the compensated peer commands the
+    baseline's angles (compensating again counted the load twice)."""
+    import gymnasium as gym
+
+    from cdslm_gym.envs.peers import make_peer
+
+    env = gym.make("cdslm_gym/TipFollow-v1", action_mode="full")
+    peer = make_peer("compensated", env)
+    env.reset(seed=0)
+    phys = env.unwrapped.physics
+    ref = np.full(phys.q.shape, 0.1)
+    np.testing.assert_array_equal(peer.correction(phys, 0.1, ref), np.zeros_like(ref))
+    env.close()

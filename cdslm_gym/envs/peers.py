@@ -28,7 +28,11 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   cable statics (``theta <- theta - K^-1 net``, ``net`` the actuator, passive and bias
   forces at the reference under the command), which also takes up the pair drive's
   slack where a joint's load leans on its slack cable. Zero in the kinematic backend
-  (the joints are where commanded).
+  (the joints are where commanded), and with the tensioned drive's own load feed-forward
+  (``drive="tensioned"``, ``feedforward=True``: the -v1 default), which already sets the
+  racks so that the static load is balanced at the commanded angles: compensating again
+  on top of it counted the load twice (20.5 mm pooled on the held-out suite against the
+  baseline's 0.29 mm, measured before this rule).
 
 Neither reads the path ahead of the reference beyond what the baseline reads; both read
 the env's state (feed, path, commanded angles) as the baseline does.
@@ -163,11 +167,11 @@ class CompensatedPeer(PeerPolicy):
         return held[1], held[2]
 
     def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
-        if physics.backend != "mujoco":
-            return np.zeros_like(reference)
+        sim = physics.sim if physics.backend == "mujoco" else None
+        if sim is None or (sim.physics.drive == "tensioned" and sim.physics.feedforward):
+            return np.zeros_like(reference)  # nothing left to compensate (module docstring)
         from cdslm_gym.sim import joints_to_ctrl
 
-        sim = physics.sim
         model, ix, robot = sim.model, sim.index, self.env.robot
         data, k_inv = self._model_parts(sim)
         dof, free = ix.joint_dof, np.repeat(sim.free_sections(feed), 2)

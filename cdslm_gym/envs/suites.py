@@ -29,6 +29,7 @@ seed + 1, ...`` from 0. Keep a training ``--seed`` below ``RESERVED_SEED_START -
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -44,6 +45,7 @@ from cdslm_gym.core.paths import (
 )
 
 __all__ = ["RESERVED_SEED_START", "RESERVED_SEED_STOP", "EvalCase", "SUITES", "suite_cases",
+           "task_of",
            "is_reserved"]
 
 #: First seed of the range reserved for evaluation (reset seeds and course indices).
@@ -139,9 +141,16 @@ def _heldout() -> tuple[EvalCase, ...]:
 SUITES: dict[str, tuple[EvalCase, ...]] = {"heldout": _heldout()}
 
 
+def task_of(env_id: str) -> str:
+    """The task an id runs, the same for all its versions and backends:
+    ``"cdslm_gym/TipFollowKinematic-v1"`` -> ``"cdslm_gym/TipFollow"``."""
+    return re.sub(r"(Kinematic)?-v\d+$", "", env_id)
+
+
 def suite_cases(suite: str, env_id: str | None = None) -> tuple[EvalCase, ...]:
     """The cases of ``suite`` (a key of :data:`SUITES`), those of ``env_id`` only if given
-    (a ``"module:"`` prefix ignored; ``...Kinematic-v0`` runs its task's cases).
+    (a ``"module:"`` prefix ignored; every version and per-backend id of a task, e.g.
+    ``cdslm_gym/TipFollowKinematic-v1``, runs its task's cases).
 
     Raises:
         ValueError: an unknown suite, or one without cases for ``env_id``.
@@ -152,8 +161,8 @@ def suite_cases(suite: str, env_id: str | None = None) -> tuple[EvalCase, ...]:
     if env_id is None:
         return cases
     bare = env_id.split(":", 1)[1] if ":" in env_id else env_id
-    bare = bare.replace("Kinematic-v0", "-v0")  # the per-backend ids run the same cases
-    mine = tuple(c for c in cases if c.env_id == bare)
+    # every version and per-backend id of a task runs the task's cases
+    mine = tuple(c for c in cases if task_of(c.env_id) == task_of(bare))
     if not mine:
         raise ValueError(f"suite {suite!r} has no cases for {bare!r}; it covers "
                          f"{sorted({c.env_id for c in cases})}")
