@@ -466,29 +466,32 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         if self._terminated and not self._warned_terminated:
             self._warn_terminated()
         physics, task = self.physics, self.task
-        if self._residual is not None:
-            return self._residual_step(a)
-        action_sq, clipped, limit_hits = physics.step(a)
+        if self._residual is None:
+            action_sq, clipped, limit_hits = physics.step(a)
+        else:  # the baseline's command plus the correction (envs/learning.py)
+            base, action_sq, clipped, limit_hits = self._residual_command(a)
         if physics.diverged:
-            return self._diverged_step(action_sq, clipped, limit_hits)
-        m = physics.metrics
-        reward, terms = task.get_reward(physics, m.foot_arc - physics.prev_foot_arc,
-                                        action_sq, limit_hits)
-        terminated, success = task.get_termination(physics)
-        self._terminated = self._terminated or terminated
-        obs = self._observation() if self.observe_body else task.get_observation(physics)
-        info = self._info(m, terms, clipped, limit_hits)
-        info["is_success"] = success
-        if self.render_mode == "human":
-            self.render()
-        return obs, reward, terminated, False, info
+            out = self._diverged_step(action_sq, clipped, limit_hits)
+        else:
+            m = physics.metrics
+            reward, terms = task.get_reward(physics, m.foot_arc - physics.prev_foot_arc,
+                                            action_sq, limit_hits)
+            terminated, success = task.get_termination(physics)
+            self._terminated = self._terminated or terminated
+            obs = self._observation() if self.observe_body else task.get_observation(physics)
+            info = self._info(m, terms, clipped, limit_hits)
+            info["is_success"] = success
+            if self.render_mode == "human":
+                self.render()
+            out = obs, reward, terminated, False, info
+        if self._residual is not None:
+            out[4]["baseline_action"], out[4]["residual"] = base
+        return out
 
     def _diverged_step(self, action_sq: float, clipped: int, limit_hits: int):
         """The step's return when the physics diverged (``terminate_on_divergence``; else
-        it raises): terminated, ``info["diverged"]`` True, and the observation, metrics
-        and reward terms of the last finite state (the physics' new one may hold NaN),
-        with no progress; every step after it returns the same until reset (the
-        simulator refuses to go on)."""
+        it raises): terminated, ``info["diverged"]`` True, the last finite state's
+        observation, metrics and reward terms, no progress; the same until reset."""
         physics = self.physics
         if not self.terminate_on_divergence:
             raise physics.divergence
@@ -501,18 +504,15 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         return obs, reward, True, False, info
 
     def _warn_terminated(self) -> None:
-        """Once per episode, as Gymnasium's classic-control envs (CartPole's
-        ``steps_beyond_terminated``) and its passive checker do: a step after the episode
-        ended goes on (the physics moves, the reward is paid), but says so."""
+        """Once per episode, as Gymnasium's CartPole (``steps_beyond_terminated``) and its
+        passive checker do: a step after the episode ended goes on, but says so."""
         self._warned_terminated = True
         gym.logger.warn("You are calling 'step()' even though this environment has already "
-                        "returned terminated = True. You should always call 'reset()' once "
-                        "you receive 'terminated = True' -- any further steps are undefined "
-                        "behavior.")
+                        "returned terminated = True. You should always call 'reset()' once you "
+                        "receive 'terminated = True' -- any further steps are undefined behavior.")
 
     def _action_array(self, action) -> np.ndarray:
-        """The action as a float64 array (:func:`real_array`; its finiteness is checked by
-        :func:`cdslm_gym.envs.step_kernels.command`)."""
+        """The action as float64 (:func:`real_array`; finiteness: the command kernel)."""
         return real_array("action", action, self.action_space.shape)
 
     def _info(self, m: StepMetrics, terms: dict, clipped: int, limit_hits: int) -> dict:

@@ -30,31 +30,16 @@ class LearningFeatures:
                           if self.action_config.residual else None)
         self._body_obs = None  # the last finite state's body observation (observe_body)
 
-    def _residual_step(self, a: np.ndarray):
-        """:meth:`step` in a residual mode: the command is the exact baseline's action plus
-        the correction (:class:`~cdslm_gym.envs.residual.ResidualCommand`), both in
-        ``info`` (``baseline_action``, ``residual``); ``reward_ctrl`` and
-        ``action_clipped`` are the agent's action's (the correction), plus the command's
-        clipped entries."""
-        physics, task = self.physics, self.task
-        command, base, residual, action_sq, res_clipped = self._residual.command(physics, a)
-        _, clipped, limit_hits = physics.step(command)
-        clipped += res_clipped
-        if physics.diverged:
-            out = self._diverged_step(action_sq, clipped, limit_hits)
-        else:
-            m = physics.metrics
-            reward, terms = task.get_reward(physics, m.foot_arc - physics.prev_foot_arc,
-                                            action_sq, limit_hits)
-            terminated, success = task.get_termination(physics)
-            self._terminated = self._terminated or terminated
-            info = self._info(m, terms, clipped, limit_hits)
-            info["is_success"] = success
-            out = self._observation(), reward, terminated, False, info
-            if self.render_mode == "human":
-                self.render()
-        out[4]["baseline_action"], out[4]["residual"] = base, residual
-        return out
+    def _residual_command(self, a: np.ndarray):
+        """The physics stepped in a residual mode: the command is the exact baseline's
+        action plus the correction (:class:`~cdslm_gym.envs.residual.ResidualCommand`).
+        Returns ``((baseline action, residual), |a|^2, clipped, limit hits)`` for
+        :meth:`step`, which puts the two terms in ``info`` (``baseline_action``,
+        ``residual``); ``reward_ctrl`` and ``action_clipped`` are the agent's action's
+        (the correction), plus the command's clipped entries."""
+        command, base, residual, action_sq, res_clipped = self._residual.command(self.physics, a)
+        _, clipped, limit_hits = self.physics.step(command)
+        return (base, residual), action_sq, clipped + res_clipped, limit_hits
 
     def _observation(self) -> np.ndarray:
         """The task's observation, with ``observe_body`` the body's entries after it."""
