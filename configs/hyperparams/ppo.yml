@@ -30,12 +30,12 @@ cdslm_gym/TipFollow-v0: &tipfollow
   max_grad_norm: 0.5
   policy_kwargs: "dict(log_std_init=-1.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
-cdslm_gym/ObstacleCourse-v0:
+cdslm_gym/ObstacleCourse-v0: &obstacle
   <<: *tipfollow
   n_timesteps: !!float 5e5
 
 # Reach: TipFollow's settings, not tuned yet.
-cdslm_gym/Reach-v0:
+cdslm_gym/Reach-v0: &reach
   <<: *tipfollow
 
 # The kinematic backend: log_std_init -2 (noise 0.14). At -1 the noise on the terminal
@@ -49,10 +49,29 @@ cdslm_gym/TipFollow-v0@kinematic: &kinematic
 # body into the 10 mm clearance (in training nearly every episode ends in a collision) and
 # 20 new courses are cleared 7-14 times; at -2 with learning rate 1e-4 (two seeds, 400 k
 # steps on num_courses=200, checked every 100 k) 20 and 19 times at 300 k steps, fewer later.
-cdslm_gym/ObstacleCourse-v0@kinematic:
+cdslm_gym/ObstacleCourse-v0@kinematic: &obstacle_kinematic
   <<: *kinematic
   n_timesteps: !!float 3e5
   learning_rate: !!float 1e-4
 
-cdslm_gym/Reach-v0@kinematic:
+cdslm_gym/Reach-v0@kinematic: &reach_kinematic
   <<: *kinematic
+
+# -v1 (the tensioned drive at the paper's 0.16 s period): -v0's settings for a start.
+cdslm_gym/TipFollow-v1:
+  <<: *tipfollow
+
+cdslm_gym/ObstacleCourse-v1:
+  <<: *obstacle
+
+cdslm_gym/Reach-v1:
+  <<: *reach
+
+cdslm_gym/TipFollow-v1@kinematic:
+  <<: *kinematic
+
+cdslm_gym/ObstacleCourse-v1@kinematic:
+  <<: *obstacle_kinematic
+
+cdslm_gym/Reach-v1@kinematic:
+  <<: *reach_kinematic

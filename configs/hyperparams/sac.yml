@@ -22,10 +22,20 @@ cdslm_gym/TipFollow-v0: &tipfollow
   ent_coef: 'auto'
   policy_kwargs: "dict(net_arch=[256, 256])"
 
-cdslm_gym/ObstacleCourse-v0:
+cdslm_gym/ObstacleCourse-v0: &obstacle
   <<: *tipfollow
   n_timesteps: !!float 3e5
 
 # Reach: TipFollow's settings, not tuned yet.
-cdslm_gym/Reach-v0:
+cdslm_gym/Reach-v0: &reach
   <<: *tipfollow
+
+# -v1 (the tensioned drive at the paper's 0.16 s period): -v0's settings for a start.
+cdslm_gym/TipFollow-v1:
+  <<: *tipfollow
+
+cdslm_gym/ObstacleCourse-v1:
+  <<: *obstacle
+
+cdslm_gym/Reach-v1:
+  <<: *reach
