@@ -275,11 +275,21 @@ def train_and_evaluate(trial: Mapping, folder) -> dict:
     :func:`agents.evaluate.evaluate` (the exact baseline beside it, no peers) into
     ``.../heldout``; write and return its ``result.json``. A trial whose ``result.json``
     exists returns it without running again."""
-    from agents.evaluate import evaluate
-    from agents.train import train
+    import fcntl
 
     tdir = Path(folder) / "trials" / trial["trial"]
     tdir.mkdir(parents=True, exist_ok=True)
+    # One attempt at a time: a worker of an interrupted session may still be running when
+    # the resumed one starts; the lock is released when its process ends.
+    with open(tdir / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        return _train_and_evaluate(trial, tdir)
+
+
+def _train_and_evaluate(trial: Mapping, tdir: Path) -> dict:
+    from agents.evaluate import evaluate
+    from agents.train import train
+
     done = tdir / RESULT_FILE
     if done.is_file():
         _log(tdir / "attempts.log", "finished before: returning result.json")
@@ -350,6 +360,39 @@ def _init_ray(address: str | None, num_cpus: int | None) -> None:
         ray.init(address=address, runtime_env=_runtime_env(), log_to_driver=True)
 
 
+def check_run_args(folder, *, address: str | None, num_cpus: int | None,
+                   cpus_per_trial: float, max_failures: int, max_concurrent: int,
+                   resume: bool) -> Path:
+    """The benchmark folder (absolute) once the run's own arguments are checked (before
+    the grid, which imports the training stack)."""
+    from cdslm_gym.tools.cliutil import check_writable
+
+    folder = Path(folder).resolve()
+    if address is not None and not _ADDRESS.match(address):
+        raise ValueError(f"--address must be auto, ray://HOST:PORT or HOST:PORT, got "
+                         f"{address!r}")
+    if isinstance(cpus_per_trial, bool) or not isinstance(cpus_per_trial, int | float) or \
+            not cpus_per_trial > 0:
+        raise ValueError(f"--cpus-per-trial must be > 0, got {cpus_per_trial!r}")
+    _int("max_failures", max_failures, 0)
+    _int("max_concurrent", max_concurrent, 0)
+    if num_cpus is not None:
+        _int("num_cpus", num_cpus, 1)
+        if address is not None:
+            raise ValueError("--num-cpus is for the local Ray; a cluster (--address) has "
+                             "its own")
+    plan_file = folder / PLAN_FILE
+    if resume and not plan_file.is_file():
+        raise ValueError(f"--resume: {folder} holds no benchmark ({PLAN_FILE}); start one "
+                         "without --resume")
+    if not resume:
+        if plan_file.exists():
+            raise ValueError(f"--out {str(folder)!r} already holds a benchmark; pass --resume "
+                             "to continue it or choose another --out")
+        check_writable(folder, what="--out")
+    return folder
+
+
 def run_benchmark(folder, trials: Sequence[Mapping] | None = None, *, address: str | None = None,
                   num_cpus: int | None = None, cpus_per_trial: float = 1.0,
                   max_failures: int = 2, max_concurrent: int = 0, resume: bool = False,
@@ -359,30 +402,17 @@ def run_benchmark(folder, trials: Sequence[Mapping] | None = None, *, address: s
     with ``resume`` the plan in ``folder/benchmark.yaml``) on Ray Tune, then write
     ``trials.csv``, ``scores.csv``, ``leaderboard.md`` and the plots; return the trial
     rows. See the module docstring."""
-    folder = Path(folder).resolve()
+    folder = check_run_args(folder, address=address, num_cpus=num_cpus,
+                            cpus_per_trial=cpus_per_trial, max_failures=max_failures,
+                            max_concurrent=max_concurrent, resume=resume)
     plan_file = folder / PLAN_FILE
-    if address is not None and not _ADDRESS.match(address):
-        raise ValueError(f"--address must be auto, ray://HOST:PORT or HOST:PORT, got "
-                         f"{address!r}")
-    if cpus_per_trial <= 0:
-        raise ValueError(f"--cpus-per-trial must be > 0, got {cpus_per_trial}")
-    _int("max_failures", max_failures, 0)
-    _int("max_concurrent", max_concurrent, 0)
-    if num_cpus is not None:
-        _int("num_cpus", num_cpus, 1)
     if resume:
         if trials is not None:
             raise ValueError("resume takes the plan from the folder; give no grid")
-        if not plan_file.is_file():
-            raise ValueError(f"--resume: {folder} holds no benchmark ({PLAN_FILE}); start "
-                             "one without --resume")
         plan = yaml.safe_load(plan_file.read_text())
     else:
         if trials is None or not trials:
             raise ValueError("no trials to run")
-        if plan_file.exists():
-            raise ValueError(f"--out {str(folder)!r} already holds a benchmark; pass --resume "
-                             "to continue it or choose another --out")
         folder.mkdir(parents=True, exist_ok=True)
         plan = {"created": _dt.datetime.now().isoformat(timespec="seconds"),
                 "trials": list(trials), "sessions": []}
@@ -635,6 +665,9 @@ def main(argv: list[str] | None = None) -> int:
                                 plots=not args.no_plots)
             print(_summary(Path(args.folder), rows))
             return 0
+        check_run_args(args.out, address=args.address, num_cpus=args.num_cpus,
+                       cpus_per_trial=args.cpus_per_trial, max_failures=args.max_failures,
+                       max_concurrent=args.max_concurrent, resume=args.resume)
         given = [k for k in _GRID if getattr(args, k) is not None]
         if args.resume:
             if given:

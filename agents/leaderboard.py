@@ -20,7 +20,9 @@ performance profiles (``rliable.library.create_performance_profile``).
 
 from __future__ import annotations
 
+import contextlib
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,19 +94,16 @@ def aggregate(scores: Sequence[Mapping], *, reps: int = 2000, seed: int = 0,
     """IQM, intervals, probability of improvement and performance profiles of a score table
     (rows with ``task``, ``method``, ``metric``, ``score``; see the module docstring).
 
-    Every (task, metric) is bootstrapped on its own with
-    ``numpy.random.RandomState(seed)``: the same table, ``reps`` and ``seed`` give the same
-    numbers. The performance profiles are ``rliable.library.create_performance_profile``'s
-    computation (``score_distributions`` through ``get_interval_estimates``) called with
-    that generator, which ``create_performance_profile`` itself does not take.
+    Every (task, metric) is bootstrapped with ``random_state=numpy.random.RandomState(seed)``
+    and numpy's global generator seeded with ``seed`` at the start of each (rliable draws
+    the resamples of its stratified bootstrap from the global one; it is restored after):
+    the same table, ``reps`` and ``seed`` give the same numbers, and a task's numbers do
+    not depend on the other tasks.
 
     Raises:
         ValueError / TypeError: a row without those keys, an unknown metric, a non-finite
             score, ``reps`` < 10 or ``confidence`` outside (0, 1).
     """
-    from rliable import library as rly
-    from rliable import metrics
-
     if isinstance(reps, bool) or not isinstance(reps, int) or reps < 10:
         raise ValueError(f"reps must be an int >= 10, got {reps!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -112,13 +111,39 @@ def aggregate(scores: Sequence[Mapping], *, reps: int = 2000, seed: int = 0,
     if not 0.0 < float(confidence) < 1.0:
         raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
     _check_scores(scores)
-    out = Aggregate(reps=reps, seed=seed, confidence=float(confidence))
+    with warnings.catch_warnings(), _global_numpy_seed(seed):
+        # rliable hands arch the RandomState that arch now deprecates
+        warnings.filterwarnings("ignore", message="random_state is deprecated",
+                                category=FutureWarning)
+        return _aggregate(scores, reps, seed, float(confidence))
+
+
+@contextlib.contextmanager
+def _global_numpy_seed(seed: int):
+    """numpy's global generator seeded with ``seed`` inside, restored after: rliable's
+    ``StratifiedBootstrap.update_indices`` draws its resamples with ``np.random.choice``
+    whatever ``random_state`` it is given (rliable 1.2), so the intervals are repeatable
+    only this way."""
+    state = np.random.get_state()  # noqa: NPY002 - the generator rliable draws from
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
+
+
+def _aggregate(scores, reps: int, seed: int, confidence: float) -> Aggregate:
+    from rliable import library as rly
+    from rliable import metrics
+
+    out = Aggregate(reps=reps, seed=seed, confidence=confidence)
 
     def iqm(x):
         return np.array([metrics.aggregate_iqm(x)])
 
     for (task, metric), arrays in _groups(scores).items():
         runs = {m: a[:, None] for m, a in arrays.items()}  # (runs, 1 task)
+        np.random.seed(seed)  # noqa: NPY002 - each task's draws apart from the others'
         point, interval = rly.get_interval_estimates(
             runs, iqm, reps=reps, confidence_interval_size=confidence,
             random_state=np.random.RandomState(seed))
@@ -140,11 +165,8 @@ def aggregate(scores: Sequence[Mapping], *, reps: int = 2000, seed: int = 0,
                     "p_low": float(np.squeeze(p_interval[pair])[0]),
                     "p_high": float(np.squeeze(p_interval[pair])[1])})
         taus = _taus(arrays)
-        # rly.create_performance_profile's own computation (score distributions at every
-        # tau, bootstrapped), seeded: that function takes no generator.
-        prof, prof_ci = rly.get_interval_estimates(
-            runs, lambda s, taus=taus: rly.score_distributions(s, taus), reps=reps,
-            confidence_interval_size=confidence, random_state=np.random.RandomState(seed))
+        prof, prof_ci = rly.create_performance_profile(
+            runs, taus, reps=reps, confidence_interval_size=confidence)
         out.profiles[(task, metric)] = (taus, prof, prof_ci)
     return out
 
