@@ -25,7 +25,7 @@ def test_docs_build_without_warnings(tmp_path):
     )
     assert proc.returncode == 0, f"sphinx-build failed:\n{proc.stderr}\n{proc.stdout}"
     for page in ("index", "getting_started", "envs/tipfollow", "envs/obstaclecourse",
-                 "physics", "tipfollow", "results", "api/index"):
+                 "physics", "tipfollow", "results", "benchmark", "api/index"):
         assert (out / f"{page}.html").is_file(), page
     # the Gymnasium-style Markdown of the env docstring became reST (rubric and table)
     html = (out / "envs" / "tipfollow.html").read_text()
