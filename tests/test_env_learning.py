@@ -88,6 +88,43 @@ def test_residual_scale_maps_as_documented():
     assert scale * env.feed_step / 2 == pytest.approx(scale * 2 / 2 * env.feed_step / 2)
 
 
+
+@pytest.mark.parametrize("env_id, kw", [
+    ("cdslm_gym/TipFollow-v0", {"random_path": True}),
+    ("cdslm_gym/TipFollow-v1", {"random_path": True, "randomize": "default"}),
+])
+def test_zero_residual_on_the_integral_base_is_the_integral_peer_to_the_bit(env_id, kw):
+    from cdslm_gym.envs.peers import IntegralPeer
+
+    plain = gym.make(env_id, action_mode="full", **kw)
+    resid = gym.make(env_id, action_mode="residual_full", residual_base="integral", **kw)
+    peer = IntegralPeer(plain)
+    zero = np.zeros(resid.action_space.shape)
+    for seed in (5, 6):  # two episodes: the integral starts afresh
+        o1, _ = plain.reset(seed=seed)
+        o2, _ = resid.reset(seed=seed)
+        np.testing.assert_array_equal(o1, o2)
+        for t in range(400):
+            a = peer.predict(o1, episode_start=np.array([t == 0]))[0]
+            o1, r1, te1, tr1, i1 = plain.step(a)
+            o2, r2, te2, tr2, i2 = resid.step(zero)
+            np.testing.assert_array_equal(i2["baseline_action"], a)
+            np.testing.assert_array_equal(o1, o2)
+            assert (te1, tr1, i1["tip_error"]) == (te2, tr2, i2["tip_error"])
+            if te1 or tr1:
+                break
+        assert t > 20 and np.any(peer.integral != 0.0)
+    # and the base matters: the peer's tip error differs from the open-loop baseline's
+    exact = gym.make(env_id, action_mode="residual_full", **kw)
+    exact.reset(seed=6)
+    for _ in range(20):
+        i3 = exact.step(zero)[4]
+    resid.reset(seed=6)
+    for _ in range(20):
+        i2 = resid.step(zero)[4]
+    assert i2["tip_error"] != i3["tip_error"]
+
+
 def test_residual_options_are_validated():
     with pytest.raises(ValueError, match="action_mode"):
         CDSLMEnv(backend="kinematic", action_mode="residual")
@@ -96,6 +133,13 @@ def test_residual_options_are_validated():
             CDSLMEnv(backend="kinematic", action_mode="residual_full", residual_scale=bad)
     with pytest.raises(ValueError, match="residual_scale = 0.5 has no effect"):
         CDSLMEnv(backend="kinematic", residual_scale=0.5)
+    with pytest.raises(ValueError, match="residual_base"):
+        CDSLMEnv(backend="kinematic", action_mode="residual_full", residual_base="pid")
+    with pytest.raises(ValueError, match="needs action_mode='residual_full'"):
+        CDSLMEnv(backend="kinematic", action_mode="residual_terminal",
+                 residual_base="integral")
+    with pytest.raises(ValueError, match="needs action_mode='residual_full'"):
+        CDSLMEnv(backend="kinematic", residual_base="integral")
     with pytest.raises(TypeError, match="observe_body must be a bool"):
         CDSLMEnv(backend="kinematic", observe_body="False")
     env = CDSLMEnv(backend="kinematic", action_mode="residual_terminal")

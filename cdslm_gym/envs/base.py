@@ -113,7 +113,10 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
 
     A +-1 correction moves the feed by ``residual_scale * feed_step / 2`` m
     (``residual_scale * feed_step`` with retraction) and a joint by ``residual_scale *
-    max_joint_step`` rad.
+    max_joint_step`` rad. With ``residual_base="integral"`` (``"residual_full"`` only)
+    ``b`` is the closed-loop integral peer's action (:class:`~cdslm_gym.envs.peers.
+    IntegralPeer`: the exact baseline plus an integral term, gain 0.2 per step, on each
+    joint's measured error) and a zero correction is that peer to the bit.
 
     A zero correction is the baseline to the bit (:class:`~cdslm_gym.envs.baseline.
     YardstickPolicy` in the plain mode). ``info["baseline_action"]`` and
@@ -232,6 +235,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | allow_retraction | False | the feed action spans [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | or ``"full"``, ``"residual_terminal"``, ``"residual_full"`` |
     | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
+    | residual_base | ``"exact"`` | or ``"integral"`` (the integral peer; ``"residual_full"``) |
 
     Observation (``observation=``, :class:`~cdslm_gym.envs.config.ObservationConfig`):
 
@@ -287,6 +291,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
                  robot=None, max_feed: float | None = None, feed_step: float = 0.006,
                  max_joint_step: float = math.radians(8.0), allow_retraction: bool = False,
                  action_mode: str = "terminal", residual_scale: float = 0.25,
+                 residual_base: str = "exact",
                  n_lookahead: int = 5,
                  lookahead_spacing: float = 0.02, tip_weight: float = 0.2,
                  body_weight: float = 0.1, progress_weight: float = 1.0,

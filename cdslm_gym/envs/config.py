@@ -19,11 +19,15 @@ from cdslm_gym.sim.options import DRIVES, PAPER_CONTROL_PERIOD, RobotPhysics, So
 from cdslm_gym.sim.simulator import substeps_for
 
 __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig", "GROUPS",
-           "ACTION_MODES", "split_groups", "check_bool", "check_ranges", "DRIVE_OPTIONS",
+           "ACTION_MODES", "RESIDUAL_BASES", "split_groups", "check_bool", "check_ranges",
+           "DRIVE_OPTIONS",
            "PHYSICS_VERSIONS", "VERSION_HISTORY", "document_versions"]
 
 #: The action modes: the plain ones and their residual forms on the exact baseline.
 ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
+#: What a residual mode's correction is added to: the open-loop exact baseline or the
+#: closed-loop integral peer (:mod:`cdslm_gym.envs.residual`).
+RESIDUAL_BASES = ("exact", "integral")
 
 
 def check_bool(name: str, value) -> bool:
@@ -299,6 +303,7 @@ class ActionConfig:
     | allow_retraction | False | - | a bool: the feed in [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | - | one of :data:`ACTION_MODES` (below) |
     | residual_scale | 0.25 | - | (0, 2], a residual mode's +-1 correction in plain units |
+    | residual_base | ``"exact"`` | - | ``"exact"`` or ``"integral"`` (``"residual_full"`` only) |
 
     ``action_mode``: ``"terminal"`` (the feed and the terminal pair, the body replayed),
     ``"full"`` (the feed and all 2n joints), or their residual forms
@@ -307,7 +312,10 @@ class ActionConfig:
     ``command = baseline_action + residual_scale * clip(action, -1, 1)``, so that a
     correction of +-1 spans ``residual_scale`` of the plain action's range (+-1): the
     feed by ``residual_scale * feed_step / 2`` m (``residual_scale * feed_step`` with
-    retraction), a joint by ``residual_scale * max_joint_step`` rad.
+    retraction), a joint by ``residual_scale * max_joint_step`` rad. ``residual_base``:
+    ``"exact"`` adds the correction to the open-loop exact baseline's action,
+    ``"integral"`` to the closed-loop integral peer's (:class:`~cdslm_gym.envs.peers.
+    IntegralPeer`, ``ki`` 0.2), which commands every joint: ``"residual_full"`` only.
     """
 
     feed_step: float = 0.006
@@ -315,9 +323,15 @@ class ActionConfig:
     allow_retraction: bool = False
     action_mode: str = "terminal"
     residual_scale: float = 0.25
+    residual_base: str = "exact"
 
     def __post_init__(self):
         _choice("action_mode", self.action_mode, ACTION_MODES)
+        _choice("residual_base", self.residual_base, RESIDUAL_BASES)
+        if self.residual_base != "exact" and self.action_mode != "residual_full":
+            raise ValueError(f"residual_base = {self.residual_base!r} needs "
+                             f"action_mode='residual_full' (the integral peer commands "
+                             f"every joint), got action_mode={self.action_mode!r}")
         object.__setattr__(self, "residual_scale", check_real(
             "residual_scale", self.residual_scale, low=0.0, high=2.0, low_open=True))
         if not self.residual and self.residual_scale != 0.25:  # an argument without effect

@@ -26,8 +26,10 @@ class LearningFeatures:
         self.randomization = as_randomization(randomize)
         self._randomizer = (PhysicsRandomizer(self.randomization, self.physics_config)
                             if self.randomization.active else None)
-        self._residual = (ResidualCommand(self.action_config.residual_scale)
-                          if self.action_config.residual else None)
+        act = self.action_config
+        self._residual = (ResidualCommand(act.residual_scale, act.residual_base,
+                                          n_joints=self.robot.n_joints)
+                          if act.residual else None)
         self._body_obs = None  # the last finite state's body observation (observe_body)
 
     def _residual_command(self, a: np.ndarray):

@@ -47,8 +47,8 @@ from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs.baseline import baseline_follower
 from cdslm_gym.tipfollow import TipFollower
 
-__all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "make_peer",
-           "reference_step"]
+__all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
+           "make_peer", "reference_step", "closed_loop_action"]
 
 
 def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
@@ -70,6 +70,22 @@ def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
         frac *= 0.5
     return f, ref
 
+
+
+def closed_loop_action(physics, follower: TipFollower, correction) -> np.ndarray:
+    """A peer's ``"full"``-mode action (float64) in the current state: the feed to the
+    baseline's next feed ``f`` (:func:`reference_step`), every free joint to its
+    reference angle there plus ``correction(physics, f, reference)`` ((2n,) rad; sections
+    in the guide tube straight), each clipped to the step. A zero correction gives the
+    full-mode baseline's action."""
+    act = physics.action
+    f, ref = reference_step(physics, follower)
+    free = np.repeat(physics.sim.free_sections(f), 2)
+    cmd = np.where(free, ref + correction(physics, f, ref), 0.0)
+    df = f - physics.feed
+    a_feed = df / act.feed_step if act.allow_retraction else 2.0 * df / act.feed_step - 1.0
+    return np.concatenate([[a_feed], np.clip((cmd - physics.q) / act.max_joint_step,
+                                             -1.0, 1.0)])
 
 class PeerPolicy:
     """A closed-loop scripted policy with SB3's ``predict`` for one Gymnasium env made
@@ -106,14 +122,7 @@ class PeerPolicy:
         physics = self.env.physics
         if physics.feed == 0.0:
             self.reset()
-        act = physics.action
-        f, ref = reference_step(physics, self.follower())
-        free = np.repeat(physics.sim.free_sections(f), 2)
-        cmd = np.where(free, ref + self.correction(physics, f, ref), 0.0)
-        df = f - physics.feed
-        a_feed = df / act.feed_step if act.allow_retraction else 2.0 * df / act.feed_step - 1.0
-        return np.concatenate([[a_feed], np.clip((cmd - physics.q) / act.max_joint_step,
-                                                 -1.0, 1.0)])
+        return closed_loop_action(physics, self.follower(), self.correction)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """SB3's ``predict``: ``(action, state)``, the action float64 (as the baseline's)."""
@@ -122,27 +131,55 @@ class PeerPolicy:
         return self.action(), state
 
 
+class IntegralTerm:
+    """The integral peer's correction, its one home (also the base of
+    ``action_mode="residual_full", residual_base="integral"``): ``I += ki (theta_ref(feed)
+    - theta_measured)`` each call, zero on the sections still in the guide tube at the
+    next feed.
+
+    Args:
+        n_joints: 2n.
+        ki: integral gain per step, in [0, 2].
+        follower: a callable returning the exact follower of the current path.
+    """
+
+    def __init__(self, n_joints: int, ki: float, follower):
+        self.ki = check_real("ki", ki, low=0.0, high=2.0)
+        self.integral = np.zeros(int(n_joints))
+        self._follower = follower
+
+    def reset(self) -> None:
+        self.integral[:] = 0.0
+
+    def __call__(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        # the error at the current feed: the reference there minus the measured angles
+        error = self._follower().joint_angles(physics.feed) - physics.sim.joint_angles()
+        self.integral += self.ki * error
+        self.integral[~np.repeat(physics.sim.free_sections(feed), 2)] = 0.0
+        return self.integral
+
+
 class IntegralPeer(PeerPolicy):
     """The exact baseline with an integral term on each joint's measured error (module
-    docstring). ``ki``: integral gain per step, in [0, 2]; default 0.2 (tuned on a
-    training path)."""
+    docstring, :class:`IntegralTerm`). ``ki``: integral gain per step, in [0, 2]; default
+    0.2 (tuned on a training path)."""
 
     name = "integral"
 
     def __init__(self, env, *, ki: float = 0.2):
         super().__init__(env)
-        self.ki = check_real("ki", ki, low=0.0, high=2.0)
-        self.integral = np.zeros(self.env.robot.n_joints)
+        self.term = IntegralTerm(self.env.robot.n_joints, ki, self.follower)
+        self.ki = self.term.ki
+
+    @property
+    def integral(self) -> np.ndarray:
+        return self.term.integral
 
     def reset(self) -> None:
-        self.integral[:] = 0.0
+        self.term.reset()
 
     def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
-        # the error at the current feed: the reference there minus the measured angles
-        error = self.follower().joint_angles(physics.feed) - physics.sim.joint_angles()
-        self.integral += self.ki * error
-        self.integral[~np.repeat(physics.sim.free_sections(feed), 2)] = 0.0
-        return self.integral
+        return self.term(physics, feed, reference)
 
 
 class CompensatedPeer(PeerPolicy):

@@ -1,7 +1,11 @@
 """Residual control on the exact baseline (``action_mode="residual_terminal"`` or
 ``"residual_full"``): the agent's action is a correction added to the action the exact
 tip-following baseline would take (:func:`~cdslm_gym.envs.baseline.baseline_action`, Sect.
-3) in the plain mode (``"terminal"`` or ``"full"``). The analytic command and the learned
+3) in the plain mode (``"terminal"`` or ``"full"``). With ``residual_base="integral"``
+(``"residual_full"`` only) the base is the closed-loop integral peer's action instead
+(:class:`~cdslm_gym.envs.peers.IntegralPeer`: the exact baseline plus an integral term on
+each joint's measured error), so that the agent learns only what joint-space feedback
+misses. The analytic command and the learned
 correction stay two named terms, ``info["baseline_action"]`` and ``info["residual"]``,
 whose sum is the command, so that a zero correction is the baseline to the bit and both
 can be logged apart.
@@ -12,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
+from cdslm_gym.envs.peers import IntegralTerm, closed_loop_action
 
 __all__ = ["ResidualCommand"]
 
@@ -25,18 +30,35 @@ class ResidualCommand:
     Args:
         scale: the :class:`~cdslm_gym.envs.config.ActionConfig`'s ``residual_scale``: the
             fraction of the plain action's range (+-1) a +-1 correction spans.
+        base: ``"exact"`` (the open-loop baseline) or ``"integral"`` (the integral peer,
+            gain ``ki``, per step).
+        n_joints: 2n (``"integral"``).
     """
 
-    def __init__(self, scale: float):
+    def __init__(self, scale: float, base: str = "exact", *, n_joints: int = 0,
+                 ki: float = 0.2):
         self.scale = float(scale)
+        self.base = base
         self.follower = None
         self._path = None
+        self._integral = (IntegralTerm(n_joints, ki, lambda: self.follower)
+                          if base == "integral" else None)
 
     def reset(self, physics) -> None:
         """A follower of ``physics.path`` (kept while the path is the same object)."""
         if self.follower is None or physics.path is not self._path:
             self.follower = baseline_follower(physics)
             self._path = physics.path
+        if self._integral is not None:
+            self._integral.reset()
+
+    def base_action(self, physics) -> np.ndarray:
+        """The base's plain action in the current state."""
+        if self._integral is None:
+            return baseline_action(physics, self.follower)
+        if physics.feed == 0.0:  # as the peer: a fresh integral at the tube's exit
+            self._integral.reset()
+        return closed_loop_action(physics, self.follower, self._integral)
 
     def command(self, physics, action: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                              np.ndarray, float, int]:
@@ -53,6 +75,6 @@ class ResidualCommand:
             raise ValueError(f"action must be finite, got {action.tolist()}")
         clipped_action = np.clip(action, -1.0, 1.0)
         clipped = int(np.count_nonzero(clipped_action != action))
-        base = baseline_action(physics, self.follower)
+        base = self.base_action(physics)
         residual = self.scale * clipped_action
         return base + residual, base, residual, float(clipped_action @ clipped_action), clipped
