@@ -108,8 +108,9 @@ def _key_points(env) -> np.ndarray:
 
 
 def run_episodes(setup: EnvSetup, method: Method, seeds: Sequence[int]) -> list[EpisodeLog]:
-    """Run ``method`` for one episode per seed on a fresh env of ``setup``."""
-    env = setup.make()
+    """Run ``method`` for one episode per seed on a fresh env of ``setup`` (a scripted
+    method's in its plain mode: :func:`_method_env`)."""
+    env = _method_env(setup, method, {})
     try:
         return _rollouts(env, method.name, method.bind(env), seeds)
     finally:
@@ -188,7 +189,7 @@ def run_methods(methods: Sequence[Method], names: Sequence[str], setup: EnvSetup
                 seeds: Sequence[int], **overrides) -> dict:
     """``{name: [EpisodeLog, ...]}``: every method on a fresh env of ``setup`` (with
     ``overrides`` and the method's own ``env_kwargs``), one episode per seed."""
-    envs = [setup.make(**{**overrides, **m.env_kwargs}) for m in methods]
+    envs = [_method_env(setup, m, overrides) for m in methods]
     try:  # bind every method before running any, so that a bad one fails first
         bound = [m.bind(env) for m, env in zip(methods, envs, strict=True)]
         return {n: _rollouts(env, n, p, seeds) for n, env, p in zip(names, envs, bound,
@@ -197,6 +198,35 @@ def run_methods(methods: Sequence[Method], names: Sequence[str], setup: EnvSetup
         for env in envs:
             env.close()
 
+
+
+_RESIDUAL_ONLY = ("residual_scale", "residual_base")
+
+
+def _method_env(setup: EnvSetup, method: Method, overrides: dict):
+    """A fresh env of ``setup`` for ``method``: a scripted one (the baseline, a peer)
+    commands plainly, so a residual mode of the evaluation's env is replaced by its plain
+    mode (``"residual_full"`` -> ``"full"``) and the residual-only options dropped (the
+    baseline's action added to the baseline's would be neither); then the method's own
+    ``env_kwargs``."""
+    import gymnasium as gym
+
+    import cdslm_gym  # noqa: F401 - registers the ids
+
+    kwargs = {**setup.kwargs(), **overrides}
+    if method.info.get("kind") in ("baseline", "peer"):
+        mode = kwargs.get("action_mode")
+        if isinstance(mode, str) and mode.startswith("residual_"):
+            kwargs["action_mode"] = mode.removeprefix("residual_")
+        for key in _RESIDUAL_ONLY:
+            kwargs.pop(key, None)
+        action = kwargs.get("action")
+        if isinstance(action, dict):
+            action = {k: v for k, v in action.items() if k not in _RESIDUAL_ONLY}
+            if str(action.get("action_mode", "")).startswith("residual_"):
+                action["action_mode"] = action["action_mode"].removeprefix("residual_")
+            kwargs["action"] = action
+    return gym.make(setup.env_id, **{**kwargs, **method.env_kwargs})
 
 def ratio_references(methods: Sequence[Method]) -> dict[str, int]:
     """``{"baseline": i, "<peer>": j, ...}``: the index of the first baseline and of each

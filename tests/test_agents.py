@@ -166,6 +166,28 @@ def test_baseline_equals_the_core_in_the_kinematic_backend():
     assert row["tip_max_mm"] == pytest.approx(1e3 * core.tip_error[1:].max(), rel=0, abs=1e-8)
 
 
+
+@pytest.mark.parametrize("base", ["exact", "integral"])
+def test_scripted_methods_run_plainly_in_a_residual_env(base):
+    """On a residual config the baseline and the peers command plainly (the baseline's
+    action added to the baseline's would be neither): the same episodes as on the plain
+    config, and the residual's zero correction is the baseline (exact base) or the
+    integral peer (integral base) to the bit."""
+    kw = {"random_path": True, "randomize": "default"}
+    resid = resolve_env("cdslm_gym/TipFollow-v1", env_kwargs={
+        **kw, "action_mode": "residual_full", "residual_base": base,
+        "residual_scale": 0.1})
+    plain = resolve_env("cdslm_gym/TipFollow-v1", env_kwargs={**kw, "action_mode": "full"})
+    for method in (ev.baseline_method("exact"), ev.peer_method("integral")):
+        (a,) = ev.run_episodes(resid, method, [10_000_101])
+        (b,) = ev.run_episodes(plain, method, [10_000_101])
+        np.testing.assert_array_equal(a.tip_error, b.tip_error)
+    zero = ev.Method("zero", lambda env: (lambda obs: np.zeros(env.action_space.shape)))
+    (z,) = ev.run_episodes(resid, zero, [10_000_101])
+    same = ev.baseline_method("exact") if base == "exact" else ev.peer_method("integral")
+    (r,) = ev.run_episodes(plain, same, [10_000_101])
+    np.testing.assert_array_equal(z.tip_error, r.tip_error)
+
 def test_cli_compare_and_baseline_only(tmp_path, ppo_run, capsys):
     out = tmp_path / "cmp"
     assert compare_cli.main(["--models", str(ppo_run), str(ppo_run), "--episodes", "1",

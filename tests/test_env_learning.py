@@ -125,6 +125,31 @@ def test_zero_residual_on_the_integral_base_is_the_integral_peer_to_the_bit(env_
     assert i2["tip_error"] != i3["tip_error"]
 
 
+
+@pytest.mark.parametrize("retraction", [False, True])
+def test_a_slowing_feed_correction_still_ends_the_path(retraction):
+    """The feed's correction is dropped on the step where the base's feed reaches
+    max_feed: a policy that keeps slowing the feed ends the episode with the path instead
+    of approaching its end in ever shorter steps until the step limit."""
+    env = gym.make("cdslm_gym/TipFollow-v0", backend="kinematic", action_mode="residual_full",
+                   allow_retraction=retraction)
+    env.reset(seed=0)
+    u = env.unwrapped
+    slow = np.zeros(env.action_space.shape)
+    slow[0] = -1.0
+    pace = 1.0 - u.action_config.residual_scale / (1.0 if retraction else 2.0)
+    steps = 0
+    while True:
+        _, _, term, trunc, info = env.step(slow)
+        steps += 1
+        if term or trunc:
+            break
+        assert info["residual"][0] == -u.action_config.residual_scale
+    assert term and not trunc and u.physics.feed == u.physics.max_feed
+    assert steps == math.ceil(u.physics.max_feed / (pace * u.feed_step) - 1e-9)
+    assert info["residual"][0] == 0.0  # the last step: the base's feed, uncorrected
+
+
 def test_residual_options_are_validated():
     with pytest.raises(ValueError, match="action_mode"):
         CDSLMEnv(backend="kinematic", action_mode="residual")

@@ -65,7 +65,9 @@ class ResidualCommand:
         """``(command, baseline, residual, |clipped action|^2, clipped entries)`` for the
         agent's ``action`` (float64, finite, the action space's shape) in the current
         state: ``baseline`` is the exact baseline's plain action, ``residual =
-        scale * clip(action, -1, 1)`` and ``command = baseline + residual`` (float64, in
+        scale * clip(action, -1, 1)`` (the feed's entry 0 on the step where the base's
+        feed reaches ``max_feed``, so that the episode ends with the path) and ``command
+        = baseline + residual`` (float64, in
         plain action units; the step clips it to [-1, 1] as any plain action).
 
         Raises:
@@ -77,4 +79,18 @@ class ResidualCommand:
         clipped = int(np.count_nonzero(clipped_action != action))
         base = self.base_action(physics)
         residual = self.scale * clipped_action
+        if _reaches_the_end(physics, base[0]):
+            residual[0] = 0.0  # the path's last step: the episode ends where the base's does
         return base + residual, base, residual, float(clipped_action @ clipped_action), clipped
+
+
+def _reaches_the_end(physics, base_feed: float) -> bool:
+    """Whether the base's feed action reaches ``max_feed`` this step. There the feed takes
+    no correction: the base's feed steps are the remaining length, so a slowing correction
+    would leave a shorter remainder every step (the feed approaches ``max_feed`` without
+    reaching it, and the episode runs to its step limit; measured on the held-out suite
+    with a policy trained 100 k steps: 400 steps on 2 of 9 cases instead of 126)."""
+    act = physics.action
+    df = base_feed * act.feed_step if act.allow_retraction else \
+        (base_feed + 1.0) / 2.0 * act.feed_step
+    return physics.feed + df >= physics.max_feed - 1e-12

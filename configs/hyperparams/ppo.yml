@@ -57,9 +57,15 @@ cdslm_gym/ObstacleCourse-v0@kinematic: &obstacle_kinematic
 cdslm_gym/Reach-v0@kinematic: &reach_kinematic
   <<: *kinematic
 
-# -v1 (the tensioned drive at the paper's 0.16 s period): -v0's settings for a start.
+# -v1 (the tensioned drive at the paper's 0.16 s period): -v0's settings, but for
+# TipFollow the initial noise of the residual configs (configs/tipfollow_residual*.yaml):
+# log_std_init -2 (0.14 of a +-1 correction). 100 k steps of residual_full on the
+# integral peer, randomized physics, seed 0: the training episodes' median tip RMSE
+# 7.2-8.6 mm at -2 against 11.7-13.6 mm at -1 (the noise itself moves the tip).
 cdslm_gym/TipFollow-v1:
   <<: *tipfollow
+  n_timesteps: !!float 3e5
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
 cdslm_gym/ObstacleCourse-v1:
   <<: *obstacle
