@@ -13,9 +13,10 @@ Scores (one row per finished trial and metric, ``scores.csv``):
 Per task and metric, :func:`aggregate` gives every method's (algorithm and budget) IQM
 (``rliable.metrics.aggregate_iqm``) with its 95 % stratified-bootstrap interval
 (``rliable.library.get_interval_estimates``, one task, the training seeds as runs), its
-median and mean, the probability of improvement ``P(X > Y)`` of every ordered pair of
-methods (``rliable.metrics.probability_of_improvement`` with its interval) and the
-performance profiles (``rliable.library.create_performance_profile``).
+median and mean, the probability of improvement ``P(X > Y)`` of every pair of methods (X
+before Y in sorted order; ``P(Y > X) = 1 - P(X > Y)``;
+``rliable.metrics.probability_of_improvement`` with its interval) and the performance
+profiles (``rliable.library.create_performance_profile``).
 """
 
 from __future__ import annotations
@@ -43,8 +44,8 @@ SCORE_COLUMNS = ("task", "method", "algorithm", "budget", "seed", "metric", "sco
 class Aggregate:
     """What :func:`aggregate` computes. ``rows``: one per task, metric and method
     (``n``, ``iqm``, ``iqm_low``, ``iqm_high``, ``median``, ``mean``); ``improvement``: one
-    per task, metric and ordered pair (``x``, ``y``, ``p``, ``p_low``, ``p_high``: the
-    probability that a run of X scores above a run of Y); ``profiles``:
+    per task, metric and pair, X before Y in sorted order (``x``, ``y``, ``p``, ``p_low``,
+    ``p_high``: the probability that a run of X scores above a run of Y); ``profiles``:
     ``{(task, metric): (taus, {method: fraction}, {method: (2, len(taus)) interval})}``."""
 
     rows: list[dict] = field(default_factory=list)
@@ -86,7 +87,7 @@ def _groups(scores) -> dict:
 
 def _taus(arrays) -> np.ndarray:
     top = max(float(a.max()) for a in arrays.values())
-    return np.linspace(0.0, max(top, 1.0) * 1.05, 101)
+    return np.linspace(0.0, max(top, 1.0) * 1.05, 41)
 
 
 def aggregate(scores: Sequence[Mapping], *, reps: int = 2000, seed: int = 0,
@@ -152,7 +153,9 @@ def _aggregate(scores, reps: int, seed: int, confidence: float) -> Aggregate:
                              "iqm": float(point[m][0]), "iqm_low": float(interval[m][0, 0]),
                              "iqm_high": float(interval[m][1, 0]),
                              "median": float(np.median(a)), "mean": float(a.mean())})
-        pairs = {f"{x},{y}": [runs[x], runs[y]] for x in runs for y in runs if x != y}
+        names = list(runs)  # each pair once: P(Y > X) = 1 - P(X > Y) (ties count half)
+        pairs = {f"{x},{y}": [runs[x], runs[y]] for i, x in enumerate(names)
+                 for y in names[i + 1:]}
         if pairs:
             p_point, p_interval = rly.get_interval_estimates(
                 pairs, metrics.probability_of_improvement, reps=reps,

@@ -107,8 +107,10 @@ def test_aggregate_against_rliable_on_known_numbers():
     imp = {(r["x"], r["y"]): r for r in agg.improvement}
     assert imp["A", "B"]["p"] == pytest.approx(
         metrics.probability_of_improvement(runs["A"], runs["B"]))
-    # A beats every B run but 40: P = (7 * 8 - 1 * 8 + ... ) counted by rliable; symmetric
-    assert imp["A", "B"]["p"] + imp["B", "A"]["p"] == pytest.approx(1.0)
+    # each pair once; P(A > B) by hand: A's runs 1..8 against B's, ties counting half
+    wins = sum((x > y) + 0.5 * (x == y) for x in a for y in b) / 64
+    assert list(imp) == [("A", "B")] and imp["A", "B"]["p"] == pytest.approx(wins)
+    assert imp["A", "B"]["p_low"] <= imp["A", "B"]["p"] <= imp["A", "B"]["p_high"]
     taus, prof, _ = agg.profiles["T", "rmse_score"]
     ref, _ = rly.create_performance_profile(runs, taus, reps=50)
     for m in "AB":
