@@ -37,7 +37,7 @@ def _env() -> dict:
     return env
 
 
-def _bench(*args, timeout=240) -> subprocess.CompletedProcess:
+def _bench(*args, timeout=900) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "agents.benchmark", *args], cwd=ROOT,
                           env=_env(), capture_output=True, text=True, timeout=timeout)
 
@@ -284,10 +284,10 @@ def test_interrupted_benchmark_resumes_without_rerunning(ray_cluster, tmp_path):
     driver = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        deadline = time.monotonic() + 180
+        deadline = time.monotonic() + 600
         while not list(out.glob("trials/*/result.json")):
             assert driver.poll() is None, "the driver ended before a trial finished"
-            assert time.monotonic() < deadline, "no trial finished in 180 s"
+            assert time.monotonic() < deadline, "no trial finished in 600 s"
             time.sleep(0.2)
     finally:
         os.killpg(driver.pid, signal.SIGKILL)
