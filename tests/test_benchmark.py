@@ -220,7 +220,9 @@ def ray_cluster():
         while True:
             ok = subprocess.run(["ray", "status", "--address", address], env=_env(),
                                 capture_output=True, text=True, timeout=60)
-            if ok.returncode == 0:
+            # the GCS answers before the node has joined (and a loaded machine can time
+            # the node out after that): ready once the node's 2 CPUs are listed
+            if ok.returncode == 0 and "/2.0 CPU" in ok.stdout and proc.poll() is None:
                 break
             if proc.poll() is not None or time.monotonic() > deadline:
                 log.flush()
