@@ -23,7 +23,7 @@ import numpy as np
 from agents.common import EnvSetup, bare_env_id
 from agents.report import SUITE_COLUMNS, format_table, method_line, step_rows, write_csv
 
-__all__ = ["load_user_path", "user_case", "evaluate_cases", "TIP_FOLLOW"]
+__all__ = ["load_user_path", "user_case", "evaluate_cases", "TIP_FOLLOW", "remeasure"]
 
 TIP_FOLLOW = "cdslm_gym/TipFollow-v0"
 
@@ -166,3 +166,31 @@ def _write(out: FilePath, per_case, aggregated, pooled, setup, methods, cases, t
     lines += ["", f"Command: `{shlex.join(sys.orig_argv)}`", "",
               f"Evaluation time: {wall:.1f} s", ""]
     (out / "report.md").write_text("\n".join(lines))
+
+
+def remeasure(name: str, *, root=None) -> tuple[float, dict]:
+    """Re-measure a shipped policy's stated figure: ``(tip RMSE in mm, its check)`` of
+    pretrained policy ``name`` on its ``check`` case (:class:`cdslm_gym.pretrained.
+    PolicyInfo`: one case of a suite, on the policy's training env with the check's
+    ``env_kwargs`` on top). A ValueError for a policy without a check or an unknown case."""
+    from agents.evaluate import run_methods, summarize
+    from agents.methods import pretrained_method
+    from cdslm_gym import pretrained
+    from cdslm_gym.envs.suites import suite_cases
+
+    infos = {p.name: p for p in pretrained.list_policies(root=root)}
+    agent, method = pretrained_method(name, root=root)  # unknown names refused here
+    check = infos[name].check
+    if check is None:
+        raise ValueError(f"pretrained policy {name!r} states no check (a case and its tip "
+                         "RMSE): nothing to re-measure")
+    env = agent.config["env"]
+    cases = {c.name: c for c in suite_cases(check["suite"], env["env_id"])}
+    if check["case"] not in cases:
+        raise ValueError(f"pretrained policy {name!r}: check case {check['case']!r} is not "
+                         f"in suite {check['suite']!r} (cases: {sorted(cases)})")
+    case = cases[check["case"]]
+    setup = EnvSetup(env["env_id"], {**env.get("env_kwargs", {}), **check["env_kwargs"]},
+                     env.get("path"), env.get("robot"))
+    logs = run_methods([method], [method.name], setup, [case.seed], **case.overrides())
+    return summarize(logs[method.name])["tip_rmse_mm"], check

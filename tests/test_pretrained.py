@@ -40,12 +40,58 @@ def root(run, tmp_path):
     return root
 
 
-def test_shipped_manifest_parses_and_is_empty():
+def test_shipped_manifest_parses_and_every_policy_verifies():
     doc = json.loads((pretrained.ROOT / pretrained.MANIFEST).read_text())
-    assert doc == {"format": pretrained.FORMAT, "policies": {}}
-    assert pretrained.list_policies() == []
-    with pytest.raises(ValueError, match="unknown pretrained policy 'x'.*none yet"):
+    assert doc["format"] == pretrained.FORMAT
+    shipped = pretrained.list_policies()
+    assert [p.name for p in shipped] == sorted(doc["policies"])
+    for p in shipped:  # every file as the manifest says, and a figure a test re-measures
+        assert pretrained.verify(p.name)
+        assert p.check is not None and p.check["case"] and p.check["tip_rmse_mm"] > 0, p.name
+    with pytest.raises(ValueError, match="unknown pretrained policy 'x'"):
         pretrained.load("x")
+
+
+@pytest.mark.parametrize("name", [p.name for p in pretrained.list_policies()])
+def test_shipped_policy_reaches_its_stated_figure(name):
+    """Each shipped policy, loaded from the package, still reaches its stated held-out
+    figure on its check case (within the stated relative tolerance): a change to the env,
+    the physics or the loading that moves it fails here."""
+    from agents.suite import remeasure
+
+    got, check = remeasure(name)
+    assert got == pytest.approx(check["tip_rmse_mm"], rel=check["rtol"]), check
+
+
+def test_a_check_is_remeasured_and_validated(run, tmp_path, capsys):
+    from agents.suite import remeasure
+
+    root = tmp_path / "pretrained"
+    pretrained.add(run, "tiny", command=COMMAND, figure=FIGURE, root=root)
+    with pytest.raises(ValueError, match="states no check"):
+        remeasure("tiny", root=root)
+    check = {"case": "helix", "tip_rmse_mm": 1.0, "env_kwargs": {"max_feed": 0.12}}
+    pretrained.add(run, "tiny", command=COMMAND, figure=FIGURE, root=root, overwrite=True,
+                   check=check)
+    got, stored = remeasure("tiny", root=root)
+    assert stored == {"suite": "heldout", "rtol": 0.1, **check} and got > 0
+    pretrained.add(run, "tiny", command=COMMAND, figure=FIGURE, root=root, overwrite=True,
+                   check={**check, "tip_rmse_mm": got})
+    assert pretrained_cli.main(["--root", str(root), "check", "tiny"]) == 0
+    assert "ok" in capsys.readouterr().out
+    pretrained.add(run, "tiny", command=COMMAND, figure=FIGURE, root=root, overwrite=True,
+                   check={**check, "tip_rmse_mm": 2.0 * got})
+    assert pretrained_cli.main(["--root", str(root), "check", "tiny"]) == 1
+    assert "DIFFERS" in capsys.readouterr().out
+    for bad, match in (({"case": "helix"}, "tip_rmse_mm"), ({"tip_rmse_mm": 1.0}, "case"),
+                       ({**check, "rtol": 0.0}, "rtol"), ({**check, "x": 1}, "unknown")):
+        with pytest.raises(ValueError, match=match):
+            pretrained.add(run, "tiny2", command=COMMAND, figure=FIGURE, root=root,
+                           check=bad)
+    pretrained.add(run, "tiny3", command=COMMAND, figure=FIGURE, root=root,
+                   check={**check, "case": "nope"})
+    with pytest.raises(ValueError, match="not in suite 'heldout'"):
+        remeasure("tiny3", root=root)
 
 
 def test_add_writes_the_folder_and_its_manifest_entry(run, root):

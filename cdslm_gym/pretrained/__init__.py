@@ -72,13 +72,20 @@ _NAME = re.compile(r"[a-z0-9][a-z0-9_.-]{0,63}")
 @dataclass(frozen=True)
 class PolicyInfo:
     """A manifest entry: the policy's ``name``, its stated held-out ``figure`` and the
-    ``command`` that trained it (both as given to :func:`add`), ``algo`` and ``env_id``."""
+    ``command`` that trained it (both as given to :func:`add`), ``algo``, ``env_id`` and
+    ``check``: the figure in a form a test re-measures (None where none was given):
+    ``{"suite": "heldout", "case": <case name>, "env_kwargs": {...}, "tip_rmse_mm": x,
+    "rtol": r}``, the policy's tip RMSE on that one case of
+    :data:`cdslm_gym.envs.suites.SUITES` (``env_kwargs`` on top of the policy's training
+    env, e.g. ``{"randomize": "off"}``), to within the relative tolerance ``rtol``
+    (``tests/test_pretrained.py`` runs it for every shipped policy)."""
 
     name: str
     figure: str
     command: str
     algo: str
     env_id: str
+    check: dict | None = None
 
 
 # ----------------------------------------------------------------------------- manifest
@@ -108,8 +115,35 @@ def _read_manifest(root: Path) -> dict:
 
 
 def _info(name: str, entry: dict) -> PolicyInfo:
+    check = entry.get("check")
     return PolicyInfo(name, str(entry.get("figure", "")), str(entry.get("command", "")),
-                      str(entry.get("algo", "")), str(entry.get("env_id", "")))
+                      str(entry.get("algo", "")), str(entry.get("env_id", "")),
+                      dict(check) if isinstance(check, dict) else None)
+
+
+def _check_entry(check) -> dict | None:
+    """``check`` of :func:`add` validated: None or a dict with ``case`` (a str),
+    ``tip_rmse_mm`` (> 0) and optionally ``suite`` (default ``"heldout"``),
+    ``env_kwargs`` (a dict) and ``rtol`` (in (0, 1], default 0.1)."""
+    if check is None:
+        return None
+    if not isinstance(check, dict):
+        raise TypeError(f"check must be a dict or None, got {type(check).__name__}")
+    unknown = set(check) - {"suite", "case", "env_kwargs", "tip_rmse_mm", "rtol"}
+    if unknown:
+        raise ValueError(f"check has unknown keys {sorted(unknown)}; allowed: suite, case, "
+                         "env_kwargs, tip_rmse_mm, rtol")
+    out = {"suite": check.get("suite", "heldout"), "case": check.get("case"),
+           "env_kwargs": dict(check.get("env_kwargs") or {}),
+           "tip_rmse_mm": check.get("tip_rmse_mm"), "rtol": check.get("rtol", 0.1)}
+    if not isinstance(out["case"], str) or not out["case"]:
+        raise ValueError(f"check['case'] must be a case name of the suite, got {out['case']!r}")
+    for key, high in (("tip_rmse_mm", 1e6), ("rtol", 1.0)):
+        v = out[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v <= high:
+            raise ValueError(f"check[{key!r}] must be a number in (0, {high:g}], got {v!r}")
+        out[key] = float(v)
+    return out
 
 
 def list_policies(*, root=None) -> list[PolicyInfo]:
@@ -320,7 +354,7 @@ def _write_manifest(root: Path, doc: dict) -> None:
 
 
 def add(run_dir, name: str, *, command: str, figure: str, root=None,
-        overwrite: bool = False) -> PolicyInfo:
+        overwrite: bool = False, check: dict | None = None) -> PolicyInfo:
     """Copy the finished run folder ``run_dir`` (of :func:`agents.train.train`) into
     ``<root>/<name>/`` and write its manifest entry; return it.
 
@@ -330,7 +364,8 @@ def add(run_dir, name: str, *, command: str, figure: str, root=None,
     figure, e.g. ``"held-out tip RMSE 1.9 mm (agents.evaluate --suite heldout)"``). An
     incomplete run folder (:data:`agents.runfolder.INCOMPLETE`), a missing file, a
     ``name`` that is not ``[a-z0-9][a-z0-9_.-]*`` or already taken (unless
-    ``overwrite``) raise a ValueError. Needs the repository's ``agents`` package.
+    ``overwrite``) raise a ValueError. ``check``: the figure as a test re-measures it
+    (:class:`PolicyInfo`). Needs the repository's ``agents`` package.
     """
     from agents.runfolder import load_run_config
 
@@ -338,6 +373,7 @@ def add(run_dir, name: str, *, command: str, figure: str, root=None,
         raise ValueError(f"name must match [a-z0-9][a-z0-9_.-]* (at most 64 characters), "
                          f"got {name!r}")
     command, figure = _one_line("command", command), _one_line("figure", figure)
+    check = _check_entry(check)
     root, run_dir = _root(root), Path(run_dir)
     config = load_run_config(run_dir)  # refuses an incomplete run, saying why
     if (root / MANIFEST).exists():
@@ -371,5 +407,7 @@ def add(run_dir, name: str, *, command: str, figure: str, root=None,
     doc["policies"][name] = {"algo": config["algo"], "env_id": config["env"].get("env_id"),
                              "command": command, "figure": figure, "files": files,
                              "trained_timesteps": config.get("trained_timesteps")}
+    if check is not None:
+        doc["policies"][name]["check"] = check
     _write_manifest(root, doc)
     return _info(name, doc["policies"][name])

@@ -67,8 +67,12 @@ cdslm_gym/TipFollow-v1:
   n_timesteps: !!float 3e5
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
+# ObstacleCourse-v1: the residual config's noise as TipFollow-v1's
+# (configs/obstacle_course_residual_dr.yaml).
 cdslm_gym/ObstacleCourse-v1:
   <<: *obstacle
+  n_timesteps: !!float 2e5
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
 
 cdslm_gym/Reach-v1:
   <<: *reach
