@@ -360,6 +360,12 @@ def test_randomization_refused_where_it_cannot_apply():
         CDSLMEnv(randomize="wild")
     with pytest.raises(TypeError, match="randomize"):
         CDSLMEnv(randomize=3)
+    # the bools: what YAML makes of "off" / "on" (--env-kwargs randomize:off)
+    from agents.common import parse_key_values
+
+    assert parse_key_values(["randomize:off"]) == {"randomize": False}
+    assert CDSLMEnv(backend="kinematic", randomize=False).randomization == PRESETS["off"]
+    assert CDSLMEnv(randomize=True).randomization == PRESETS["default"]
 
 
 def test_yaml_config_maps_to_the_new_options():

@@ -92,10 +92,14 @@ PRESETS = {"off": RandomizationConfig(),
 
 
 def as_randomization(value) -> RandomizationConfig:
-    """``randomize=``: None (off), a preset's name (:data:`PRESETS`), a
-    :class:`RandomizationConfig` or a dict of its fields."""
-    if value is None:
+    """``randomize=``: None or False (off), True (the ``"default"`` preset), a preset's
+    name (:data:`PRESETS`), a :class:`RandomizationConfig` or a dict of its fields. (The
+    bools also because YAML, and so ``--env-kwargs randomize:off``, reads ``off`` as
+    False.)"""
+    if value is None or value is False:
         return PRESETS["off"]
+    if value is True:
+        return PRESETS["default"]
     if isinstance(value, RandomizationConfig):
         return value
     if isinstance(value, str):
@@ -111,7 +115,7 @@ def as_randomization(value) -> RandomizationConfig:
                              f"{[f.name for f in fields(RandomizationConfig)]}")
         return RandomizationConfig(**value)
     raise TypeError(f"randomize must be a preset name, a RandomizationConfig, a dict of its "
-                    f"fields or None, got {type(value).__name__}")
+                    f"fields, a bool or None, got {type(value).__name__}")
 
 
 # the MjModel arrays a draw changes (restored to their nominal values before each draw)
