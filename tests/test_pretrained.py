@@ -197,4 +197,6 @@ def test_command_line_add_list_verify(run, tmp_path, capsys):
     out = capsys.readouterr().out
     assert f"cli: {FIGURE}" in out and "4 files match the manifest" in out
     assert pretrained_cli.main(["list"]) == 0
-    assert "no pretrained policies shipped yet" in capsys.readouterr().out
+    shipped = capsys.readouterr().out  # the package's own
+    assert all(f"{p.name}: {p.figure}" in shipped for p in pretrained.list_policies())
+    assert pretrained_cli.main(["--root", str(tmp_path / "empty"), "list"]) != 0  # no manifest

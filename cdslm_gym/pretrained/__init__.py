@@ -30,8 +30,10 @@ release you do not trust. The observation statistics are plain arrays
 Each policy is a folder ``<root>/<name>/`` copied by :func:`add` from a finished run folder
 of :func:`agents.train.train` (a run that was killed, marked by
 :data:`agents.runfolder.INCOMPLETE`, is refused); its ``README.md`` says the command that
-trained it and its stated held-out figure. The package ships no policy yet (they come with
-the learning runs of issue #14): the manifest is ``{"format": 1, "policies": {}}``.
+trained it and its stated held-out figure, and its manifest entry a ``check`` (one
+held-out case and the policy's tip RMSE there) that ``python -m cdslm_gym.pretrained
+check NAME`` and the tests re-measure. Shipped: residual PPO policies of issue #14's
+training runs (``python -m cdslm_gym.pretrained list``).
 Loading needs Stable-Baselines3 (``pip install cdslm_gym[train]``); every function takes a
 ``root=`` (default: this package's folder) so that tests and users can keep their own.
 """
