@@ -62,13 +62,17 @@ def read_report(folder) -> dict:
     base = [r for r in rows if r["method"].startswith("baseline")]
     if not base:
         raise ValueError(f"{metrics}: no baseline row (evaluate without --baseline-method none)")
-    peers = {r["method"]: float(r["tip_rmse_mm"]) for r in rows if r["method"].startswith("peer")}
+    peer_rows = {r["method"]: r for r in rows if r["method"].startswith("peer")}
+    peers = {k: float(r["tip_rmse_mm"]) for k, r in peer_rows.items()}
     best = min(peers, key=peers.get) if peers else None
     out = {"rmse": float(pol["tip_rmse_mm"]), "baseline": float(base[0]["tip_rmse_mm"]),
            "vs_baseline": float(pol["vs_baseline"]),
            "peer": peers.get(best, float("nan")), "best_peer": best,
            "vs_peer": float(pol["tip_rmse_mm"]) / peers[best] if best else float("nan"),
            "progress": float(pol["progress"]), "collision_free": float(pol["collision_free"]),
+           "baseline_collision_free": float(base[0]["collision_free"]),
+           "peer_collision_free": (float(peer_rows[best]["collision_free"]) if best
+                                   else float("nan")),
            "steps": float(pol["episode_length"]), "cases": []}
     cases = folder / "cases.csv"
     if cases.is_file():
@@ -97,6 +101,9 @@ def summarize_seeds(label: str, folders) -> dict:
             "case_max": max(cases) if cases else float("nan"),
             "progress": min(r["progress"] for r in reps),
             "collision_free": statistics.fmean(r["collision_free"] for r in reps),
+            "baseline_collision_free": statistics.fmean(r["baseline_collision_free"]
+                                                        for r in reps),
+            "peer_collision_free": statistics.fmean(r["peer_collision_free"] for r in reps),
             "steps": statistics.fmean(r["steps"] for r in reps)}
 
 
@@ -104,11 +111,15 @@ def _fmt(x: float, digits: int = 3) -> str:
     return "-" if x != x else f"{x:.{digits}g}"
 
 
+def _pct(x: float) -> str:
+    return "-" if x != x else f"{100 * x:.0f}%"
+
+
 def table(rows: list[dict]) -> str:
     """The rows as a Markdown table."""
     head = ("| setting | seeds | policy tip RMSE (mm), mean ± sd [min, max] | baseline (mm) | "
             "best peer (mm) | policy / baseline | policy / best peer | per-case / baseline, "
-            "median (max) | progress, min | collision-free |")
+            "median (max) | progress, min | collision-free (baseline, best peer) |")
     lines = [head, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         peer = r["best_peer"].removeprefix("peer (").removesuffix(")") if r["best_peer"] else "-"
@@ -117,7 +128,8 @@ def table(rows: list[dict]) -> str:
             f"[{_fmt(r['rmse_min'])}, {_fmt(r['rmse_max'])}] | {_fmt(r['baseline'])} | "
             f"{_fmt(r['peer'])} ({peer}) | {_fmt(r['vs_baseline'])} | {_fmt(r['vs_peer'])} | "
             f"{_fmt(r['case_median'])} ({_fmt(r['case_max'])}) | {100 * r['progress']:.1f}% | "
-            f"{100 * r['collision_free']:.0f}% |")
+            f"{_pct(r['collision_free'])} ({_pct(r['baseline_collision_free'])}, "
+            f"{_pct(r['peer_collision_free'])}) |")
     return "\n".join(lines)
 
 
