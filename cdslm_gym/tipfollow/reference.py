@@ -101,6 +101,46 @@ class ReferenceTable:
         self._kernel_tables: tuple | None = None
         self._arc_table: np.ndarray | None = None
 
+    @classmethod
+    def from_arrays(cls, path, robot: RobotConfig | None = None, *, max_feed: float,
+                    spacing: float, feeds, joint_angles, key_points, tip_arcs,
+                    tip_errors=None, method: str = "exact") -> ReferenceTable:
+        """A table from the arrays of one made before (an on-disk course,
+        :mod:`cdslm_gym.courses.cache`): the same grid, angles, key points and arcs, not
+        solved again. Its :attr:`follower` is a fresh ``TipFollower(path, robot,
+        method=method)`` (it solves what is asked of it on demand).
+
+        Raises:
+            ValueError: arrays whose shapes disagree with the grid or the robot.
+        """
+        self = cls.__new__(cls)
+        self.follower = TipFollower(path, robot, method=method)
+        self.robot, self.path = self.follower.robot, self.follower.path
+        n = self.robot.n_sections
+        self.max_feed = check_real("max_feed", max_feed, low=0.0,
+                                   high=self.robot.total_length, low_open=True)
+        self.spacing = check_real("spacing", spacing, low=1e-6, high=self.robot.link_length)
+        self.feeds = np.asarray(feeds, dtype=np.float64)
+        rows = self.feeds.shape[0] if self.feeds.ndim == 1 else -1
+        shapes = {"joint_angles": (rows, 2 * n), "key_points": (rows, n + 1, 3),
+                  "tip_arcs": (rows,), "tip_errors": (rows,)}
+        given = {"joint_angles": joint_angles, "key_points": key_points,
+                 "tip_arcs": tip_arcs, "tip_errors": tip_errors}
+        for name, value in given.items():
+            if value is None and name == "tip_errors":
+                continue
+            a = np.asarray(value, dtype=np.float64)
+            if rows < 2 or a.shape != shapes[name]:
+                raise ValueError(f"{name} must have shape {shapes[name]} (feeds: "
+                                 f"{self.feeds.shape}), got {a.shape}")
+            given[name] = a
+        self.joint_angles, self.key_points = given["joint_angles"], given["key_points"]
+        self.tip_arcs = given["tip_arcs"]
+        self._tip_errors = given["tip_errors"]
+        self._kernel_tables = None
+        self._arc_table = None
+        return self
+
     @property
     def tip_errors(self) -> np.ndarray:
         """Distance (m) of each grid feed's reference tip from the path, ``(N+1,)``: the

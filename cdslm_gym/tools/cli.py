@@ -1,6 +1,7 @@
 """The ``cdslm-gym`` command: ``reproduce`` (the paper's Sect. 4 experiment),
 ``bench {tipfollow,sim,env}`` (our time beside the peer's, measured in one run) and
-``courses`` (a picture of ObstacleCourse courses with the baseline in them) and ``physics``
+``courses`` (a picture of ObstacleCourse courses with the baseline in them; ``courses build``
+prebuilds a set of courses in the on-disk cache) and ``physics``
 (where the baseline's tip error in the physics comes from). Output paths
 are checked before any work; bad input exits with code 2 and a one-line message."""
 
@@ -25,7 +26,8 @@ COMMANDS = {
                  "             Table 2 / Table 3 analogues, Figs. 12-16, metrics",
     "bench": "timings beside a peer, measured in the same run: tipfollow (solvers),\n"
              "             sim (MuJoCo step vs Ant-v5), env (env step vs Gymnasium envs)",
-    "courses": "a PNG of ObstacleCourse courses with the exact baseline fed into each",
+    "courses": "a PNG of ObstacleCourse courses with the exact baseline fed into each;\n"
+               "             courses build: prebuild a set of courses in the disk cache",
     "physics": "the exact baseline's tip error in the physics by drive and control\n"
                "             period, and the v1 default's split into its parts",
 }
@@ -69,13 +71,80 @@ def _reproduce(argv: list[str]) -> int:
     return 0
 
 
+def _courses_build(argv: list[str]) -> int:
+    ap = _parser(
+        "cdslm-gym courses build",
+        "Build the courses start_course .. start_course + num_courses - 1 of an ObstacleCourse "
+        "env into the on-disk course cache (cdslm_gym.courses.cache), in parallel processes, "
+        "as the env with course_cache= would at its first reset; entries already there are "
+        "read and checked (checksum, format version, arguments), stale or corrupted ones "
+        "rebuilt. Pass the arguments the training env will have: the set is keyed by every "
+        "one that shapes a course.",
+        "examples:\n  cdslm-gym courses build --num-courses 10000\n  cdslm-gym courses "
+        "build --num-courses 200 --start-course 100000 --kind pipe --workers 2 "
+        "--cache-dir /tmp/courses")
+    ap.add_argument("--num-courses", type=int, required=True, help="courses in the set, >= 1")
+    ap.add_argument("--start-course", type=int, default=0, help="first course index, >= 0")
+    ap.add_argument("--env-id", default="cdslm_gym/ObstacleCourse-v1",
+                    help="the env (its version's physics shapes the courses)")
+    ap.add_argument("--kind", default=None, help="course_kind: pipe, plates or forest "
+                    "(default: drawn from each course's index)")
+    ap.add_argument("--clearance", type=float, default=0.01, help="course_clearance (m)")
+    ap.add_argument("--no-course-physics", action="store_true",
+                    help="course_physics=False: designed around the kinematic reference only")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="processes (default: os.cpu_count())")
+    ap.add_argument("--cache-dir", default=None,
+                    help="cache folder (default: $CDSLM_GYM_CACHE or ~/.cache/cdslm_gym/"
+                         "courses)")
+    ap.add_argument("--no-verify", action="store_true",
+                    help="count existing files as valid without reading them")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+    if args.num_courses < 1:
+        ap.error(f"--num-courses must be >= 1, got {args.num_courses}")
+    if args.start_course < 0:
+        ap.error(f"--start-course must be >= 0, got {args.start_course}")
+    if args.workers is not None and args.workers < 1:
+        ap.error(f"--workers must be >= 1, got {args.workers}")
+    import gymnasium as gym
+
+    import cdslm_gym  # noqa: F401  (registers the ids)
+
+    if not args.env_id.startswith("cdslm_gym/ObstacleCourse"):
+        ap.error(f"--env-id must be a cdslm_gym/ObstacleCourse id, got {args.env_id!r}")
+    try:
+        env = gym.make(args.env_id, backend="kinematic", num_courses=args.num_courses,
+                       start_course=args.start_course, course_kind=args.kind,
+                       course_clearance=args.clearance,
+                       course_physics=not args.no_course_physics,
+                       course_cache=True if args.cache_dir is None else args.cache_dir,
+                       course_workers=args.workers)
+    except (ValueError, TypeError, gym.error.Error) as exc:
+        ap.error(str(exc))
+    task = env.unwrapped.task
+    cache = task.disk_cache
+    print(f"set {cache.key[:16]}.. in {cache.directory}")
+    print(f"courses {args.start_course} .. {args.start_course + args.num_courses - 1} of "
+          f"{args.env_id}, kind {args.kind or 'drawn'}, clearance {args.clearance:g} m")
+    report = task.ensure_courses(quiet=args.quiet, verify=not args.no_verify)
+    env.close()
+    for index, why in sorted(report.rebuilt.items()):
+        print(f"rebuilt course {index}: {why}")
+    print(report.summary())
+    return 0
+
+
 def _courses(argv: list[str]) -> int:
+    if argv and argv[0] == "build":
+        return _courses_build(argv[1:])
     ap = _parser(
         "cdslm-gym courses",
         "Render cdslm_gym/ObstacleCourse-v0 courses (the course of each reset seed, as "
         "agents.evaluate --seed gives them) with the exact baseline fed part of the way in, "
         "into one PNG; print each course's kind and the baseline's smallest clearance so far.",
-        "examples:\n  cdslm-gym courses\n  cdslm-gym courses --seeds 1 2 3 4 5 6 --backend "
+        "examples:\n  cdslm-gym courses\n  cdslm-gym courses build --help\n  cdslm-gym courses "
+        "--seeds 1 2 3 4 5 6 --backend "
         "kinematic --out /tmp/courses.png\n  cdslm-gym courses --seeds 7 --at 1 --width 960 "
         "--height 720")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1000, 1001, 1002],

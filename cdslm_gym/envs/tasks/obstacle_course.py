@@ -4,43 +4,182 @@ baseline's body in this env's physics (:meth:`ObstacleCourse.baseline_states`)."
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import os
+from collections import OrderedDict
 from dataclasses import replace
 
 import numpy as np
 from gymnasium.utils import EzPickle
 
 from cdslm_gym.core.paths import Path
+from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int, check_real
+from cdslm_gym.courses.cache import CourseCache
 from cdslm_gym.envs.base import CDSLMEnv
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
-from cdslm_gym.envs.config import PHYSICS_VERSIONS, check_bool, document_versions
+from cdslm_gym.envs.config import (
+    PHYSICS_VERSIONS,
+    ActionConfig,
+    ObservationConfig,
+    PhysicsConfig,
+    check_bool,
+    document_versions,
+)
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import PathTask, register
 from cdslm_gym.tipfollow import ReferenceTable
 
-__all__ = ["ObstacleCourse", "ObstacleCourseEnv"]
+__all__ = ["ObstacleCourse", "ObstacleCourseEnv", "CourseBuilder", "DEFAULT_COURSE_MEMORY"]
+
+#: Courses (with their MuJoCo models) an env with an on-disk course cache keeps in memory,
+#: the most recently used, unless ``course_memory`` says otherwise.
+DEFAULT_COURSE_MEMORY = 64
+
+
+def _check_cache_dir(course_cache):
+    """``course_cache`` as a folder (str) or None: False / None off, True the default
+    folder (:func:`~cdslm_gym.courses.cache.default_cache_dir`), a str or path-like that
+    folder."""
+    from cdslm_gym.courses.cache import default_cache_dir
+
+    if course_cache is None or course_cache is False:
+        return None
+    if course_cache is True:
+        return str(default_cache_dir())
+    if isinstance(course_cache, bool | np.bool_):
+        return str(default_cache_dir()) if course_cache else None
+    if not isinstance(course_cache, str | os.PathLike):
+        raise TypeError(f"course_cache must be a bool, a folder (str or path-like) or None, "
+                        f"got {type(course_cache).__name__} ({course_cache!r})")
+    if not str(course_cache):
+        raise ValueError("course_cache must be a folder name, True or False, got ''")
+    return os.fspath(course_cache)
+
+
+class CourseBuilder:
+    """Makes the courses of an :class:`ObstacleCourse` (picklable: the on-disk cache's
+    worker processes run it): ``make(rng)`` is
+    :func:`~cdslm_gym.courses.make_obstacle_course` with the env's robot, kind, clearance
+    and, where ``physics`` is given (``course_physics=True``), the exact baseline's states
+    in that physics (:meth:`baseline_states`) as ``also_clear``; ``builder(k)`` is
+    ``make(numpy.random.default_rng(k))``, pool course k.
+
+    Args:
+        robot, kind, clearance: the course's.
+        physics, action: the env's physics and action settings the baseline runs with (in
+            the ``"mujoco"`` backend whatever the env's), or None (both) for courses around
+            the kinematic reference only.
+    """
+
+    def __init__(self, robot: RobotConfig, kind: str | None, clearance: float,
+                 physics: PhysicsConfig | None, action: ActionConfig | None):
+        self.robot, self.kind, self.clearance = robot, kind, clearance
+        self.physics = None if physics is None else replace(physics, backend="mujoco")
+        self.action = action
+        self._baseline: Physics | None = None
+
+    def key_args(self) -> dict:
+        """Every argument that shapes a course besides its index (plain values): the
+        kind, clearance, robot, and with the baseline's states the physics settings and
+        the action settings the baseline reads (feed step, joint step, retraction, plain
+        mode)."""
+        act = self.action
+        return {"task": "ObstacleCourse", "kind": self.kind, "clearance": self.clearance,
+                "robot": self.robot.to_dict(),
+                "physics": None if self.physics is None else dataclasses.asdict(self.physics),
+                "action": None if act is None else {
+                    "feed_step": act.feed_step, "max_joint_step": act.max_joint_step,
+                    "allow_retraction": act.allow_retraction, "plain_mode": act.plain_mode}}
+
+    def __getstate__(self):
+        return {**self.__dict__, "_baseline": None}  # the physics is made where it runs
+
+    def make(self, rng: np.random.Generator):
+        """A course from ``rng``."""
+        from cdslm_gym.courses import make_obstacle_course
+
+        return make_obstacle_course(
+            rng, robot=self.robot, kind=self.kind, clearance=self.clearance,
+            also_clear=None if self.physics is None else self.baseline_states)
+
+    def __call__(self, index: int):
+        return self.make(np.random.default_rng(index))
+
+    def baseline_states(self, path: Path, reference: ReferenceTable,
+                        max_feed: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`ObstacleCourse.baseline_states`."""
+        if self.physics is None:
+            raise ValueError("baseline_states needs the physics settings (course_physics)")
+        p = self._baseline
+        if p is None:
+            # the observation settings do not move the arm: the defaults
+            p = self._baseline = Physics(self.robot, self.physics, self.action,
+                                         ObservationConfig())
+        p.load(path, None, max_feed, reference)
+        follower = baseline_follower(p)  # YardstickPolicy(env)'s: the same angles
+        limit = 100 * math.ceil(p.max_feed / p.action.feed_step) + 10
+        q = p.states_of(lambda phys: baseline_action(phys, follower), limit)
+        ix = p.sim.index
+        return q[:, ix.feed_qpos], q[:, ix.joint_qpos]
+
+    def close(self) -> None:
+        if self._baseline is not None:
+            self._baseline.close()
+            self._baseline = None
 
 
 class ObstacleCourse(PathTask):
     """The path-following task through a course per episode: a new one per reset, or one
-    of a fixed pool of ``num_courses`` (see :class:`ObstacleCourseEnv`)."""
+    of a fixed pool of ``num_courses``, kept in memory or in an on-disk cache
+    (``course_cache``; see :class:`ObstacleCourseEnv`)."""
 
     def __init__(self, env, *, course_kind: str | None = None, course_clearance: float = 0.01,
                  course_physics: bool = True, num_courses: int | None = None,
-                 start_course: int = 0, **kwargs):
+                 start_course: int = 0, course_cache=False, course_workers: int | None = None,
+                 course_memory: int | None = None, course_progress: bool = True, **kwargs):
         super().__init__(env, **kwargs)
         self.course_physics = check_bool("course_physics", course_physics)
+        from cdslm_gym.courses import COURSE_KINDS
+
+        if course_kind is not None and course_kind not in COURSE_KINDS:
+            raise ValueError(f"course_kind must be one of {COURSE_KINDS} or None, got "
+                             f"{course_kind!r}")
         self.course_kind = course_kind
         self.course_clearance = check_real("course_clearance", course_clearance, low=0.0,
                                            high=0.1, low_open=True)
         self.num_courses = None if num_courses is None else check_int(
-            "num_courses", num_courses, low=1, high=100_000)
+            "num_courses", num_courses, low=1, high=1_000_000)
         self.start_course = check_int("start_course", start_course, low=0)
-        self.courses: dict[int, object] = {}
+        self.course_progress = check_bool("course_progress", course_progress)
+        self.course_cache = _check_cache_dir(course_cache)
+        if self.course_cache is not None and self.num_courses is None:
+            raise ValueError(f"course_cache={course_cache!r} needs a pool of courses: pass "
+                             f"num_courses= (a new course at every reset is drawn from the "
+                             f"env's generator and never met again)")
+        for name, value, high in (("course_workers", course_workers, 1024),
+                                  ("course_memory", course_memory, 1_000_000)):
+            if value is not None:
+                if self.course_cache is None:
+                    raise ValueError(f"{name}={value!r} has no effect without course_cache: "
+                                     f"pass course_cache=True (or a folder) or leave it "
+                                     f"None")
+                check_int(name, value, low=1, high=high)
+        self.course_workers = course_workers
+        self.course_memory = None if self.course_cache is None else (
+            min(self.num_courses, DEFAULT_COURSE_MEMORY if course_memory is None
+                else course_memory))
+        self.courses: OrderedDict[int, object] = OrderedDict()
         self.course = None
         self.course_index: int | None = None
-        self._baseline: Physics | None = None
+        self._builder = CourseBuilder(env.robot, course_kind, self.course_clearance,
+                                      env.physics_config if self.course_physics else None,
+                                      env.action_config if self.course_physics else None)
+        self._cache = None if self.course_cache is None else CourseCache(
+            self._builder.key_args(), self._builder, robot=env.robot,
+            directory=self.course_cache)
+        self._ensured = False
 
     @property
     def uses_physics_model(self) -> bool:
@@ -50,29 +189,65 @@ class ObstacleCourse(PathTask):
 
     @property
     def cache_size(self) -> int:
-        """Scenes whose models the physics keeps: the pool, or one."""
-        return 1 if self.num_courses is None else self.num_courses
+        """Scenes whose models the physics keeps: the pool (or ``course_memory`` of it,
+        with an on-disk cache), or one."""
+        if self.num_courses is None:
+            return 1
+        return self.num_courses if self.course_memory is None else self.course_memory
+
+    @property
+    def disk_cache(self) -> CourseCache | None:
+        """The on-disk :class:`~cdslm_gym.courses.cache.CourseCache` of the pool (None
+        without ``course_cache``)."""
+        return self._cache
+
+    def course_indices(self) -> range:
+        """The pool's course indices, ``start_course .. start_course + num_courses - 1``."""
+        if self.num_courses is None:
+            raise ValueError("course_indices needs a pool: num_courses is None")
+        return range(self.start_course, self.start_course + self.num_courses)
+
+    def ensure_courses(self, *, workers: int | None = None, quiet: bool | None = None,
+                       verify: bool = False):
+        """Build the pool's missing entries of the on-disk cache (``verify``: also check
+        every entry and rebuild stale or corrupted ones) in ``workers`` processes
+        (default ``course_workers``, else ``os.cpu_count()``); the
+        :class:`~cdslm_gym.courses.cache.BuildReport`. Called at the first reset."""
+        if self._cache is None:
+            raise ValueError("ensure_courses needs course_cache (an on-disk cache)")
+        report = self._cache.ensure(
+            self.course_indices(), workers=self.course_workers if workers is None else workers,
+            quiet=(not self.course_progress) if quiet is None else quiet, verify=verify)
+        self._ensured = True
+        return report
 
     def make_world(self, rng: np.random.Generator):
-        from cdslm_gym.courses import make_obstacle_course
-
-        def make(course_rng):
-            return make_obstacle_course(
-                course_rng, robot=self.env.robot, kind=self.course_kind,
-                clearance=self.course_clearance,
-                also_clear=self.baseline_states if self.course_physics else None)
-
         if self.num_courses is None:
-            self.course = make(rng)
+            self.course = self._builder.make(rng)
             self.course_index = None
         else:
             k = self.start_course + int(rng.integers(self.num_courses))
-            course = self.courses.get(k)
-            if course is None:
-                course = self.courses[k] = make(np.random.default_rng(k))
-            self.course, self.course_index = course, k
+            self.course, self.course_index = self._pool_course(k), k
         c = self.course
         return c.path, c.scene, c.max_feed, self._course_reference(c.path, c.max_feed)
+
+    def _pool_course(self, k: int):
+        """Course ``k`` of the pool: in memory, else read from the disk cache (built there
+        if missing) and kept among the last ``course_memory``, else built and kept."""
+        courses = self.courses
+        course = courses.get(k)
+        if course is not None:
+            courses.move_to_end(k)
+            return course
+        if self._cache is None:
+            course = courses[k] = self._builder.make(np.random.default_rng(k))
+            return course
+        if not self._ensured:
+            self.ensure_courses()
+        course = courses[k] = self._cache.get(k)
+        while len(courses) > self.course_memory:
+            courses.popitem(last=False)
+        return course
 
     def _course_reference(self, path: Path, max_feed: float) -> ReferenceTable | None:
         """The course's own table (the follower that designed and checked it), where it is
@@ -106,23 +281,10 @@ class ObstacleCourse(PathTask):
         Raises:
             ValueError: the physics diverged, or the baseline did not reach ``max_feed``.
         """
-        env = self.env
-        p = self._baseline
-        if p is None:
-            cfg = env.physics_config
-            # this env's physics settings (drive, its options, period) in the mujoco backend
-            p = self._baseline = Physics(env.robot, replace(cfg, backend="mujoco"),
-                                         env.action_config, env.observation_config)
-        p.load(path, None, max_feed, reference)
-        follower = baseline_follower(p)  # YardstickPolicy(env)'s: the same angles
-        limit = 100 * math.ceil(p.max_feed / p.action.feed_step) + 10
-        q = p.states_of(lambda phys: baseline_action(phys, follower), limit)
-        ix = p.sim.index
-        return q[:, ix.feed_qpos], q[:, ix.joint_qpos]
+        return self._builder.baseline_states(path, reference, max_feed)
 
     def close(self) -> None:
-        if self._baseline is not None:
-            self._baseline.close()
+        self._builder.close()
 
 
 @document_versions("v1's courses are designed around the exact baseline in v1's physics.")
@@ -144,26 +306,57 @@ class ObstacleCourseEnv(CDSLMEnv):
     course is then made in about half the time), and in the physics with the pair drive
     the baseline collides on most new courses (19 of 20 measured).
 
-    Extra arguments: course_kind (None: drawn from the seed, or ``"pipe"``, ``"plates"``,
-    ``"forest"``), course_clearance (m), course_physics (bool). num_courses: None (default)
-    draws a new course at every reset; an int N trains on a fixed set instead, as
-    Procgen's ``num_levels``: each reset picks course ``k = start_course + j``, j uniform in
-    [0, N) from the env's generator, course k being
-    ``make_obstacle_course(numpy.random.default_rng(k), ...)`` (the same k, the same course
-    in any env with the same arguments), generated once and kept with its MuJoCo model;
-    ``start_course`` >= 0. Evaluate on unseen courses with another ``start_course``.
+    ## Course Arguments
 
+    | argument | default | meaning |
+    |----------|---------|---------|
+    | course_kind | None | drawn from the seed, or ``"pipe"``, ``"plates"``, ``"forest"`` |
+    | course_clearance | 0.01 | m, the tube kept free around the bodies, (0, 0.1] |
+    | course_physics | True | design around the exact baseline's body in this physics too |
+    | num_courses | None | None: a new course at every reset; N: a fixed pool of N |
+    | start_course | 0 | the pool's first course index, >= 0 |
+    | course_cache | False | True or a folder: the pool's courses on disk (below) |
+    | course_workers | None | processes that build missing cached courses (``os.cpu_count()``) |
+    | course_memory | None | courses kept in memory with their models (64) |
+    | course_progress | True | a progress bar while cached courses are built |
+
+    ``num_courses=None`` draws a new course at every reset; an int N trains on a fixed set
+    instead, as Procgen's ``num_levels``: each reset picks course ``k = start_course + j``,
+    j uniform in [0, N) from the env's generator, course k being
+    ``make_obstacle_course(numpy.random.default_rng(k), ...)`` (the same k, the same course
+    in any env with the same arguments), generated once and kept with its MuJoCo model.
+    Evaluate on unseen courses with another ``start_course``.
+
+    ## Course Cache
+    Without ``course_cache`` the pool lives in memory (each course built at its first
+    reset, about 0.1-0.2 s, and kept with its MuJoCo model: fine for hundreds of courses).
+    With ``course_cache=True`` (the folder ``$CDSLM_GYM_CACHE``, else
+    ``~/.cache/cdslm_gym/courses``) or ``course_cache="some/folder"``, each course of the
+    pool is built once and stored on disk (:mod:`cdslm_gym.courses.cache`), in a set keyed
+    by every argument that shapes it (kind, clearance, robot, and with ``course_physics``
+    the physics and action settings the baseline runs with) and the cache's format
+    version; at the first reset the pool's missing courses are built in ``course_workers``
+    processes with a progress bar, and each reset reads its course from disk unless it is
+    among the last ``course_memory`` used (kept in memory with its model). A stale or
+    corrupted entry is detected by its checksum and header, rebuilt and replaced (with a
+    warning), never used. The episodes are the same to the bit as without the cache.
+    Prebuild a set, e.g. 10,000 courses, with ``cdslm-gym courses build --num-courses
+    10000`` (the same arguments as the env's). Training with ``num_courses=10000,
+    course_cache=True`` then needs neither the build time nor the memory of 10,000 models.
     """
 
     task_class = ObstacleCourse
 
     def __init__(self, *, course_kind: str | None = None, course_clearance: float = 0.01,
                  course_physics: bool = True, num_courses: int | None = None,
-                 start_course: int = 0, **kwargs):
+                 start_course: int = 0, course_cache=False, course_workers: int | None = None,
+                 course_memory: int | None = None, course_progress: bool = True, **kwargs):
         _refuse_path_options(kwargs)
         task_kwargs = dict(course_kind=course_kind, course_clearance=course_clearance,
                            course_physics=course_physics, num_courses=num_courses,
-                           start_course=start_course)
+                           start_course=start_course, course_cache=course_cache,
+                           course_workers=course_workers, course_memory=course_memory,
+                           course_progress=course_progress)
         super().__init__(task_kwargs=task_kwargs, **kwargs)
         EzPickle.__init__(self, **task_kwargs, **kwargs)
 
@@ -204,7 +397,7 @@ def _task_setting(name: str) -> property:
 
 
 for _name in ("course_kind", "course_clearance", "course_physics", "num_courses",
-              "start_course", "courses"):
+              "start_course", "courses", "course_cache", "course_memory", "disk_cache"):
     setattr(ObstacleCourseEnv, _name, _task_setting(_name))
 
 for _version, _physics in PHYSICS_VERSIONS.items():  # v0, v1: cdslm_gym.envs.config

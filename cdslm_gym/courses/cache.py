@@ -1,0 +1,411 @@
+"""An on-disk cache of courses (:class:`CourseCache`): each course of a set is built once,
+stored as one ``.npz`` file (numpy arrays and a JSON header, ``allow_pickle=False``, no
+pickle anywhere) and read back by later runs, equal to the built course to the bit.
+
+A *set* is every course that one list of shaping arguments makes: ``key_args``, a plain
+mapping (JSON values) of everything that shapes a course besides its index (the course
+kind, the clearance, the robot, the physics the course is designed in, ...; the
+environments write it, :meth:`~cdslm_gym.envs.tasks.obstacle_course.ObstacleCourse.course_key`),
+together with :data:`FORMAT_VERSION`, this package's and MuJoCo's versions. Its folder is
+``<directory>/<set key>``, the set key being a SHA-256 of those; course ``k`` is the file
+``course-<k>.npz`` in it. Each entry carries its format version, set key, index and
+shaping arguments, and a BLAKE2b checksum of its header and arrays: an entry of another
+format version or other arguments (stale), or one that cannot be read or whose checksum
+disagrees (corrupted: truncated, a byte flipped), is never used; it is rebuilt and
+replaced, and the rebuild reported (:class:`BuildReport`, and a ``UserWarning`` where it
+happens at load). Entries are written to a temporary file in the same folder and moved
+into place with ``os.replace``, so that builders running side by side, or a build
+interrupted, never leave half an entry under an entry's name.
+
+Missing entries are built by :meth:`CourseCache.ensure` in ``workers`` processes
+(``concurrent.futures.ProcessPoolExecutor``, each process writing its entries) with a
+progress bar (tqdm). The builder is any picklable callable ``index -> Course``.
+
+The default folder is ``$CDSLM_GYM_CACHE`` if set, else ``$XDG_CACHE_HOME/cdslm_gym/courses``
+(``~/.cache/cdslm_gym/courses``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import os
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path as FilePath
+
+import numpy as np
+
+from cdslm_gym.core.robot import RobotConfig, as_robot
+from cdslm_gym.courses.course import COURSE_DESIGNERS, Course
+from cdslm_gym.courses.paths import path_from_dict
+from cdslm_gym.sim.scene import Scene, obstacle_from_dict, to_plain
+from cdslm_gym.tipfollow import ReferenceTable
+
+__all__ = ["FORMAT_VERSION", "CourseCache", "BuildReport", "default_cache_dir",
+           "set_key", "course_to_arrays", "course_from_arrays"]
+
+#: Version of the entry format (and of what an entry means). Bump it whenever an entry
+#: written before would be read differently, or the courses a set's arguments make change:
+#: every entry of another version is stale and rebuilt.
+FORMAT_VERSION = 1
+
+_ENV_VAR = "CDSLM_GYM_CACHE"
+#: The reference table's arrays an entry holds, by entry name and attribute.
+_TABLE_ARRAYS = (("table_feeds", "feeds"), ("table_joint_angles", "joint_angles"),
+                 ("table_key_points", "key_points"), ("table_tip_arcs", "tip_arcs"),
+                 ("table_tip_errors", "tip_errors"))
+
+
+def default_cache_dir() -> FilePath:
+    """The default cache folder: ``$CDSLM_GYM_CACHE``, else
+    ``$XDG_CACHE_HOME/cdslm_gym/courses`` (``~/.cache/cdslm_gym/courses``)."""
+    env = os.environ.get(_ENV_VAR)
+    if env:
+        return FilePath(env).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join("~", ".cache")
+    return FilePath(base).expanduser() / "cdslm_gym" / "courses"
+
+
+def _versions() -> dict:
+    import mujoco
+
+    import cdslm_gym
+
+    return {"format": FORMAT_VERSION, "cdslm_gym": cdslm_gym.__version__,
+            "mujoco": mujoco.__version__}
+
+
+def _canonical(key_args: Mapping) -> str:
+    """``key_args`` as canonical JSON (sorted keys, exact float repr); TypeError for a
+    value JSON cannot hold."""
+    if not isinstance(key_args, Mapping):
+        raise TypeError(f"key_args must be a mapping, got {type(key_args).__name__}")
+    try:
+        return json.dumps(to_plain(dict(key_args)), sort_keys=True, allow_nan=True)
+    except TypeError as exc:
+        raise TypeError(f"key_args must hold plain values (numbers, str, bool, None, lists, "
+                        f"dicts): {exc}") from None
+
+
+def set_key(key_args: Mapping, *, version: int = FORMAT_VERSION) -> str:
+    """The SHA-256 (hex) of a set's shaping arguments and the format version (and this
+    package's and MuJoCo's versions): the set's folder name."""
+    header = dict(_versions(), format=version)
+    text = json.dumps({"versions": header, "args": json.loads(_canonical(key_args))},
+                      sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+# ---------------------------------------------------------------------- one course
+def course_to_arrays(course: Course) -> tuple[dict, dict[str, np.ndarray]]:
+    """A course as ``(header, arrays)``: a plain dict (its :meth:`Course.to_dict`, the
+    reference table's spacing and max feed) and float64 arrays (the reference table's
+    feeds, joint angles, key points, tip arcs and tip errors; the extra configurations),
+    from which :func:`course_from_arrays` makes the same course."""
+    table = course.reference_table
+    if table is None:
+        raise ValueError("a course needs its reference_table to be cached (made by "
+                         "make_obstacle_course), got one without")
+    header = course.to_dict()
+    header.pop("robot")  # the set's robot (its key) is the one read back
+    header["table"] = {"spacing": float(table.spacing), "max_feed": float(table.max_feed)}
+    arrays = {name: np.ascontiguousarray(getattr(table, attr), dtype=np.float64)
+              for name, attr in _TABLE_ARRAYS}
+    if course.extra_configurations is not None:
+        feeds, angles = course.extra_configurations
+        arrays["extra_feeds"] = np.ascontiguousarray(feeds, dtype=np.float64)
+        arrays["extra_angles"] = np.ascontiguousarray(angles, dtype=np.float64)
+    return header, arrays
+
+
+def course_from_arrays(header: Mapping, arrays: Mapping[str, np.ndarray],
+                       robot: RobotConfig) -> Course:
+    """The course :func:`course_to_arrays` wrote (for ``robot``): its path rebuilt from its
+    parameters (:func:`~cdslm_gym.courses.path_from_dict`, the designers' own
+    construction), its obstacles from their dicts, its reference table from the arrays
+    (:meth:`ReferenceTable.from_arrays <cdslm_gym.tipfollow.ReferenceTable.from_arrays>`);
+    the same floats as the built course's."""
+    robot = as_robot(robot)
+    kind = header["kind"]
+    if kind not in COURSE_DESIGNERS:
+        raise ValueError(f"entry kind must be one of {tuple(COURSE_DESIGNERS)}, got {kind!r}")
+    spec = dict(header["path"])
+    path = path_from_dict(spec)
+    scene = Scene(obstacles=tuple(obstacle_from_dict(dict(o)) for o in header["obstacles"]))
+    t = header["table"]
+    table = ReferenceTable.from_arrays(
+        path, robot, max_feed=t["max_feed"], spacing=t["spacing"],
+        **{attr: arrays[name] for name, attr in _TABLE_ARRAYS})
+    extra = None
+    if "extra_feeds" in arrays:
+        extra = (arrays["extra_feeds"], arrays["extra_angles"])
+    return Course(kind, path, scene, float(header["max_feed"]), float(header["clearance"]),
+                  robot, None, spec, float(header["min_clearance"]), table, extra)
+
+
+def _checksum(header_text: str, arrays: Mapping[str, np.ndarray]) -> str:
+    """BLAKE2b (hex) of the header and every array (name, dtype, shape, bytes), by name."""
+    h = hashlib.blake2b(header_text.encode(), digest_size=20)
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"|{name}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.data)
+    return h.hexdigest()
+
+
+class StaleEntry(Exception):
+    """An entry that is not the one asked for, or cannot be read (why in the message)."""
+
+
+@dataclass
+class BuildReport:
+    """What :meth:`CourseCache.ensure` did: the indices ``built`` (missing), ``reused``
+    (valid entries) and ``rebuilt`` (``{index: why}``, stale or corrupted entries), and the
+    wall time (s)."""
+
+    built: list = field(default_factory=list)
+    reused: list = field(default_factory=list)
+    rebuilt: dict = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def summary(self) -> str:
+        """One line: counts and time."""
+        return (f"{len(self.built)} built, {len(self.reused)} reused, {len(self.rebuilt)} "
+                f"rebuilt (stale or corrupted) in {self.seconds:.1f} s")
+
+
+class CourseCache:
+    """The on-disk courses of one set (see the module).
+
+    Args:
+        key_args: every argument that shapes a course besides its index (plain values).
+        builder: a picklable callable ``index -> Course`` (run in worker processes).
+        robot: the robot of the set's courses (the one read-back courses carry).
+        directory: the cache root (str or path-like), default :func:`default_cache_dir`;
+            the set lives in ``directory / set key``.
+    """
+
+    def __init__(self, key_args: Mapping, builder: Callable[[int], Course], *,
+                 robot: RobotConfig | None = None, directory=None):
+        self._args_text = _canonical(key_args)
+        self.key_args = json.loads(self._args_text)
+        if not callable(builder):
+            raise TypeError(f"builder must be callable (index -> Course), got "
+                            f"{type(builder).__name__}")
+        self.builder = builder
+        self.robot = as_robot(robot)
+        if directory is None:
+            directory = default_cache_dir()
+        elif not isinstance(directory, str | os.PathLike):
+            raise TypeError(f"directory must be a str, a path-like or None, got "
+                            f"{type(directory).__name__}")
+        elif not str(directory):
+            raise ValueError("directory must be a folder name, got ''")
+        self.root = FilePath(directory).expanduser()
+        self.key = set_key(self.key_args)
+        self.directory = self.root / self.key
+
+    # ------------------------------------------------------------------ entries
+    def entry_path(self, index: int) -> FilePath:
+        """The file of course ``index``."""
+        return self.directory / f"course-{_check_index(index)}.npz"
+
+    def _header(self, index: int) -> dict:
+        return {"versions": _versions(), "set_key": self.key, "index": int(index),
+                "key_args": self.key_args}
+
+    def store(self, index: int, course: Course) -> FilePath:
+        """Write course ``index`` atomically (a temporary file in the set's folder, then
+        ``os.replace``); returns its file."""
+        target = self.entry_path(index)
+        header, arrays = course_to_arrays(course)
+        text = json.dumps({"entry": self._header(index), "course": to_plain(header)},
+                          sort_keys=True, allow_nan=True)
+        payload = dict(arrays, header=np.array(text),
+                       checksum=np.array(_checksum(text, arrays)))
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self._write_set_file()
+        fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp",
+                                   dir=self.directory)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez_compressed(f, **payload)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+        return target
+
+    def _write_set_file(self) -> None:
+        """``set.json`` beside the entries: the set's arguments and versions, for people
+        (never read back)."""
+        p = self.directory / "set.json"
+        if p.exists():
+            return
+        text = json.dumps({"versions": _versions(), "key_args": self.key_args}, indent=1,
+                          sort_keys=True)
+        fd, tmp = tempfile.mkstemp(prefix="set.json.", suffix=".tmp", dir=self.directory)
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, p)
+
+    def read(self, index: int) -> Course:
+        """Course ``index`` from its entry, checked: its checksum, format version, set key,
+        index and shaping arguments.
+
+        Raises:
+            FileNotFoundError: no entry.
+            StaleEntry: the entry is stale or corrupted (why in the message).
+        """
+        p = self.entry_path(index)
+        try:
+            raw = p.read_bytes()
+        except FileNotFoundError:
+            raise
+        except OSError as exc:
+            raise StaleEntry(f"unreadable ({exc})") from None
+        try:
+            with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+                arrays = {name: z[name] for name in z.files}
+        except Exception as exc:  # a truncated or damaged zip, a bad CRC, a pickle
+            raise StaleEntry(f"unreadable ({type(exc).__name__}: {exc})") from None
+        try:
+            text = str(arrays.pop("header"))
+            checksum = str(arrays.pop("checksum"))
+        except KeyError as exc:
+            raise StaleEntry(f"no {exc.args[0]} in the entry") from None
+        if _checksum(text, arrays) != checksum:
+            raise StaleEntry("checksum mismatch (corrupted)")
+        try:
+            data = json.loads(text)
+            entry, header = data["entry"], data["course"]
+        except (ValueError, KeyError, TypeError) as exc:
+            raise StaleEntry(f"bad header ({exc})") from None
+        want = self._header(index)
+        for name in ("versions", "set_key", "index", "key_args"):
+            if entry.get(name) != want[name]:
+                raise StaleEntry(f"stale: its {name} {entry.get(name)!r} is not "
+                                 f"{want[name]!r}")
+        try:
+            return course_from_arrays(header, arrays, self.robot)
+        except (KeyError, ValueError, TypeError) as exc:
+            raise StaleEntry(f"bad course in the entry ({type(exc).__name__}: {exc})") \
+                from None
+
+    def status(self, index: int) -> str | None:
+        """None for a valid entry of course ``index``, else why not (``"missing"``, or
+        :class:`StaleEntry`'s message)."""
+        try:
+            self.read(index)
+        except FileNotFoundError:
+            return "missing"
+        except StaleEntry as exc:
+            return str(exc)
+        return None
+
+    def get(self, index: int) -> Course:
+        """Course ``index``: read from its entry, or built here and stored where it is
+        missing, stale or corrupted (a ``UserWarning`` names the entry and why)."""
+        try:
+            return self.read(index)
+        except FileNotFoundError:
+            pass
+        except StaleEntry as exc:
+            warnings.warn(f"course cache entry {self.entry_path(index)} is not usable "
+                          f"({exc}): rebuilding it", stacklevel=2)
+        course = self.builder(index)
+        self.store(index, course)
+        return course
+
+    # ------------------------------------------------------------------ sets
+    def ensure(self, indices: Iterable[int], *, workers: int | None = None,
+               quiet: bool = False, verify: bool = True) -> BuildReport:
+        """Make every entry of ``indices`` valid: missing ones built, stale or corrupted
+        ones (``verify``: each entry read and checked, about 2 ms each; else only missing
+        files count) rebuilt, in ``workers`` processes (default ``os.cpu_count()``; 1: in
+        this process) with a progress bar (none if ``quiet``)."""
+        indices = [_check_index(i) for i in indices]
+        workers = _check_workers(workers)
+        if not isinstance(quiet, bool) or not isinstance(verify, bool):
+            raise TypeError(f"quiet and verify must be bools, got {quiet!r}, {verify!r}")
+        t0 = time.perf_counter()
+        report = BuildReport()
+        todo = []
+        for i in dict.fromkeys(indices):
+            why = self.status(i) if verify else (
+                None if self.entry_path(i).is_file() else "missing")
+            if why is None:
+                report.reused.append(i)
+            else:
+                todo.append(i)
+                if why == "missing":
+                    report.built.append(i)
+                else:
+                    report.rebuilt[i] = why
+        if todo:
+            self._build(todo, workers, quiet)
+        report.seconds = time.perf_counter() - t0
+        return report
+
+    def _build(self, todo: list[int], workers: int, quiet: bool) -> None:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(todo), desc="building courses", unit="course", disable=quiet)
+        try:
+            if workers == 1 or len(todo) == 1:
+                for i in todo:
+                    self.store(i, self.builder(i))
+                    bar.update()
+                return
+            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+                                     initializer=_init_worker, initargs=(self,)) as pool:
+                for fut in as_completed([pool.submit(_build_one, i) for i in todo]):
+                    fut.result()  # a builder's error is raised here
+                    bar.update()
+        finally:
+            bar.close()
+
+
+# ---------------------------------------------------------------------- worker processes
+_WORKER_CACHE: CourseCache | None = None
+
+
+def _init_worker(cache: CourseCache) -> None:
+    global _WORKER_CACHE
+    _WORKER_CACHE = cache
+
+
+def _build_one(index: int) -> int:
+    _WORKER_CACHE.store(index, _WORKER_CACHE.builder(index))
+    return index
+
+
+# ---------------------------------------------------------------------- checks
+def _check_index(index) -> int:
+    if isinstance(index, bool) or not isinstance(index, int | np.integer):
+        raise TypeError(f"course index must be an int, got {index!r}")
+    if index < 0:
+        raise ValueError(f"course index must be >= 0, got {index}")
+    return int(index)
+
+
+def _check_workers(workers) -> int:
+    if workers is None:
+        return os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer):
+        raise TypeError(f"workers must be an int >= 1 or None (os.cpu_count()), got "
+                        f"{workers!r}")
+    if not 1 <= workers <= 1024:
+        raise ValueError(f"workers must be in [1, 1024] or None (os.cpu_count()), got "
+                         f"{workers}")
+    return int(workers)

@@ -1,0 +1,321 @@
+"""The on-disk course cache (cdslm_gym.courses.cache) and ObstacleCourse's course_cache.
+
+What is checked is meaning: an entry read back is the built course to the bit, and the env
+on cached courses plays the same episodes as without the cache; a key changes with every
+argument that shapes a course and with the format version; an entry that is stale,
+truncated or has a byte flipped is detected, rebuilt and reported, never used; a failed
+write leaves no entry; processes build what one process builds.
+"""
+
+import os
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cdslm_gym  # noqa: F401
+from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.courses import cache as cc
+from cdslm_gym.courses import make_obstacle_course
+from cdslm_gym.envs.tasks.obstacle_course import ObstacleCourseEnv
+from cdslm_gym.tools import cli
+
+R = RobotConfig()
+ARGS = {"task": "test", "kind": "pipe", "clearance": 0.01}
+
+
+class PipeBuilder:
+    """A picklable builder of quick courses (pipes, not checked in MuJoCo); counts its
+    builds in this process."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, index):
+        self.calls.append(index)
+        return make_obstacle_course(np.random.default_rng(index), robot=R, kind="pipe",
+                                    verify=False)
+
+
+def _cache(tmp_path, args=ARGS, builder=None):
+    return cc.CourseCache(args, builder or PipeBuilder(), robot=R, directory=tmp_path)
+
+
+def _same_course(a, b):
+    """Two courses equal to the bit in everything the env reads."""
+    assert a.kind == b.kind and a.max_feed == b.max_feed and a.clearance == b.clearance
+    assert np.array_equal(a.path.vertices, b.path.vertices)
+    assert np.array_equal(a.path.vertex_arcs, b.path.vertex_arcs)
+    assert a.scene == b.scene
+    for name in ("feeds", "joint_angles", "key_points", "tip_arcs", "tip_errors"):
+        assert np.array_equal(getattr(a.reference_table, name),
+                              getattr(b.reference_table, name)), name
+    assert a.reference_table.spacing == b.reference_table.spacing
+    assert a.reference_table.max_feed == b.reference_table.max_feed
+    if a.extra_configurations is None:
+        assert b.extra_configurations is None
+    else:
+        for x, y in zip(a.extra_configurations, b.extra_configurations, strict=True):
+            assert np.array_equal(x, y)
+
+
+def test_an_entry_reads_back_as_the_built_course(tmp_path):
+    cache = _cache(tmp_path)
+    built = cache.builder(3)
+    cache.store(3, built)
+    read = cache.read(3)
+    _same_course(built, read)
+    # the path is a new object, the reference table follows it (the env's check)
+    assert read.reference_table.path is read.path
+    assert cache.status(3) is None and cache.status(4) == "missing"
+    assert sorted(p.name for p in cache.directory.iterdir()) == ["course-3.npz", "set.json"]
+
+
+def test_the_key_changes_with_every_argument_and_the_format_version():
+    base = cc.set_key(ARGS)
+    assert cc.set_key(dict(reversed(list(ARGS.items())))) == base  # order does not matter
+    for name, value in (("kind", "plates"), ("clearance", 0.0100000001), ("task", "x")):
+        assert cc.set_key({**ARGS, name: value}) != base, name
+    assert cc.set_key({**ARGS, "extra": None}) != base
+    assert cc.set_key(ARGS, version=cc.FORMAT_VERSION + 1) != base
+
+
+def _env_key(**kw):
+    env = ObstacleCourseEnv(**{"backend": "kinematic", "num_courses": 2, **kw})
+    try:
+        return cc.set_key(env.task._builder.key_args())
+    finally:
+        env.close()
+
+
+def test_the_env_key_holds_every_argument_that_shapes_a_course():
+    base = _env_key()
+    changed = {"course_kind": "forest", "course_clearance": 0.02, "course_physics": False,
+               "robot": {"n_sections": 6}, "drive": "ideal", "feed_step": 0.005,
+               "max_joint_step": 0.1, "command_chain": "paper", "timestep": 0.002,
+               "current": (0.1, 0.0, 0.0)}
+    keys = {name: _env_key(**{name: value}) for name, value in changed.items()}
+    assert base not in keys.values()
+    assert len(set(keys.values())) == len(keys)
+    # what does not shape a course shares the set: the backend, the pool's size and
+    # start, the observation, the reward, the cache's own settings
+    same = {"num_courses": 5, "start_course": 7, "n_lookahead": 3, "tip_weight": 0.3,
+            "action_mode": "residual_terminal"}
+    for name, value in same.items():
+        assert _env_key(**{name: value}) == base, name
+    env = ObstacleCourseEnv(backend="mujoco", num_courses=2)
+    assert cc.set_key(env.task._builder.key_args()) == base
+    env.close()
+
+
+def _flip(path, at):
+    raw = bytearray(path.read_bytes())
+    raw[at] ^= 0x40
+    path.write_bytes(bytes(raw))
+
+
+def _rewrite_header(cache, index, edit):
+    """Rewrite entry ``index`` with ``edit(header)`` applied and a correct checksum: a
+    stale entry, not a corrupted one."""
+    import json
+
+    with np.load(cache.entry_path(index)) as z:
+        arrays = {k: z[k] for k in z.files}
+    data = json.loads(str(arrays.pop("header")))
+    arrays.pop("checksum")
+    edit(data)
+    text = json.dumps(data, sort_keys=True)
+    np.savez_compressed(cache.entry_path(index), **arrays, header=np.array(text),
+                        checksum=np.array(cc._checksum(text, arrays)))
+
+
+@pytest.mark.parametrize("damage", ["flip_data", "flip_header", "truncate", "empty",
+                                    "version", "arguments", "index"])
+def test_a_stale_or_corrupted_entry_is_rebuilt_and_reported(tmp_path, damage):
+    builder = PipeBuilder()
+    cache = _cache(tmp_path, builder=builder)
+    cache.ensure([0, 1], workers=1, quiet=True)
+    good = cache.read(1)
+    p = cache.entry_path(1)
+    size = p.stat().st_size
+    if damage == "flip_data":
+        _flip(p, size // 2)
+    elif damage == "flip_header":
+        _flip(p, 40)
+    elif damage == "truncate":
+        p.write_bytes(p.read_bytes()[: size - 100])
+    elif damage == "empty":
+        p.write_bytes(b"")
+    elif damage == "version":
+        _rewrite_header(cache, 1, lambda d: d["entry"]["versions"].update(format=0))
+    elif damage == "arguments":
+        _rewrite_header(cache, 1, lambda d: d["entry"]["key_args"].update(clearance=0.02))
+    else:
+        _rewrite_header(cache, 1, lambda d: d["entry"].update(index=0))
+    why = cache.status(1)
+    assert why is not None and why != "missing"
+    assert ("stale" in why) == (damage in ("version", "arguments", "index"))
+    with pytest.raises(cc.StaleEntry):
+        cache.read(1)
+    builder.calls.clear()
+    report = cache.ensure([0, 1], workers=1, quiet=True)
+    assert report.reused == [0] and report.built == [] and list(report.rebuilt) == [1]
+    assert report.rebuilt[1] == why
+    assert builder.calls == [1]
+    _same_course(good, cache.read(1))
+    # and at load: a warning names the entry, the course is rebuilt, never the bad one
+    _flip(p, size // 2)
+    with pytest.warns(UserWarning, match="course-1.npz.*rebuilding"):
+        _same_course(good, cache.get(1))
+    assert cache.status(1) is None
+
+
+def test_a_failed_write_leaves_no_entry_and_keeps_the_old_one(tmp_path, monkeypatch):
+    cache = _cache(tmp_path)
+    course = cache.builder(0)
+    cache.store(0, course)
+    before = cache.entry_path(0).read_bytes()
+
+    def broken(f, **arrays):  # half a file, then the process dies
+        f.write(b"PK\x03\x04 half an entry")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(np, "savez_compressed", broken)
+    for index in (0, 1):
+        with pytest.raises(KeyboardInterrupt):
+            cache.store(index, course)
+    assert cache.entry_path(0).read_bytes() == before
+    assert not cache.entry_path(1).exists()
+    assert sorted(p.name for p in cache.directory.iterdir()) == ["course-0.npz", "set.json"]
+
+
+def test_parallel_build_equals_serial_build(tmp_path):
+    serial = _cache(tmp_path / "serial")
+    parallel = _cache(tmp_path / "parallel")
+    r1 = serial.ensure(range(3), workers=1, quiet=True)
+    r2 = parallel.ensure(range(3), workers=2, quiet=True)
+    assert r1.built == r2.built == [0, 1, 2]
+    assert parallel.builder.calls == []  # built in the worker processes
+    for i in range(3):
+        _same_course(serial.read(i), parallel.read(i))
+    assert not [p for p in parallel.directory.iterdir() if p.suffix == ".tmp"]
+    again = parallel.ensure(range(4), workers=2, quiet=True)
+    assert again.reused == [0, 1, 2] and again.built == [3]
+
+
+def _episodes(env, n_steps=150):
+    """Observations, rewards and course indices of random-action episodes (seed 0)."""
+    rng = np.random.default_rng(1)
+    obs, _ = env.reset(seed=0)
+    out = [obs.tobytes(), env.unwrapped.course_index]
+    for _ in range(n_steps):
+        a = rng.uniform(-1, 1, 3).astype(np.float32)
+        a[0] = 1.0
+        obs, r, term, trunc, _ = env.step(a)
+        out += [obs.tobytes(), np.float64(r).tobytes()]
+        if term or trunc:
+            obs, _ = env.reset()
+            out += [obs.tobytes(), env.unwrapped.course_index]
+    return out
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_env_with_cache_plays_the_same_episodes_to_the_bit(tmp_path, backend):
+    kw = dict(backend=backend, num_courses=3, course_kind="pipe")
+    plain = gym.make("cdslm_gym/ObstacleCourse-v1", **kw)
+    want = _episodes(plain)
+    assert len({x for x in want if isinstance(x, int)}) >= 2  # several courses met
+    plain.close()
+    # the first run builds (2 processes), the second reads; one course in memory, so
+    # every change of course is read from disk and its model built anew
+    for _ in range(2):
+        env = gym.make("cdslm_gym/ObstacleCourse-v1", **kw, course_cache=tmp_path,
+                       course_memory=1, course_workers=2, course_progress=False)
+        assert _episodes(env) == want
+        assert len(env.unwrapped.courses) == 1 and env.unwrapped.physics.cache_size == 1
+        env.close()
+
+
+def test_env_cache_arguments_are_checked_before_any_work(tmp_path):
+    make = ObstacleCourseEnv
+    with pytest.raises(ValueError, match="course_cache=.*needs a pool.*num_courses"):
+        make(backend="kinematic", course_cache=tmp_path)
+    with pytest.raises(TypeError, match="course_cache must be a bool, a folder"):
+        make(backend="kinematic", num_courses=2, course_cache=3)
+    with pytest.raises(ValueError, match="course_memory=4 has no effect without course_cache"):
+        make(backend="kinematic", num_courses=2, course_memory=4)
+    with pytest.raises(ValueError, match="course_workers=2 has no effect"):
+        make(backend="kinematic", num_courses=2, course_workers=2)
+    with pytest.raises(ValueError, match="course_memory must be"):
+        make(backend="kinematic", num_courses=2, course_cache=tmp_path, course_memory=0)
+    with pytest.raises(ValueError, match="course_kind must be one of"):
+        make(backend="kinematic", course_kind="maze")
+    with pytest.raises(TypeError, match="course_progress must be"):
+        make(backend="kinematic", num_courses=2, course_cache=tmp_path, course_progress="no")
+    assert not any(tmp_path.iterdir())  # nothing was built or written
+
+
+def test_cache_arguments_are_checked(tmp_path):
+    with pytest.raises(TypeError, match="key_args must be a mapping"):
+        cc.CourseCache([1], PipeBuilder(), directory=tmp_path)
+    with pytest.raises(TypeError, match="key_args must hold plain values"):
+        cc.CourseCache({"a": object()}, PipeBuilder(), directory=tmp_path)
+    with pytest.raises(TypeError, match="builder must be callable"):
+        cc.CourseCache(ARGS, 3, directory=tmp_path)
+    with pytest.raises(TypeError, match="directory must be"):
+        cc.CourseCache(ARGS, PipeBuilder(), directory=3)
+    cache = _cache(tmp_path)
+    with pytest.raises(ValueError, match="course index must be >= 0, got -1"):
+        cache.entry_path(-1)
+    with pytest.raises(TypeError, match="course index must be an int"):
+        cache.ensure([1.5])
+    with pytest.raises(ValueError, match=r"workers must be in \[1, 1024\].*got 0"):
+        cache.ensure([0], workers=0)
+    assert not any(tmp_path.iterdir())
+
+
+def test_default_folder_follows_the_environment_variable(tmp_path, monkeypatch):
+    monkeypatch.setenv("CDSLM_GYM_CACHE", str(tmp_path / "c"))
+    assert cc.default_cache_dir() == tmp_path / "c"
+    monkeypatch.delenv("CDSLM_GYM_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert cc.default_cache_dir() == tmp_path / "cdslm_gym" / "courses"
+
+
+def test_cli_builds_then_reuses_then_rebuilds(tmp_path, capsys):
+    argv = ["courses", "build", "--num-courses", "2", "--start-course", "5", "--kind",
+            "pipe", "--workers", "1", "--cache-dir", str(tmp_path), "--quiet"]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "courses 5 .. 6" in out and "2 built, 0 reused, 0 rebuilt" in out
+    entry = next(tmp_path.glob("*/course-6.npz"))
+    entry.write_bytes(entry.read_bytes()[:-10])
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "rebuilt course 6: unreadable" in out and "0 built, 1 reused, 1 rebuilt" in out
+    # the env with the same arguments finds the set ready
+    env = gym.make("cdslm_gym/ObstacleCourse-v1", backend="kinematic", num_courses=2,
+                   start_course=5, course_kind="pipe", course_cache=tmp_path)
+    report = env.unwrapped.task.ensure_courses(verify=True, quiet=True)
+    assert report.reused == [5, 6]
+    env.close()
+    for bad, msg in ((["--num-courses", "0"], "--num-courses must be >= 1"),
+                     (["--num-courses", "1", "--workers", "0"], "--workers must be >= 1"),
+                     (["--num-courses", "1", "--kind", "maze"], "course_kind must be one of")):
+        with pytest.raises(SystemExit) as exc:
+            cli.main(["courses", "build", "--cache-dir", str(tmp_path), *bad])
+        assert exc.value.code == 2
+        assert msg in capsys.readouterr().err
+
+
+def test_no_pickle_in_an_entry(tmp_path):
+    cache = _cache(tmp_path)
+    cache.store(0, cache.builder(0))
+    with np.load(cache.entry_path(0), allow_pickle=False) as z:
+        for name in z.files:
+            assert z[name].dtype != object
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cache.read(0)
+    assert os.path.getsize(cache.entry_path(0)) > 0
