@@ -319,3 +319,19 @@ def test_no_pickle_in_an_entry(tmp_path):
         warnings.simplefilter("error")
         cache.read(0)
     assert os.path.getsize(cache.entry_path(0)) > 0
+
+
+def test_bench_env_prints_the_cached_set_rows(tmp_path, capsys):
+    assert cli.main(["courses", "build", "--env-id", "cdslm_gym/ObstacleCourse-v0",
+                     "--num-courses", "2", "--workers", "1", "--cache-dir", str(tmp_path),
+                     "--quiet"]) == 0
+    capsys.readouterr()
+    assert cli.main(["bench", "env", "--steps", "10", "--rounds", "1", "--no-subproc",
+                     "--num-envs", "0", "--course-cache", str(tmp_path),
+                     "--cached-courses", "2"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("num_courses=2 cached") == 2
+    assert "cached set beside the pool" in out and "failed" not in out
+    assert "0 built" not in out  # nothing was built during the bench: the set was ready
+    with pytest.raises(SystemExit):
+        cli.main(["bench", "env", "--cached-courses", "0"])

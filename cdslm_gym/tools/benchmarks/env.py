@@ -1,7 +1,10 @@
 """``cdslm-gym bench env``: env steps per second of both ids and backends, in one process
 and with 2 subprocess envs, beside Gymnasium's Reacher-v5 and Ant-v5 in the same run; and
 the batched kinematic TipFollow (``gymnasium.make_vec``, one process) beside Reacher-v5 in
-Gymnasium's ``SyncVectorEnv`` of the same size."""
+Gymnasium's ``SyncVectorEnv`` of the same size. With ``--course-cache DIR`` also
+ObstacleCourse on a set of ``--cached-courses`` courses read from the on-disk cache
+(prebuilt with ``cdslm-gym courses build --env-id cdslm_gym/ObstacleCourse-v0``), beside the
+peers and beside the 4-course pool in the same run."""
 
 from __future__ import annotations
 
@@ -42,8 +45,9 @@ def single(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> float:
     env = gym.make(env_id, **kwargs)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    for _ in range(4 * kwargs.get("num_courses", 0)):  # generate a course pool first
-        env.reset()
+    if not kwargs.get("course_cache"):  # (a cached set is read as the episodes need it)
+        for _ in range(4 * kwargs.get("num_courses", 0)):  # generate a course pool first
+            env.reset()
     for _ in range(10):
         env.step(_policy_action(env_id, env.action_space, rng))
     t0 = time.perf_counter()
@@ -232,7 +236,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-subproc", action="store_true", help="skip the 2-subprocess runs")
     ap.add_argument("--num-envs", type=int, nargs="+", default=[64, 256],
                     help="batch sizes of the batched runs (0 skips them)")
+    ap.add_argument("--course-cache", default=None, metavar="DIR",
+                    help="a course cache holding ObstacleCourse-v0's courses 0 .. "
+                         "--cached-courses - 1 (cdslm-gym courses build): adds its rows")
+    ap.add_argument("--cached-courses", type=int, default=10_000,
+                    help="the cached set's size")
     args = ap.parse_args(argv)
+    if args.cached_courses < 1:
+        ap.error(f"--cached-courses must be >= 1, got {args.cached_courses}")
     if args.steps < 10:
         ap.error(f"--steps must be >= 10, got {args.steps}")
     if args.rounds < 1:
@@ -248,7 +259,14 @@ def main(argv: list[str] | None = None) -> int:
         s1 = statistics.median(single(peer, {}, n) for _ in range(R))
         s2 = None if args.no_subproc else vectorised(peer, {}, n // 2)
         print(f"{peer:<30}{'-':<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}")
-    for env_id, kw, peer in CASES:
+    cases = list(CASES)
+    if args.course_cache:
+        for backend, peer in (("kinematic", "Reacher-v5"), ("mujoco", "Ant-v5")):
+            cases.append(("cdslm_gym/ObstacleCourse-v0",
+                          {"backend": backend, "num_courses": args.cached_courses,
+                           "course_cache": args.course_cache, "course_progress": False},
+                          peer))
+    for env_id, kw, peer in cases:
         try:
             s1, p1, ratio = paired(lambda env_id=env_id, kw=kw: single(env_id, kw, n),
                                    lambda peer=peer: single(peer, {}, n), R)
@@ -257,8 +275,22 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{env_id:<30}{kw['backend']:<11} failed: {type(exc).__name__}: {exc}")
             continue
         label = env_id if "num_courses" not in kw else f"  ... num_courses={kw['num_courses']}"
+        if kw.get("course_cache"):
+            label += " cached"
         print(f"{label:<30}{kw['backend']:<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}"
               f"{peer:>12}{p1:>12.0f}{ratio:>10.2f}")
+    if args.course_cache:
+        print(f"\n{'cached set beside the pool':<30}{'backend':<11}{'cached /s':>11}"
+              f"{'4-course pool /s':>18}{'ratio':>8}")
+        for backend in ("kinematic", "mujoco"):
+            pool = {"backend": backend, "num_courses": 4}
+            cached = {**pool, "num_courses": args.cached_courses,
+                      "course_cache": args.course_cache, "course_progress": False}
+            c1, p1, ratio = paired(
+                lambda cached=cached: single("cdslm_gym/ObstacleCourse-v0", cached, n),
+                lambda pool=pool: single("cdslm_gym/ObstacleCourse-v0", pool, n), R)
+            print(f"{'cdslm_gym/ObstacleCourse-v0':<30}{backend:<11}{c1:>11.0f}{p1:>18.0f}"
+                  f"{ratio:>8.2f}")
     actions = baseline_actions()
     print(f"\n{'baseline actions, one process':<30}{'backend':<11}{'1 proc /s':>11}"
           f"{'peer':>14}{'peer 1p /s':>12}{'ratio 1p':>10}")
