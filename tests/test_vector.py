@@ -23,18 +23,25 @@ def _singles(n, **kw):
     {"max_feed": 0.75, "max_episode_steps": 23},  # truncated: autoreset
     {"max_feed": 0.3, "max_episode_steps": 400, "path": spiral_path(1.2),
      "command_chain": "paper"},
-], ids=["long", "terminated", "truncated", "paper-chain"])
+    # random paths: arm i's path from its own seed (seed + i), a new one at each autoreset
+    {"random_path": True, "max_feed": 0.1, "max_episode_steps": 400},
+    {"random_path": True, "max_feed": None, "max_episode_steps": 37},
+], ids=["long", "terminated", "truncated", "paper-chain", "random-terminated",
+        "random-truncated"])
 def test_batched_steps_equal_single_envs(kw):
     """Same actions, same everything: observations, rewards, episode ends, every info key,
-    the final observation of a finished episode and the fresh one after it."""
+    the final observation of a finished episode and the fresh one after it; with random
+    paths each arm's path is the one a single env draws from the same seed (and, after
+    an autoreset, from the same generator)."""
     n = 5
     kw = dict(kw)
     steps = kw.pop("max_episode_steps")
     venv = TipFollowVectorEnv(n, max_episode_steps=steps, **kw)
     singles = _singles(n, max_episode_steps=steps, **kw)
-    obs, _ = venv.reset(seed=0)
+    obs, _ = venv.reset(seed=7)
+    # seeded as Gymnasium's SyncVectorEnv seeds its envs: seed + i (a fixed path ignores it)
     for i, env in enumerate(singles):
-        np.testing.assert_array_equal(obs[i], env.reset(seed=0)[0])
+        np.testing.assert_array_equal(obs[i], env.reset(seed=7 + i)[0])
     rng = np.random.default_rng(0)
     finished = 0
     for _ in range(150):
@@ -57,7 +64,11 @@ def test_batched_steps_equal_single_envs(kw):
                 np.testing.assert_allclose(info["final_obs"][i], o, atol=1e-6)
                 o, _ = env.reset()
             np.testing.assert_allclose(obs[i], o, atol=1e-6)
-    if kw["max_feed"] < 0.75 or steps < 400:
+            if kw.get("random_path"):
+                assert venv._arms[i].path is not None
+                np.testing.assert_array_equal(venv._arms[i].path.vertices,
+                                              env.unwrapped.path.vertices)
+    if kw["max_feed"] is None or kw["max_feed"] < 0.75 or steps < 400:
         assert finished >= n
 
 
@@ -73,12 +84,21 @@ def test_make_vec_routes_by_backend():
     with pytest.warns(UserWarning, match="allow_retraction=True is not batched"):
         unbatched = make_vector_env(2, backend="kinematic", allow_retraction=True)
     assert isinstance(unbatched, gym.vector.SyncVectorEnv)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # batched: no fallback, no warning
+        r = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
+                         random_path=True)
+    assert isinstance(r.unwrapped, TipFollowVectorEnv) and r.unwrapped.random_path
+    assert r.unwrapped.max_feed is None  # each arm's own
+    r.close()
     s.close()
 
 
 @pytest.mark.parametrize("kw, match", [
-    ({"backend": "mujoco"}, "backend"), ({"random_path": True}, "random_path"),
-    ({"action_mode": "full"}, "action_mode"), ({"allow_retraction": True}, "allow_retraction"),
+    ({"backend": "mujoco"}, "backend"), ({"action_mode": "full"}, "action_mode"),
+    ({"allow_retraction": True}, "allow_retraction"),
 ])
 def test_unbatched_options_raise(kw, match):
     with pytest.raises(ValueError, match=match):

@@ -90,8 +90,8 @@ def test_make_vec_mujoco_is_the_batched_env_and_trains_with_sb3():
 
 
 def test_unbatched_options_warn_with_their_names():
-    with pytest.warns(UserWarning, match=r"random_path=True.*not batched"):
-        v = make_vector_env(2, backend="kinematic", random_path=True)
+    with pytest.warns(UserWarning, match=r"allow_retraction=True.*not batched"):
+        v = make_vector_env(2, backend="kinematic", allow_retraction=True)
     assert type(v) is CheckedSyncVectorEnv
     with pytest.warns(UserWarning, match="render_mode='rgb_array'"):
         make_vector_env(1, render_mode="rgb_array").close()

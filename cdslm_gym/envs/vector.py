@@ -41,6 +41,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from numba import njit
+from numba.typed import List as TypedList
 
 from cdslm_gym.core.kinematics import link_frames
 from cdslm_gym.core.validation import check_int
@@ -56,7 +58,7 @@ __all__ = ["TipFollowVectorEnv", "CheckedSyncVectorEnv", "CheckedAsyncVectorEnv"
 _INFO_KEYS = ("tip_error", "reference_tip_error", "progress", "collision", "clearance", "feed",
               "body_deviation", "action_clipped", "limit_clipped", "diverged", "is_success")
 # keyword arguments of CDSLMEnv the batched env cannot take (other values than these)
-_UNBATCHED = {"backend": "kinematic", "random_path": False, "action_mode": "terminal",
+_UNBATCHED = {"backend": "kinematic", "action_mode": "terminal",
               "allow_retraction": False, "render_mode": None, "observe_body": False,
               "randomize": None}
 
@@ -111,8 +113,8 @@ def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
       :class:`~cdslm_gym.envs.vector_physics.PhysicsVectorEnv` (every action mode, path
       and physics option; the envs' steps on ``nthread`` threads, default one per core);
       rendering is not batched.
-    * ``backend="kinematic"``: :class:`TipFollowVectorEnv` for a fixed path, terminal
-      actions, no retraction and no rendering.
+    * ``backend="kinematic"``: :class:`TipFollowVectorEnv` for a fixed or random path,
+      terminal actions, no retraction and no rendering.
     * ``asynchronous=True`` (e.g. ``gymnasium.make_vec(id, n,
       vectorization_mode="vector_entry_point", asynchronous=True)``): a
       :class:`CheckedAsyncVectorEnv`, as asked (no warning).
@@ -145,7 +147,7 @@ def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
 def unbatched_options(kwargs: dict) -> list[str]:
     """The options among ``kwargs`` (``CDSLMEnv``'s, ``backend`` included) that no batched
     vector env takes, as ``"name=value"`` (empty: batched): rendering for either backend;
-    for the kinematic one also a random path, ``action_mode="full"`` and retraction."""
+    for the kinematic one also ``action_mode="full"`` and retraction."""
     backend = kwargs.get("backend", "mujoco")
     limits = _UNBATCHED if backend == "kinematic" else {"render_mode": None}
     return [f"{k}={kwargs[k]!r}" for k, v in limits.items() if k != "backend"
@@ -166,13 +168,19 @@ class TipFollowVectorEnv(VectorEnv):
     Gymnasium's ``SAME_STEP`` autoreset (a finished env starts over within the step; its
     last observation and info are in ``info["final_obs"]`` and ``info["final_info"]``).
 
+    With ``random_path=True`` each arm has its own path, drawn as a single env draws it:
+    arm i is a single env's world (its own generator, seeded ``seed + i`` by
+    ``reset(seed=seed)`` as Gymnasium's ``SyncVectorEnv`` seeds its envs, or with
+    ``seed[i]`` from a list; an autoreset draws the arm's next path from its generator),
+    and the step runs the same kernels on each arm's own path, reference and limits.
+
     Args:
         num_envs: >= 1.
         max_episode_steps: truncation (as the registration's ``TimeLimit``), or None.
         **kwargs: as :class:`~cdslm_gym.envs.CDSLMEnv`, except that ``backend`` must be
-            ``"kinematic"`` and ``random_path``, ``action_mode="full"``,
-            ``allow_retraction`` and rendering are not batched (ValueError naming the
-            argument; :func:`make_vector_env` falls back to single envs for them).
+            ``"kinematic"`` and ``action_mode="full"``, ``allow_retraction`` and
+            rendering are not batched (ValueError naming the argument;
+            :func:`make_vector_env` falls back to single envs for them).
 
     ``step`` checks the whole batch first (:func:`check_batch`): a bad batch raises before
     any env moves, and the vector env is as it was (go on with a good batch).
@@ -193,12 +201,17 @@ class TipFollowVectorEnv(VectorEnv):
                                  "to single envs) or gymnasium.make_vec(..., "
                                  "vectorization_mode='sync')")
         # One single env holds the validated options, the reference table and the path's
-        # tables: the batch reads them, so each idea keeps one home.
+        # tables: the batch reads them, so each idea keeps one home. With random paths,
+        # one single env per arm holds that arm's world (its generator, path, reference).
         self.env = env = CDSLMEnv(**kwargs)
+        self.random_path = env.task.random_path
+        self._arms = [env] + [CDSLMEnv(**kwargs) for _ in range(self.num_envs - 1)] \
+            if self.random_path else None
         env.reset(seed=0)
         self.physics = env.physics
         if env.physics.has_obstacles:
             raise ValueError("TipFollowVectorEnv batches scenes without obstacles only")
+        self._worlds = None  # random paths: the arms' typed lists (_load_worlds)
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
         self.observation_space = batch_space(env.observation_space, self.num_envs)
@@ -206,6 +219,8 @@ class TipFollowVectorEnv(VectorEnv):
         self.observation_structure = env.observation_structure
         self.robot, self.path, self.reference = env.robot, env.path, env.reference
         self.max_feed = env.max_feed
+        if self.random_path:  # each arm's own: arm i's single env (self._arms[i])
+            self.path = self.reference = self.max_feed = None
         self._state_ready = False
         self._bound: dict = {}  # the kernels compiled for this env's argument types
         self._capacity = 0
@@ -213,12 +228,23 @@ class TipFollowVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
-        """All envs at the start: the arm straight, feed 0 (nothing random: the path is
-        fixed). Returns ``(obs (num_envs, dim), info)``."""
+        """All envs at the start: the arm straight, feed 0 (a fixed path: nothing random;
+        random paths: arm i draws its path as a single env reset with seed ``seed + i``,
+        or ``seed[i]``). Returns ``(obs (num_envs, dim), info)``."""
+        N = self.num_envs
+        if self.random_path:
+            seeds = list(seed) if isinstance(seed, list | tuple) else (
+                [None] * N if seed is None else [int(seed) + i for i in range(N)])
+            if len(seeds) != N:
+                raise ValueError(f"seed must be an int, None or a list of {N} seeds, got "
+                                 f"{len(seeds)} seeds")
+            for arm, s in zip(self._arms, seeds, strict=True):
+                arm.reset(seed=s, options=options)
+            self._load_worlds(range(N))
+            seed = seeds[0]
         if isinstance(seed, list | tuple):
             seed = None if seed[0] is None else int(seed[0])
         super().reset(seed=seed)
-        N = self.num_envs
         self._feed = np.zeros(N)
         self._q = np.zeros((N, self.robot.n_joints))
         self._qdot = np.zeros((N, 2))
@@ -262,7 +288,8 @@ class TipFollowVectorEnv(VectorEnv):
         terms = env.reward_terms(self._tip_error, self._mean_dev, self._foot_arc - prev_arc,
                                  np.zeros(N), limit_hits, np.zeros(N), action_sq)
         reward = total_reward(terms)
-        at_end = feed >= self.max_feed - 1e-12
+        at_end = feed >= (self.max_feed if self._worlds is None else
+                          self._worlds["max_feed"]) - 1e-12
         success = at_end & (self._tip_error <= env.success_tolerance)
         terminated = at_end.copy()
         # as Gymnasium's TimeLimit: truncated at the limit, whether or not also terminated
@@ -276,7 +303,26 @@ class TipFollowVectorEnv(VectorEnv):
         return obs, reward, terminated, truncated, info
 
     def close_extras(self, **kwargs):
-        self.env.close()
+        for arm in self._arms or [self.env]:
+            arm.close()
+
+    def _load_worlds(self, rows) -> None:
+        """Random paths: the arms ``rows``' worlds, as their single envs loaded them (the
+        command limits, path arrays and reference arrays of each), into the typed lists
+        the row kernels read (:func:`command_rows`, :func:`measure_rows`)."""
+        arms = self._arms
+        if self._worlds is None:
+            p = [arm.physics for arm in arms]
+            self._worlds = {"limits": TypedList([x.command_limits for x in p]),
+                            "paths": TypedList([x.path_arrays for x in p]),
+                            "references": TypedList([x.reference_arrays for x in p]),
+                            "max_feed": np.array([x.max_feed for x in p])}
+            return
+        w = self._worlds
+        for i in rows:
+            p = arms[i].physics
+            w["limits"][i], w["paths"][i] = p.command_limits, p.path_arrays
+            w["references"][i], w["max_feed"][i] = p.reference_arrays, p.max_feed
 
     # ------------------------------------------------------------------ the kernels
     def _run(self, kernel, *args) -> None:
@@ -311,9 +357,14 @@ class TipFollowVectorEnv(VectorEnv):
         feed, action_sq = np.empty(N), np.empty(N)
         q = np.empty((N, self.robot.n_joints))
         counts = np.empty((N, 3), dtype=np.int64)
-        self._run(step_kernels.command_many, np.ascontiguousarray(a), self._feed, self._q,
-                  self.physics.command_limits, self._rec_feed, self._rec_angles, self._n_rec,
-                  feed, action_sq, q, counts)
+        if self._worlds is None:
+            self._run(step_kernels.command_many, np.ascontiguousarray(a), self._feed,
+                      self._q, self.physics.command_limits, self._rec_feed, self._rec_angles,
+                      self._n_rec, feed, action_sq, q, counts)
+        else:
+            self._run(command_rows, np.ascontiguousarray(a), self._feed, self._q,
+                      self._worlds["limits"], self._rec_feed, self._rec_angles, self._n_rec,
+                      feed, action_sq, q, counts)
         self._n_rec = counts[:, 2].copy()
         return feed, action_sq, q, counts[:, 0].copy(), counts[:, 1].copy()
 
@@ -336,11 +387,16 @@ class TipFollowVectorEnv(VectorEnv):
                          np.empty((m, self._obs.shape[1]), dtype=np.float32))
         res = Measured(*(np.empty(m) for _ in range(7)), np.empty((m, 4)))
         clear = self.env.clearance_radius
-        self._run(step_kernels.measure_many, model, physics.path_arrays,
-                  physics.reference_arrays, physics.measure_consts, np.ascontiguousarray(feed),
-                  np.ascontiguousarray(q[:, -2:]), np.ascontiguousarray(self._qdot[sel]),
-                  np.ascontiguousarray(self._foot_arc[sel]), float(clear), float(clear), out,
-                  res)
+        args = (physics.measure_consts, np.ascontiguousarray(feed),
+                np.ascontiguousarray(q[:, -2:]), np.ascontiguousarray(self._qdot[sel]),
+                np.ascontiguousarray(self._foot_arc[sel]), float(clear), float(clear), out, res)
+        if self._worlds is None:
+            self._run(step_kernels.measure_many, model, physics.path_arrays,
+                      physics.reference_arrays, *args)
+        else:
+            index = np.arange(self.num_envs, dtype=np.int64)[sel]
+            w = self._worlds
+            self._run(measure_rows, model, w["paths"], w["references"], index, *args)
         self._kp[sel], self._rot[sel], self._ref_kp[sel] = (out.key_points, out.tip_rotation,
                                                             out.reference_key_points)
         self._obs[sel] = out.obs
@@ -391,7 +447,11 @@ class TipFollowVectorEnv(VectorEnv):
                 arr = np.zeros_like(value)
                 arr[done] = value[done]
                 final_info[key] = arr
-        # fresh episodes
+        # fresh episodes (random paths: each arm's next world, from its own generator)
+        if self._worlds is not None:
+            for i in done.tolist():
+                self._arms[i].reset()
+            self._load_worlds(done.tolist())
         self._feed[done] = 0.0
         self._q[done] = 0.0
         self._qdot[done] = 0.0
@@ -411,6 +471,42 @@ class TipFollowVectorEnv(VectorEnv):
         info["final_obs"], info["_final_obs"] = final_obs, mask
         info["final_info"], info["_final_info"] = final_info, mask
         return info
+
+
+@njit(cache=True)
+def command_rows(action, feed0, q_prev, limits, rec_feeds, rec_angles, rec_n, feed,
+                 action_sq, q_out, counts):
+    """:func:`~cdslm_gym.envs.step_kernels.command_many` with each row's own
+    :class:`~cdslm_gym.envs.step_kernels.CommandLimits` (``limits[i]``, a typed list):
+    the arms of random paths."""
+    for i in range(feed0.size):
+        feed[i], action_sq[i] = step_kernels.command(
+            action[i], feed0[i], q_prev[i], limits[i], rec_feeds[i], rec_angles[i],
+            rec_n[i], q_out[i], counts[i])
+
+
+@njit(cache=True)
+def measure_rows(model, paths, refs, index, consts, feed, q_term, qdot, foot_hint,
+                 clear_tip, clear_body, out, res):
+    """:func:`~cdslm_gym.envs.step_kernels.measure_many` with each row's own path and
+    reference arrays: row i is arm ``index[i]``, whose arrays are ``paths[index[i]]`` and
+    ``refs[index[i]]`` (typed lists)."""
+    for i in range(feed.size):
+        row = step_kernels.ModelArrays(model.site_xpos[i], model.key_rows, model.tip_xmat[i],
+                                       model.ctrl, model.ten_length, model.cables)
+        r = step_kernels.measure(
+            row, paths[index[i]], refs[index[i]], consts, feed[i], q_term[i, 0],
+            q_term[i, 1], qdot[i, 0], qdot[i, 1], foot_hint[i], clear_tip, clear_body,
+            step_kernels.MeasureOut(out.key_points[i], out.tip_rotation[i],
+                                    out.reference_key_points[i], out.obs[i]))
+        res.tip_error[i], res.foot_arc[i] = r.tip_error, r.foot_arc
+        res.reference_tip_error[i], res.body_deviation[i] = r.reference_tip_error, \
+            r.body_deviation
+        res.mean_body_deviation[i], res.pulling_slack[i] = r.mean_body_deviation, \
+            r.pulling_slack
+        res.progress[i] = r.progress
+        for c in range(4):
+            res.cable_slack[i, c] = r.cable_slack[c]
 
 
 def sb3_vec_env(venv: VectorEnv):

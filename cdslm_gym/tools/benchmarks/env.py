@@ -316,5 +316,10 @@ def main(argv: list[str] | None = None) -> int:
             lambda k=k: batched("cdslm_gym/TipFollow-v0", {"backend": "kinematic"}, 20 * n, k),
             lambda k=k: batched("Reacher-v5", {}, 5 * n, k), R)
         print(f"{'cdslm_gym/TipFollow-v0':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}")
+        ours, peer, ratio = paired(
+            lambda k=k: batched("cdslm_gym/TipFollow-v0",
+                                {"backend": "kinematic", "random_path": True}, 20 * n, k),
+            lambda k=k: batched("Reacher-v5", {}, 5 * n, k), R)
+        print(f"{'  ... random_path=True':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}")
     print("\ngoals: kinematic >= Reacher-v5, mujoco >= Ant-v5 (ratio 1p >= 1)")
     return 0
