@@ -190,6 +190,17 @@ def test_a_failed_write_leaves_no_entry_and_keeps_the_old_one(tmp_path, monkeypa
     assert sorted(p.name for p in cache.directory.iterdir()) == ["course-0.npz", "set.json"]
 
 
+def test_a_killed_builders_temporary_file_is_swept_once_old(tmp_path):
+    cache = _cache(tmp_path)
+    cache.ensure([0], workers=1, quiet=True)
+    old, fresh = cache.directory / "course-1.npz.x.tmp", cache.directory / "course-2.npz.y.tmp"
+    old.write_bytes(b"half")
+    fresh.write_bytes(b"half")  # perhaps another builder's, still writing
+    os.utime(old, (0, 0))
+    report = cache.ensure([0], workers=1, quiet=True)
+    assert report.reused == [0] and not old.exists() and fresh.exists()
+
+
 def test_parallel_build_equals_serial_build(tmp_path):
     serial = _cache(tmp_path / "serial")
     parallel = _cache(tmp_path / "parallel")

@@ -339,6 +339,7 @@ class CourseCache:
         if not isinstance(quiet, bool) or not isinstance(verify, bool):
             raise TypeError(f"quiet and verify must be bools, got {quiet!r}, {verify!r}")
         t0 = time.perf_counter()
+        self._sweep_temporaries()
         report = BuildReport()
         todo = []
         for i in dict.fromkeys(indices):
@@ -356,6 +357,18 @@ class CourseCache:
             self._build(todo, workers, quiet)
         report.seconds = time.perf_counter() - t0
         return report
+
+    def _sweep_temporaries(self, age: float = 3600.0) -> None:
+        """Remove temporary files older than ``age`` s from the set's folder: left by a
+        builder killed while writing (an entry takes well under a second to write, so a
+        builder still running owns none that old); never an entry."""
+        if not self.directory.is_dir():
+            return
+        now = time.time()
+        for p in self.directory.glob("*.tmp"):
+            with contextlib.suppress(OSError):
+                if now - p.stat().st_mtime > age:
+                    p.unlink()
 
     def _build(self, todo: list[int], workers: int, quiet: bool) -> None:
         from tqdm.auto import tqdm
