@@ -400,7 +400,7 @@ def test_configs_load_and_make():
     assert len(env_files) >= 4
     for f in env_files:
         cfg = load_env_config(f)
-        assert cfg.env_id in cdslm_gym.ENV_IDS
+        assert cfg.env_id in cdslm_gym.envs.ALL_ENV_IDS
     env = load_env_config(env_files[-1]).make()
     env.reset(seed=0)
     env.close()
