@@ -11,8 +11,9 @@ suite with :func:`agents.evaluate.evaluate` into its own folder; statistics with
     python -m agents.benchmark report bench/tip                   # the statistics again
 
 **The grid.** ``--algos``: ``ppo``, ``sac``, ``td3`` and ``residual-ppo`` (PPO on the env
-with ``action_mode: residual_full, observe_body: true``: a correction on the exact
-baseline's command, the whole body observed). ``--tasks``: env configs
+with ``action_mode: residual_full, residual_base: integral, observe_body: true``: a
+correction on the closed-loop integral peer's command, the whole body observed, as in
+``configs/tipfollow_residual_dr.yaml``). ``--tasks``: env configs
 (``configs/*.yaml``) or env ids; ``--backends`` (``config``: the task's own) and
 ``--randomize`` (``none``, ``default``) multiply them. ``--budgets``: training timesteps,
 ``N`` for every algorithm or ``ALGO:N`` for one (the off-policy algorithms may take a
@@ -70,7 +71,8 @@ ALGORITHMS = {
     "ppo": ("ppo", {}),
     "sac": ("sac", {}),
     "td3": ("td3", {}),
-    "residual-ppo": ("ppo", {"action_mode": "residual_full", "observe_body": True}),
+    "residual-ppo": ("ppo", {"action_mode": "residual_full", "residual_base": "integral",
+                             "observe_body": True}),
 }
 BACKENDS = ("config", "mujoco", "kinematic")
 #: The columns of ``trials.csv``.

@@ -146,7 +146,8 @@ def test_grid_is_checked_before_anything_runs(tmp_path):
                        overrides={"ppo.n_steps": 32, "sac.learning_starts": 10})
     assert len(trials) == 3 * 2 * 2
     res = [t for t in trials if t["algorithm"] == "residual-ppo"][0]
-    assert res["env_kwargs"] == {"action_mode": "residual_full", "observe_body": True}
+    assert res["env_kwargs"] == {"action_mode": "residual_full", "residual_base": "integral",
+                                 "observe_body": True}
     assert res["overrides"] == {"n_steps": 32} and res["method"] == "residual-ppo (1k)"
     sac = [t for t in trials if t["algorithm"] == "sac"]
     assert {t["budget"] for t in sac} == {500} and sac[0]["overrides"] == {"learning_starts": 10}
