@@ -169,7 +169,10 @@ class IntegralPeer(PeerPolicy):
     def __init__(self, env, *, ki: float = 0.2):
         super().__init__(env)
         self.term = IntegralTerm(self.env.robot.n_joints, ki, self.follower)
-        self.ki = self.term.ki
+
+    @property
+    def ki(self) -> float:
+        return self.term.ki
 
     @property
     def integral(self) -> np.ndarray:

@@ -329,17 +329,26 @@ def measure_many(model, path, ref, consts, feed, q_term, qdot, foot_hint, clear_
     ``qdot`` (N, 2); into ``out`` (:class:`MeasureOut` of (N, ..) arrays) and ``res``
     (:class:`Measured` of (N,) arrays, ``cable_slack`` (N, 4))."""
     for i in range(feed.size):
-        row = ModelArrays(model.site_xpos[i], model.key_rows, model.tip_xmat[i], model.ctrl,
-                          model.ten_length, model.cables)
-        r = measure(row, path, ref, consts, feed[i], q_term[i, 0], q_term[i, 1], qdot[i, 0],
-                    qdot[i, 1], foot_hint[i], clear_tip, clear_body,
-                    MeasureOut(out.key_points[i], out.tip_rotation[i],
-                               out.reference_key_points[i], out.obs[i]))
-        res.tip_error[i], res.foot_arc[i] = r.tip_error, r.foot_arc
-        res.reference_tip_error[i], res.body_deviation[i] = r.reference_tip_error, \
-            r.body_deviation
-        res.mean_body_deviation[i], res.pulling_slack[i] = r.mean_body_deviation, \
-            r.pulling_slack
-        res.progress[i] = r.progress
-        for c in range(4):
-            res.cable_slack[i, c] = r.cable_slack[c]
+        measure_row(i, model, path, ref, consts, feed, q_term, qdot, foot_hint, clear_tip,
+                    clear_body, out, res)
+
+
+@njit(cache=True)
+def measure_row(i, model, path, ref, consts, feed, q_term, qdot, foot_hint, clear_tip,
+                clear_body, out, res):
+    """Row ``i`` of :func:`measure_many` (and of the vector env's ``measure_rows``, whose
+    rows each have their own ``path`` and ``ref``)."""
+    row = ModelArrays(model.site_xpos[i], model.key_rows, model.tip_xmat[i], model.ctrl,
+                      model.ten_length, model.cables)
+    r = measure(row, path, ref, consts, feed[i], q_term[i, 0], q_term[i, 1], qdot[i, 0],
+                qdot[i, 1], foot_hint[i], clear_tip, clear_body,
+                MeasureOut(out.key_points[i], out.tip_rotation[i],
+                           out.reference_key_points[i], out.obs[i]))
+    res.tip_error[i], res.foot_arc[i] = r.tip_error, r.foot_arc
+    res.reference_tip_error[i], res.body_deviation[i] = r.reference_tip_error, \
+        r.body_deviation
+    res.mean_body_deviation[i], res.pulling_slack[i] = r.mean_body_deviation, \
+        r.pulling_slack
+    res.progress[i] = r.progress
+    for c in range(4):
+        res.cable_slack[i, c] = r.cable_slack[c]

@@ -492,22 +492,8 @@ def measure_rows(model, paths, refs, index, consts, feed, q_term, qdot, foot_hin
     reference arrays: row i is arm ``index[i]``, whose arrays are ``paths[index[i]]`` and
     ``refs[index[i]]`` (typed lists)."""
     for i in range(feed.size):
-        row = step_kernels.ModelArrays(model.site_xpos[i], model.key_rows, model.tip_xmat[i],
-                                       model.ctrl, model.ten_length, model.cables)
-        r = step_kernels.measure(
-            row, paths[index[i]], refs[index[i]], consts, feed[i], q_term[i, 0],
-            q_term[i, 1], qdot[i, 0], qdot[i, 1], foot_hint[i], clear_tip, clear_body,
-            step_kernels.MeasureOut(out.key_points[i], out.tip_rotation[i],
-                                    out.reference_key_points[i], out.obs[i]))
-        res.tip_error[i], res.foot_arc[i] = r.tip_error, r.foot_arc
-        res.reference_tip_error[i], res.body_deviation[i] = r.reference_tip_error, \
-            r.body_deviation
-        res.mean_body_deviation[i], res.pulling_slack[i] = r.mean_body_deviation, \
-            r.pulling_slack
-        res.progress[i] = r.progress
-        for c in range(4):
-            res.cable_slack[i, c] = r.cable_slack[c]
-
+        step_kernels.measure_row(i, model, paths[index[i]], refs[index[i]], consts, feed,
+                                 q_term, qdot, foot_hint, clear_tip, clear_body, out, res)
 
 def sb3_vec_env(venv: VectorEnv):
     """A Stable-Baselines3 ``VecEnv`` over a Gymnasium vector env with ``SAME_STEP``
