@@ -536,7 +536,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--eval-episodes", type=int, default=3, help="episodes per evaluation")
     ap.add_argument("--save-freq", type=int, default=50_000, help="timesteps; <= 0: none")
     ap.add_argument("--vec-env", choices=VEC_ENVS, default="dummy",
-                    help="batched: gymnasium.make_vec's batched TipFollow (kinematic backend)")
+                    help="batched: gymnasium.make_vec's batched TipFollow (the kinematic "
+                         "backend in numpy, the mujoco backend on a thread pool, one thread "
+                         "per core)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (<= 0: default)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")

@@ -4,10 +4,12 @@ envs, step by step, to the bit."""
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import cdslm_gym  # noqa: F401
 from cdslm_gym.envs.vector import CheckedSyncVectorEnv, make_vector_env, sb3_vec_env
-from cdslm_gym.envs.vector_physics import PhysicsVectorEnv
+from cdslm_gym.envs.vector_physics import PhysicsVectorEnv, merge_infos
 
 
 def _assert_same(a, b, where="info"):
@@ -97,3 +99,81 @@ def test_unbatched_options_warn_with_their_names():
         make_vector_env(1, render_mode="rgb_array").close()
     with pytest.raises(ValueError, match="nthread"):
         PhysicsVectorEnv(_singles(2), nthread=3)
+
+
+# --------------------------------------------------------------------- the vector info
+_LEAVES = (st.integers(-5, 5), st.floats(-1e3, 1e3), st.booleans(),
+           st.builds(np.float32, st.floats(-1.0, 1.0, width=32)),
+           st.builds(np.int64, st.integers(-9, 9)), st.text(max_size=2), st.none(),
+           st.builds(lambda x: np.full(3, x), st.floats(-1.0, 1.0)),
+           st.builds(lambda x: np.full(2, x, dtype=np.float32), st.floats(-1.0, 1.0, width=32)))
+
+
+@st.composite
+def _env_infos(draw):
+    """A few envs' infos as an env makes them: each key of one kind in every env that has
+    it (a number of one type, an array of one shape, an object, or a nested dict), some
+    keys missing in some envs."""
+    n = draw(st.integers(1, 5))
+    keys = draw(st.lists(st.sampled_from("abcdef"), unique=True, max_size=5))
+    kinds = {k: draw(st.integers(0, len(_LEAVES))) for k in keys}  # the last: nested
+    infos = []
+    for _ in range(n):
+        info = {}
+        for k in keys:
+            if draw(st.booleans()):
+                kind = kinds[k]
+                info[k] = {"x": draw(_LEAVES[1])} if kind == len(_LEAVES) \
+                    else draw(_LEAVES[kind])
+        infos.append(info)
+    return infos
+
+
+@settings(max_examples=200, deadline=None)
+@given(_env_infos())
+def test_merge_infos_equals_gymnasiums_fold_of_add_info(infos):
+    """merge_infos (key by key) builds what Gymnasium's VectorEnv._add_info builds env by
+    env: the same keys, arrays, dtypes and masks, on top of a final_obs/final_info start
+    made by _add_info itself."""
+    n = len(infos)
+    vec = gym.vector.VectorEnv()
+    vec.num_envs = n
+    start = vec._add_info({}, {"final_obs": np.zeros(2), "final_info": {"a": 1.0}}, n - 1)
+    want = dict(start)
+    for i, info in enumerate(infos):
+        want = vec._add_info(want, info, i)
+    got = merge_infos(n, infos, start)
+    _assert_same(got, want)
+
+
+@pytest.mark.parametrize("kw", [
+    {"max_feed": 0.08, "max_episode_steps": 25},
+    {"env_id": "cdslm_gym/TipFollow-v1", "randomize": "default", "max_feed": 0.1,
+     "max_episode_steps": 12},
+], ids=["v0", "v1-randomized"])
+def test_sb3_infos_of_the_batched_env_equal_the_generic_adapters(kw):
+    """The SB3 adapter's fast path (PhysicsVectorEnv.step_sb3: the envs' own infos) gives
+    what its generic path makes of the batched info (sb3_vec_env over a SyncVectorEnv of
+    the same envs), autoresets and the tensioned drive's nested drive_limits included."""
+    n = 3
+    fast = sb3_vec_env(PhysicsVectorEnv(_singles(n, **kw), nthread=2))
+    generic = sb3_vec_env(CheckedSyncVectorEnv(
+        _singles(n, **kw), autoreset_mode=gym.vector.AutoresetMode.SAME_STEP))
+    for v in (fast, generic):
+        v.seed(5)
+    _assert_same(fast.reset(), generic.reset(), "reset")
+    rng = np.random.default_rng(1)
+    ends = 0
+    for t in range(40):
+        a = rng.uniform(-1.0, 1.0, (n, 3))
+        a[:, 0] = 1.0
+        got, want = fast.step(a), generic.step(a)
+        assert len(got[3]) == len(want[3]) == n
+        for i in range(n):
+            assert list(got[3][i]) == list(want[3][i]), f"step {t} env {i} keys"
+            _assert_same(got[3][i], want[3][i], f"step {t} env {i}")
+        _assert_same(got[:3], want[:3], f"step {t}")
+        ends += int(np.sum(got[2]))
+    assert ends >= n
+    fast.close()
+    generic.close()

@@ -522,6 +522,9 @@ def sb3_vec_env(venv: VectorEnv):
             self._actions = actions
 
         def step_wait(self):
+            if hasattr(self.venv, "step_sb3"):  # the per-env infos without the batched dict
+                obs, rew, term, trunc, infos = self.venv.step_sb3(self._actions)
+                return obs, rew.astype(np.float32), term | trunc, infos
             obs, rew, term, trunc, info = self.venv.step(self._actions)
             dones = term | trunc
             infos = []
@@ -530,11 +533,11 @@ def sb3_vec_env(venv: VectorEnv):
             final = info.get("final_info", {})
             for i in range(self.num_envs):
                 if dones[i]:
-                    d = {k: _item(final[k][i]) for k in keys if k in final}
+                    d = {k: _item_at(final[k], i) for k in keys if k in final}
                     d["terminal_observation"] = info["final_obs"][i]
                     d["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
                 else:
-                    d = {k: _item(info[k][i]) for k in keys}
+                    d = {k: _item_at(info[k], i) for k in keys}
                 infos.append(d)
             return obs, rew.astype(np.float32), dones, infos
 
@@ -563,3 +566,11 @@ def sb3_vec_env(venv: VectorEnv):
 
 def _item(value):
     return value.item() if isinstance(value, np.generic) else value
+
+
+def _item_at(value, i: int):
+    """Env ``i``'s entry of a batched info value: a batched array's, or a nested info dict
+    (e.g. the tensioned drive's ``drive_limits``) key by key without its ``_`` masks."""
+    if isinstance(value, dict):
+        return {k: _item_at(v, i) for k, v in value.items() if not k.startswith("_")}
+    return _item(value[i])

@@ -1,7 +1,16 @@
 """The batched MuJoCo-backend vector env: ``num_envs`` single envs whose steps run on a
 persistent pool of threads, one per core, so that the MuJoCo steps of one control period
-of every arm run at once (MuJoCo releases Python's GIL inside ``mj_step``; the envs'
-Python and numba parts take turns).
+of every arm run at once (MuJoCo releases Python's GIL inside ``mj_step``).
+
+The workers' Python parts take turns under one lock, the *baton*
+(:data:`~cdslm_gym.sim.simulator.STEP_BATON`): a worker holds it while it runs an env's
+Python and numba code and lets it go only around ``mj_step``
+(:meth:`CDSLMSim.step <cdslm_gym.sim.CDSLMSim.step>`), so that one worker's MuJoCo steps
+run beside another's Python. Without it the workers fought over the GIL at every small
+C call that releases it (each a hand-off between threads): 64 arms of TipFollow-v0 on 2
+threads ran 1.15x one thread, and 1.6x with the baton. The vector ``info`` is built key by
+key (:func:`merge_infos`, equal to Gymnasium's ``_add_info`` env by env, in about half
+its time).
 
 Why not ``mujoco.rollout``. Its threads step their own ``MjData`` (one per thread, not per
 arm) from a ``FULLPHYSICS`` state and an initial ``qacc_warmstart``, and return the states
@@ -21,6 +30,7 @@ physics), with Gymnasium's ``SAME_STEP`` autoreset done in the main thread in en
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -29,8 +39,9 @@ from gymnasium.vector.utils import concatenate, iterate
 
 from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs.vector import CheckedSyncVectorEnv, check_batch
+from cdslm_gym.sim.simulator import STEP_BATON
 
-__all__ = ["PhysicsVectorEnv", "default_threads"]
+__all__ = ["PhysicsVectorEnv", "default_threads", "merge_infos"]
 
 
 def default_threads() -> int:
@@ -40,6 +51,92 @@ def default_threads() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         return os.cpu_count() or 1
+
+
+def _info_array(num_envs: int, value):
+    """The batch array Gymnasium's ``VectorEnv._add_info`` makes for a key whose first
+    value (in env order) is ``value``: zeros of its type (a number), of its dtype and
+    shape (an array), else an object array of None."""
+    kind = type(value)
+    if kind in (int, float, bool) or issubclass(kind, np.number):
+        return np.zeros(num_envs, dtype=kind)
+    if isinstance(value, np.ndarray):
+        return np.zeros((num_envs, *value.shape), dtype=value.dtype)
+    return np.full(num_envs, fill_value=None, dtype=object)
+
+
+def _merge_level(num_envs: int, infos: list, rows: list, out: dict) -> dict:
+    """Key by key, what ``_add_info`` builds env by env: for each key (in order of first
+    appearance) its array filled at the envs that have it, and its ``_key`` mask."""
+    present: dict = {}
+    for i, info in zip(rows, infos, strict=True):
+        for key in info:
+            present.setdefault(key, []).append(i)
+    for key, where in present.items():
+        values = [infos[rows.index(i)][key] for i in where] if len(where) != len(rows) \
+            else [info[key] for info in infos]
+        if isinstance(values[0], dict):
+            if not all(isinstance(v, dict) for v in values):
+                raise TypeError(f"info[{key!r}] is a dict in some envs only")
+            array = _merge_level(num_envs, values, where, out.get(key, {}))
+        else:
+            if any(isinstance(v, dict) for v in values):
+                raise TypeError(f"info[{key!r}] is a dict in some envs only")
+            array = out.get(key)
+            if array is None:
+                array = _info_array(num_envs, values[0])
+            for i, v in zip(where, values, strict=True):
+                array[i] = v
+        mask = out.get(f"_{key}", np.zeros(num_envs, dtype=np.bool_))
+        mask[where] = True
+        out[key], out[f"_{key}"] = array, mask
+    return out
+
+
+def merge_infos(num_envs: int, infos: list[dict], start: dict | None = None) -> dict:
+    """Gymnasium's vector ``info`` of ``num_envs`` envs whose own infos are ``infos`` (one
+    dict per env, in env order), on top of ``start`` (e.g. the ``final_obs`` and
+    ``final_info`` entries of the envs that ended): the same arrays, dtypes and ``_key``
+    masks as folding ``VectorEnv._add_info`` over the envs, built key by key (one array
+    per key, each filled once) instead of env by env. A key whose value is a dict in some
+    envs and not in others raises ``TypeError``."""
+    out = dict(start or {})
+    if any("final_obs" in info or "final_info" in info for info in infos):
+        raise ValueError("an env's own info may not hold final_obs or final_info")
+    return _merge_level(num_envs, infos, list(range(len(infos))), out)
+
+
+def _sb3_keys(infos: list[dict]) -> list:
+    """The keys of the envs' infos, in order of first appearance (no ``_`` masks)."""
+    keys: dict = {}
+    for info in infos:
+        for k in info:
+            if not k.startswith("_"):
+                keys[k] = None
+    return list(keys)
+
+
+def _sb3_value(info: dict, key, infos: list[dict]):
+    """An env's ``info[key]`` as :func:`~cdslm_gym.envs.vector.sb3_vec_env` reads it out of
+    the batched info: numpy scalars as Python's, nested dicts key by key, and for an env
+    without the key the batched array's filler (zero of the first value's type, or None)."""
+    from cdslm_gym.envs.vector import _item
+
+    if key in info:
+        value = info[key]
+        if isinstance(value, dict):
+            return {k: _sb3_value(value, k, [value]) for k in _sb3_keys([value])}
+        return _item(value)
+    return _sb3_filler(next(x[key] for x in infos if key in x))
+
+
+def _sb3_filler(first):
+    """The batched info's filler for an env without a key whose first value is ``first``."""
+    from cdslm_gym.envs.vector import _item
+
+    if isinstance(first, dict):
+        return {k: _sb3_filler(first[k]) for k in _sb3_keys([first])}
+    return _item(_info_array(1, first)[0])
 
 
 class PhysicsVectorEnv(CheckedSyncVectorEnv):
@@ -71,13 +168,28 @@ class PhysicsVectorEnv(CheckedSyncVectorEnv):
         self._blocks = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
         self._pool = ThreadPoolExecutor(nthread, thread_name_prefix="cdslm-step") \
             if nthread > 1 else None
+        self._baton = threading.Lock() if nthread > 1 else None
 
     def _step_block(self, block: range, actions: list) -> list:
         """Step the envs of one block (in a pool thread): ``[(obs, reward, terminated,
-        truncated, info)]`` in env order."""
-        return [self.envs[i].step(actions[i]) for i in block]
+        truncated, info)]`` in env order. The worker holds the pool's baton while it runs
+        Python; :meth:`CDSLMSim.step <cdslm_gym.sim.CDSLMSim.step>` lets it go around
+        ``mj_step`` only (:data:`~cdslm_gym.sim.simulator.STEP_BATON`)."""
+        baton = self._baton
+        if baton is None:
+            return [self.envs[i].step(actions[i]) for i in block]
+        STEP_BATON.lock = baton
+        baton.acquire()
+        try:
+            return [self.envs[i].step(actions[i]) for i in block]
+        finally:
+            baton.release()
+            STEP_BATON.lock = None
 
-    def step(self, actions):
+    def _step_all(self, actions) -> tuple[list, list]:
+        """Every env stepped (on the pool) and the ended ones reset (Gymnasium's
+        ``SAME_STEP``, in the main thread in env order): each env's own info (the reset's
+        for an env that ended) and, per env, ``(final_obs, final_info)`` or None."""
         check_batch(actions, self.num_envs, self.single_action_space.shape)
         acts = list(iterate(self.action_space, actions))
         if self._pool is None:
@@ -93,20 +205,58 @@ class PhysicsVectorEnv(CheckedSyncVectorEnv):
                     errors.append(exc)
             if errors:
                 raise errors[0]
-        infos: dict = {}
+        env_infos, finals = [], []
         for i, (obs, reward, terminated, truncated, env_info) in enumerate(results):
             self._env_obs[i], self._rewards[i] = obs, reward
             self._terminations[i], self._truncations[i] = terminated, truncated
-            if terminated or truncated:  # Gymnasium's SAME_STEP, as SyncVectorEnv.step
-                infos = self._add_info(infos, {"final_obs": obs, "final_info": env_info}, i)
+            final = None
+            if terminated or truncated:  # as SyncVectorEnv.step
+                final = (obs, env_info)
                 self._env_obs[i], env_info = self.envs[i].reset()
-            infos = self._add_info(infos, env_info, i)
+            env_infos.append(env_info)
+            finals.append(final)
         self._observations = concatenate(self.single_observation_space, self._env_obs,
                                          self._observations)
         self._autoreset_envs = np.logical_or(self._terminations, self._truncations)
+        return env_infos, finals
+
+    def _returns(self):
         obs = self._observations
         return (obs.copy() if self.copy else obs, np.copy(self._rewards),
-                np.copy(self._terminations), np.copy(self._truncations), infos)
+                np.copy(self._terminations), np.copy(self._truncations))
+
+    def step(self, actions):
+        env_infos, finals = self._step_all(actions)
+        start: dict = {}
+        for i, final in enumerate(finals):
+            if final is not None:
+                start = self._add_info(start, {"final_obs": final[0], "final_info": final[1]},
+                                       i)
+        return (*self._returns(), merge_infos(self.num_envs, env_infos, start))
+
+    def step_sb3(self, actions):
+        """:meth:`step` with Stable-Baselines3's infos (what
+        :func:`~cdslm_gym.envs.vector.sb3_vec_env` makes of :meth:`step`'s, built from
+        each env's own info without the batched dict between): ``(obs, rewards,
+        terminated, truncated, infos)``, ``infos`` a list of one dict per env, an ended
+        env's its last step's info with ``terminal_observation`` and
+        ``TimeLimit.truncated``."""
+        env_infos, finals = self._step_all(actions)
+        keys = _sb3_keys(env_infos)
+        final_keys = set(_sb3_keys([f[1] for f in finals if f is not None]))
+        infos = []
+        for i, (info, final) in enumerate(zip(env_infos, finals, strict=True)):
+            if final is None:
+                d = {k: _sb3_value(info, k, env_infos) for k in keys}
+            else:
+                last = final[1]
+                done = [f[1] for f in finals if f is not None]
+                d = {k: _sb3_value(last, k, done) for k in keys if k in final_keys}
+                d["terminal_observation"] = final[0]
+                d["TimeLimit.truncated"] = bool(self._truncations[i] and
+                                                not self._terminations[i])
+            infos.append(d)
+        return (*self._returns(), infos)
 
     def close_extras(self, **kwargs):
         if self._pool is not None:

@@ -8,6 +8,7 @@ automatic reset is switched off so a diverged state is never silently replaced.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, replace
 
 import mujoco
@@ -49,6 +50,12 @@ PORT_TOLERANCE = 1.0e-3
 
 #: MuJoCo warnings that fail a step: bad (NaN, inf or huge) acceleration, position,
 #: velocity, and controls written to ``data.ctrl`` by hand (the setters raise before that).
+#: Per thread, the lock a batched vector env's worker holds while it runs Python (None
+#: elsewhere): :meth:`CDSLMSim.step` releases it around ``mj_step`` only, so that the
+#: workers' Python parts run one at a time and each one's MuJoCo steps overlap another's
+#: Python (:class:`~cdslm_gym.envs.vector_physics.PhysicsVectorEnv`).
+STEP_BATON = threading.local()
+
 _WATCHED_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                      mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADCTRL)
 _WATCHED_INDEX = np.array([int(w) for w in _WATCHED_WARNINGS])
@@ -145,6 +152,9 @@ class CDSLMSim:
         control_substeps: MuJoCo steps per control period (one :meth:`step`, one
             command), int in [1, 10000]; default None: ``solver.n_substeps`` (5, 20 ms).
             The paper's 0.16 s: ``substeps_for(PAPER_CONTROL_PERIOD, solver.timestep)``.
+        model: this model, compiled earlier by :func:`~cdslm_gym.sim.model.build_model` from
+            the same robot, scene, water, physics and solver (e.g. read back from a course
+            cache's MJB file), instead of building it; default None: built here.
 
     Attributes:
         model, data: the ``mujoco.MjModel`` and ``mujoco.MjData``.
@@ -166,7 +176,8 @@ class CDSLMSim:
                  water: WaterOptions | None = DEFAULT_WATER,
                  physics: RobotPhysics | None = None,
                  solver: SolverOptions | None = None, chain: str = "paper",
-                 control_substeps: int | None = None) -> None:
+                 control_substeps: int | None = None, model: mujoco.MjModel | None = None
+                 ) -> None:
         self.chain = check_chain(chain)
         self.robot = RobotConfig() if robot is None else robot
         self.scene = Scene() if scene is None else scene
@@ -176,8 +187,16 @@ class CDSLMSim:
         if control_substeps is not None:
             self.solver = replace(self.solver, n_substeps=check_int(
                 "control_substeps", control_substeps, low=1, high=10000))
-        self.model = build_model(self.robot, self.scene, water=water, physics=self.physics,
-                                 solver=self.solver)
+        if model is None:
+            model = build_model(self.robot, self.scene, water=water, physics=self.physics,
+                                solver=self.solver)
+        elif not isinstance(model, mujoco.MjModel):
+            raise TypeError(f"model must be a mujoco.MjModel or None, got "
+                            f"{type(model).__name__}")
+        elif model.opt.timestep != self.solver.timestep:
+            raise ValueError(f"model's timestep {model.opt.timestep} s is not the solver's "
+                             f"{self.solver.timestep} s: it was built with other settings")
+        self.model = model
         self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
         self.data = mujoco.MjData(self.model)
         self.index = ModelIndex.from_model(self.model, self.robot, self.scene)
@@ -412,8 +431,15 @@ class CDSLMSim:
         if self._diverged:
             raise SimulationDiverged("an earlier step diverged", time=self.time)
         m, d = self.model, self.data
+        baton = getattr(STEP_BATON, "lock", None)
         for _ in range(n_periods):
-            if self.trajectory is None:
+            if baton is not None and self.trajectory is None:
+                baton.release()  # the MuJoCo steps beside another worker's Python
+                try:
+                    mujoco.mj_step(m, d, self.solver.n_substeps)
+                finally:
+                    baton.acquire()
+            elif self.trajectory is None:
                 mujoco.mj_step(m, d, self.solver.n_substeps)
             else:
                 for _ in range(self.solver.n_substeps):
