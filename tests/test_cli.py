@@ -37,7 +37,7 @@ def test_bench_env_prints_every_row(capsys):
     out = capsys.readouterr().out
     for row in ("Reacher-v5", "Ant-v5", "cdslm_gym/TipFollow-v0", "ObstacleCourse-v0",
                 "num_courses=4", "baseline actions", "batched", "random_path=True",
-                "physics"):
+                "physics", "batched physics", "cdslm_gym/TipFollow-v1"):
         assert row in out, row
     assert "failed" not in out
 

@@ -248,6 +248,73 @@ def test_env_with_cache_plays_the_same_episodes_to_the_bit(tmp_path, backend):
         env.close()
 
 
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_compiled_models_are_stored_and_read_back_for_the_same_episodes(tmp_path, backend,
+                                                                         monkeypatch):
+    """The first run compiles each course's model and stores it (MJB) under the physics'
+    model key; a second run reads them back and never calls MuJoCo's compiler, playing
+    the same episodes; a damaged model file is reported, compiled again and replaced."""
+    from cdslm_gym.sim import simulator
+
+    kw = dict(backend=backend, num_courses=3, course_kind="pipe", course_cache=tmp_path,
+              course_memory=1, course_workers=1, course_progress=False)
+    env = gym.make("cdslm_gym/ObstacleCourse-v1", **kw)
+    want = _episodes(env)
+    task = env.unwrapped.task
+    key = cc.model_key(env.unwrapped.physics.model_settings())
+    met = sorted({x for x in want if isinstance(x, int)})
+    files = {k: task.disk_cache.model_path(k, key) for k in met}
+    assert all(f.is_file() for f in files.values())
+    env.close()
+
+    def no_compiling(*args, **kwargs):
+        raise AssertionError("build_model called: the model should come from the cache")
+
+    with monkeypatch.context() as m:
+        m.setattr(simulator, "build_model", no_compiling)
+        env = gym.make("cdslm_gym/ObstacleCourse-v1", **kw)
+        assert _episodes(env) == want
+        env.close()
+    first = files[met[0]]
+    raw = bytearray(first.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    first.write_bytes(bytes(raw))
+    env = gym.make("cdslm_gym/ObstacleCourse-v1", **kw)
+    with pytest.warns(UserWarning, match="not usable"):
+        assert _episodes(env) == want
+    env.close()
+    # the other backend's models have another key (its model has no water)
+    other = "mujoco" if backend == "kinematic" else "kinematic"
+    env = gym.make("cdslm_gym/ObstacleCourse-v1", **{**kw, "backend": other})
+    assert cc.model_key(env.unwrapped.physics.model_settings()) != key
+    env.close()
+
+
+def test_an_entry_without_the_paths_grid_is_read_and_upgraded(tmp_path, monkeypatch):
+    """Entries written before the spline path's dense grid was stored read back as the
+    same course (the path tabulated at read) and are rewritten with the grid."""
+    cache = _cache(tmp_path)
+    built = make_obstacle_course(np.random.default_rng(0), robot=R, kind="forest",
+                                 verify=False)
+    assert built.to_dict()["path"]["type"] == "spline"
+    full = cc.course_to_arrays
+
+    def old_format(course):
+        header, arrays = full(course)
+        arrays.pop("path_params"), arrays.pop("path_arcs")
+        return header, arrays
+
+    with monkeypatch.context() as m:
+        m.setattr(cc, "course_to_arrays", old_format)
+        cache.store(0, built)
+    with np.load(cache.entry_path(0)) as z:
+        assert "path_params" not in z.files
+    _same_course(built, cache.get(0))
+    with np.load(cache.entry_path(0)) as z:
+        assert "path_params" in z.files
+    _same_course(built, cache.read(0))
+
+
 def test_env_cache_arguments_are_checked_before_any_work(tmp_path):
     make = ObstacleCourseEnv
     with pytest.raises(ValueError, match="course_cache=.*needs a pool.*num_courses"):
@@ -300,11 +367,15 @@ def test_cli_builds_then_reuses_then_rebuilds(tmp_path, capsys):
     assert cli.main(argv) == 0
     out = capsys.readouterr().out
     assert "courses 5 .. 6" in out and "2 built, 0 reused, 0 rebuilt" in out
+    assert "kinematic models: 2 compiled, 0 kept" in out
+    assert "mujoco models: 2 compiled, 0 kept" in out
+    assert len(list(tmp_path.glob("*/models/*/course-*.npz"))) == 4  # 2 courses x 2 backends
     entry = next(tmp_path.glob("*/course-6.npz"))
     entry.write_bytes(entry.read_bytes()[:-10])
     assert cli.main(argv) == 0
     out = capsys.readouterr().out
     assert "rebuilt course 6: unreadable" in out and "0 built, 1 reused, 1 rebuilt" in out
+    assert "mujoco models: 0 compiled, 2 kept" in out
     # the env with the same arguments finds the set ready
     env = gym.make("cdslm_gym/ObstacleCourse-v1", backend="kinematic", num_courses=2,
                    start_course=5, course_kind="pipe", course_cache=tmp_path)

@@ -497,6 +497,21 @@ def test_reference_tip_errors_are_exact_distances(env_id):
                                    rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_free_water_keeps_its_one_model_across_resets(backend):
+    """TipFollow's world has no scene (None): every reset, fixed or random path, steps the
+    model built at the first one (none is compiled again)."""
+    for kw in ({}, {"random_path": True}):
+        env = make("cdslm_gym/TipFollow-v1", backend=backend, **kw).unwrapped
+        env.reset(seed=0)
+        sim = env.sim
+        for _ in range(3):
+            env.step(env.action_space.sample())
+            env.reset()
+            assert env.sim is sim
+        env.close()
+
+
 def test_obstacle_course_pool_reuses_its_courses_and_models():
     """num_courses: every reset is one of course start..start+N-1, course k is
     make_obstacle_course(default_rng(k)) whatever the env, and a course seen again comes

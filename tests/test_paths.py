@@ -148,3 +148,26 @@ def test_parametric_without_derivative_matches_analytic():
 def test_bad_paths_raise(call, match):
     with np.errstate(all="ignore"), pytest.raises(ValueError, match=match):
         call()
+
+
+def test_a_spline_rebuilt_from_its_tabulation_is_the_same_path():
+    """SplinePath(tabulation=...) takes the dense grid of an earlier construction: the
+    same vertices, arcs, length and points to the bit; a grid of another curve's range or
+    out of order is refused."""
+    from cdslm_gym.core.paths import SplinePath
+
+    w = np.array([[0.0, 0.0, 0.0], [0.1, 0.02, 0.0], [0.2, 0.0, 0.05], [0.3, -0.04, 0.02]])
+    a = SplinePath(w)
+    b = SplinePath(w, tabulation=a.tabulation)
+    assert np.array_equal(a.vertices, b.vertices)
+    assert np.array_equal(a.vertex_arcs, b.vertex_arcs) and a.length == b.length
+    s = np.linspace(0.0, a.length, 37)
+    assert np.array_equal(a.point_at(s), b.point_at(s))
+    assert np.array_equal(a.tangent_at(s), b.tangent_at(s))
+    t, arcs = a.tabulation
+    with pytest.raises(ValueError, match="tabulation must run"):
+        SplinePath(w, tabulation=(t[::-1], arcs))
+    with pytest.raises(ValueError, match="tabulation must run"):
+        SplinePath(w[:3], tabulation=(t, arcs))
+    with pytest.raises(ValueError, match="1-D arrays"):
+        SplinePath(w, tabulation=(t, arcs[:-1]))

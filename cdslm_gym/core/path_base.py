@@ -20,6 +20,7 @@ tip-following expects a path that starts at the entry port, the origin
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 
@@ -49,9 +50,13 @@ class Path:
         t_range: ``(t0, t1)`` with ``t0 < t1``.
         resolution: target spacing (m) of the dense polyline, in (0, 0.05].
         name: a short label for plots and tables.
+        tabulation: ``(params, arcs)`` of an earlier construction of the same curve
+            (:attr:`tabulation`): the dense grid taken as it is instead of computed (the
+            same floats, without the arc-length integrals; a course cache stores it).
     """
 
-    def __init__(self, t_range, *, resolution: float = 2.5e-4, name: str = "path"):
+    def __init__(self, t_range, *, resolution: float = 2.5e-4, name: str = "path",
+                 tabulation: tuple[np.ndarray, np.ndarray] | None = None):
         t0 = check_real("t_range[0]", t_range[0])
         t1 = check_real("t_range[1]", t_range[1])
         if not t0 < t1:
@@ -60,7 +65,10 @@ class Path:
         self.resolution = check_real("resolution", resolution, low=0.0, high=0.05, low_open=True)
         self.name = str(name)
         self._fd_h = 1e-5 * (t1 - t0)
-        self._tabulate()
+        if tabulation is None:
+            self._tabulate()
+        else:
+            self._restore(*tabulation)
 
     # ---------------------------------------------------------------- curve, to override
     def _eval(self, t: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
@@ -114,17 +122,33 @@ class Path:
         t = np.interp(s_target, coarse_s, coarse_t)
         t[0], t[-1] = self.t0, self.t1
         t = np.unique(np.concatenate([t, self._breakpoints()]))
-        s = self._arc_table(t)
+        self._set_grid(t, self._arc_table(t))
+
+    def _restore(self, t, s) -> None:
+        """The dense grid of :attr:`tabulation` (checked for shape and order), as
+        :meth:`_tabulate` would compute it for this curve."""
+        t = np.array(t, dtype=np.float64)
+        s = np.array(s, dtype=np.float64)
+        if t.ndim != 1 or t.shape != s.shape or t.size < 2:
+            raise ValueError(f"tabulation must be two 1-D arrays of one length >= 2, got "
+                             f"shapes {t.shape} and {s.shape}")
+        if t[0] != self.t0 or t[-1] != self.t1 or np.any(np.diff(t) <= 0.0) \
+                or s[0] != 0.0 or np.any(np.diff(s) < 0.0):
+            raise ValueError(f"tabulation must run from t0 = {self.t0} to t1 = {self.t1} "
+                             "in increasing parameters and non-decreasing arcs from 0")
+        self._set_grid(t, s)
+
+    @property
+    def tabulation(self) -> tuple[np.ndarray, np.ndarray]:
+        """The dense grid ``(params (N,), arcs (N,) m)``: passed back as ``tabulation=``
+        it rebuilds the same path without the arc-length integrals."""
+        return self._t.copy(), self._s.copy()
+
+    def _set_grid(self, t: np.ndarray, s: np.ndarray) -> None:
+        """The path's tables from its dense grid: parameters ``t`` and arcs ``s``."""
         self._t = t
         self._s = s
         self._v = self._eval(t)
-        #: The dense table as Python floats, for scalar inner loops (the tip-following
-        #: solvers): vertices ``[[x, y, z], ..]`` m, their curve parameters and arcs (m).
-        self.vertex_list: list[list[float]] = self._v.tolist()
-        self.param_list: list[float] = t.tolist()
-        self.arc_list: list[float] = s.tolist()
-        # the old private names, until every caller uses the public ones
-        self._vlist, self._tlist, self._slist = self.vertex_list, self.param_list, self.arc_list
         self.length = float(s[-1])
         speed = self._speed(t)
         if np.any(speed <= 0.0):
@@ -139,6 +163,23 @@ class Path:
     def _breakpoints(self) -> np.ndarray:
         """Parameter values that must be grid vertices (corners); none for smooth curves."""
         return np.empty(0)
+
+    # The dense table as Python floats, for scalar inner loops (the tip-following solvers),
+    # made at first use (a path read back from a course cache may never need them: 2 ms).
+    @functools.cached_property
+    def vertex_list(self) -> list[list[float]]:
+        """The dense vertices as ``[[x, y, z], ..]`` m (Python floats)."""
+        return self._v.tolist()
+
+    @functools.cached_property
+    def param_list(self) -> list[float]:
+        """The dense vertices' curve parameters (Python floats)."""
+        return self._t.tolist()
+
+    @functools.cached_property
+    def arc_list(self) -> list[float]:
+        """The dense vertices' arcs, m (Python floats)."""
+        return self._s.tolist()
 
     # ---------------------------------------------------------------- public API
     @property

@@ -164,17 +164,21 @@ class SplinePath(Path):
     Args:
         waypoints: ``(m, 3)`` m, m >= 2, consecutive points distinct.
         bc_type: scipy boundary condition, default ``"natural"``.
+        tabulation: as :class:`~cdslm_gym.core.path_base.Path`'s (an earlier spline's
+            :attr:`~cdslm_gym.core.path_base.Path.tabulation` through the same waypoints
+            with the same ``bc_type``).
     """
 
     def __init__(self, waypoints, *, bc_type="natural", resolution: float = 2.5e-4,
-                 name: str = "spline"):
+                 name: str = "spline", tabulation=None):
         w, chords = _distinct_points("waypoints", waypoints)
         knots = np.concatenate([[0.0], np.cumsum(chords)])
         self.waypoints = w.copy()
         self._spline = CubicSpline(knots, w, axis=0, bc_type=bc_type)
         self._dspline = self._spline.derivative()
         self._ddspline = self._dspline.derivative()
-        super().__init__((0.0, float(knots[-1])), resolution=resolution, name=name)
+        super().__init__((0.0, float(knots[-1])), resolution=resolution, name=name,
+                         tabulation=tabulation)
 
     def _eval(self, t):
         return self._spline(t)

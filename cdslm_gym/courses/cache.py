@@ -49,7 +49,7 @@ from cdslm_gym.sim.scene import Scene, obstacle_from_dict, to_plain
 from cdslm_gym.tipfollow import ReferenceTable
 
 __all__ = ["FORMAT_VERSION", "CourseCache", "BuildReport", "default_cache_dir",
-           "set_key", "course_to_arrays", "course_from_arrays"]
+           "set_key", "model_key", "course_to_arrays", "course_from_arrays"]
 
 #: Version of the entry format (and of what an entry means). Bump it whenever an entry
 #: written before would be read differently, or the courses a set's arguments make change:
@@ -103,6 +103,16 @@ def set_key(key_args: Mapping, *, version: int = FORMAT_VERSION) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def model_key(settings: Mapping) -> str:
+    """The key of one kind of compiled model of a set's courses: a SHA-256 (hex) of
+    ``settings`` (plain values: every argument the model is built from besides the course,
+    e.g. the backend's water, drive physics and solver options), :data:`FORMAT_VERSION`,
+    this package's and MuJoCo's versions (an MJB file is MuJoCo's own, version-bound)."""
+    text = json.dumps({"versions": dict(_versions(), format=FORMAT_VERSION),
+                       "settings": json.loads(_canonical(settings))}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 # ---------------------------------------------------------------------- one course
 def course_to_arrays(course: Course) -> tuple[dict, dict[str, np.ndarray]]:
     """A course as ``(header, arrays)``: a plain dict (its :meth:`Course.to_dict`, the
@@ -122,6 +132,8 @@ def course_to_arrays(course: Course) -> tuple[dict, dict[str, np.ndarray]]:
         feeds, angles = course.extra_configurations
         arrays["extra_feeds"] = np.ascontiguousarray(feeds, dtype=np.float64)
         arrays["extra_angles"] = np.ascontiguousarray(angles, dtype=np.float64)
+    if header["path"].get("type") == "spline":  # its dense grid: read back without integrals
+        arrays["path_params"], arrays["path_arcs"] = course.path.tabulation
     return header, arrays
 
 
@@ -137,7 +149,9 @@ def course_from_arrays(header: Mapping, arrays: Mapping[str, np.ndarray],
     if kind not in COURSE_DESIGNERS:
         raise ValueError(f"entry kind must be one of {tuple(COURSE_DESIGNERS)}, got {kind!r}")
     spec = dict(header["path"])
-    path = path_from_dict(spec)
+    tabulation = (arrays["path_params"], arrays["path_arcs"]) if "path_params" in arrays \
+        else None  # (entries written before the grid was stored tabulate it here)
+    path = path_from_dict(spec, tabulation=tabulation)
     scene = Scene(obstacles=tuple(obstacle_from_dict(dict(o)) for o in header["obstacles"]))
     t = header["table"]
     table = ReferenceTable.from_arrays(
@@ -267,23 +281,13 @@ class CourseCache:
             FileNotFoundError: no entry.
             StaleEntry: the entry is stale or corrupted (why in the message).
         """
-        p = self.entry_path(index)
-        try:
-            raw = p.read_bytes()
-        except FileNotFoundError:
-            raise
-        except OSError as exc:
-            raise StaleEntry(f"unreadable ({exc})") from None
-        try:
-            with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-                arrays = {name: z[name] for name in z.files}
-        except Exception as exc:  # a truncated or damaged zip, a bad CRC, a pickle
-            raise StaleEntry(f"unreadable ({type(exc).__name__}: {exc})") from None
-        try:
-            text = str(arrays.pop("header"))
-            checksum = str(arrays.pop("checksum"))
-        except KeyError as exc:
-            raise StaleEntry(f"no {exc.args[0]} in the entry") from None
+        return self._read(index)[0]
+
+    def _read(self, index: int) -> tuple[Course, bool]:
+        """:meth:`read`, and whether the entry lacks the spline path's dense grid (written
+        before entries held it: :meth:`get` rewrites it with the grid)."""
+        arrays = self._read_arrays(self.entry_path(index))
+        text, checksum = arrays.pop("header"), arrays.pop("checksum")
         if _checksum(text, arrays) != checksum:
             raise StaleEntry("checksum mismatch (corrupted)")
         try:
@@ -297,10 +301,36 @@ class CourseCache:
                 raise StaleEntry(f"stale: its {name} {entry.get(name)!r} is not "
                                  f"{want[name]!r}")
         try:
-            return course_from_arrays(header, arrays, self.robot)
+            course = course_from_arrays(header, arrays, self.robot)
         except (KeyError, ValueError, TypeError) as exc:
             raise StaleEntry(f"bad course in the entry ({type(exc).__name__}: {exc})") \
                 from None
+        return course, header["path"].get("type") == "spline" and "path_params" not in arrays
+
+    @staticmethod
+    def _read_arrays(p: FilePath) -> dict:
+        """An entry file's arrays, its ``header`` and ``checksum`` as str.
+
+        Raises:
+            FileNotFoundError: no file.
+            StaleEntry: unreadable, or without its header or checksum."""
+        try:
+            raw = p.read_bytes()
+        except FileNotFoundError:
+            raise
+        except OSError as exc:
+            raise StaleEntry(f"unreadable ({exc})") from None
+        try:
+            with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+                arrays = {name: z[name] for name in z.files}
+        except Exception as exc:  # a truncated or damaged zip, a bad CRC, a pickle
+            raise StaleEntry(f"unreadable ({type(exc).__name__}: {exc})") from None
+        try:
+            arrays["header"] = str(arrays["header"])
+            arrays["checksum"] = str(arrays["checksum"])
+        except KeyError as exc:
+            raise StaleEntry(f"no {exc.args[0]} in the entry") from None
+        return arrays
 
     def status(self, index: int) -> str | None:
         """None for a valid entry of course ``index``, else why not (``"missing"``, or
@@ -317,15 +347,89 @@ class CourseCache:
         """Course ``index``: read from its entry, or built here and stored where it is
         missing, stale or corrupted (a ``UserWarning`` names the entry and why)."""
         try:
-            return self.read(index)
+            course, upgrade = self._read(index)
         except FileNotFoundError:
             pass
         except StaleEntry as exc:
             warnings.warn(f"course cache entry {self.entry_path(index)} is not usable "
                           f"({exc}): rebuilding it", stacklevel=2)
+        else:
+            if upgrade:  # the same course, its path's grid now stored (a read-only cache
+                with contextlib.suppress(OSError):  # stays as it is)
+                    self.store(index, course)
+            return course
         course = self.builder(index)
         self.store(index, course)
         return course
+
+    # ------------------------------------------------------------------ compiled models
+    def model_path(self, index: int, model_key: str) -> FilePath:
+        """The file of course ``index``'s compiled MuJoCo model for the model settings
+        ``model_key`` (:func:`model_key`): ``models/<model key>/course-<index>.npz``."""
+        if not (isinstance(model_key, str) and model_key.isalnum()):
+            raise ValueError(f"model_key must be an alphanumeric str, got {model_key!r}")
+        return self.directory / "models" / model_key / f"course-{_check_index(index)}.npz"
+
+    def read_model(self, index: int, model_key: str):
+        """Course ``index``'s stored model (a ``mujoco.MjModel`` from its MJB bytes) for
+        ``model_key``, checked as entries are (checksum, versions, set key, index, model
+        key); None where there is none. A stale or corrupted one is removed with a
+        ``UserWarning`` (its caller compiles the model and stores it anew)."""
+        import mujoco
+
+        p = self.model_path(index, model_key)
+        try:
+            arrays = self._read_arrays(p)
+            text, checksum = arrays.pop("header"), arrays.pop("checksum")
+            if _checksum(text, arrays) != checksum:
+                raise StaleEntry("checksum mismatch (corrupted)")
+            try:
+                entry = json.loads(text)
+            except ValueError as exc:
+                raise StaleEntry(f"bad header ({exc})") from None
+            want = dict(self._header(index), model_key=model_key)
+            for name in ("versions", "set_key", "index", "model_key"):
+                if entry.get(name) != want[name]:
+                    raise StaleEntry(f"stale: its {name} {entry.get(name)!r} is not "
+                                     f"{want[name]!r}")
+            try:
+                return mujoco.MjModel.from_binary_path(
+                    "model.mjb", {"model.mjb": arrays["mjb"].tobytes()})
+            except (KeyError, ValueError) as exc:
+                raise StaleEntry(f"bad model ({type(exc).__name__}: {exc})") from None
+        except FileNotFoundError:
+            return None
+        except StaleEntry as exc:
+            warnings.warn(f"course cache model {p} is not usable ({exc}): compiling it "
+                          f"again", stacklevel=2)
+            with contextlib.suppress(OSError):
+                p.unlink()
+            return None
+
+    def store_model(self, index: int, model_key: str, model) -> FilePath:
+        """Write course ``index``'s compiled ``model`` (MJB bytes, ``mujoco.mj_saveModel``)
+        for ``model_key`` atomically; returns its file."""
+        import mujoco
+
+        target = self.model_path(index, model_key)
+        mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+        mujoco.mj_saveModel(model, None, mjb)
+        arrays = {"mjb": mjb}
+        text = json.dumps(dict(self._header(index), model_key=model_key), sort_keys=True)
+        payload = dict(arrays, header=np.array(text), checksum=np.array(_checksum(text, arrays)))
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, **payload)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+        return target
 
     # ------------------------------------------------------------------ sets
     def ensure(self, indices: Iterable[int], *, workers: int | None = None,

@@ -62,10 +62,13 @@ def _angle_to_x(d: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(d[..., 0] / np.linalg.norm(d, axis=-1), -1.0, 1.0))
 
 
-def _spline(waypoints: np.ndarray, start_tangent: np.ndarray, resolution: float) -> SplinePath:
-    """C2 spline through ``waypoints`` with the given unit start tangent and a natural end."""
+def _spline(waypoints: np.ndarray, start_tangent: np.ndarray, resolution: float,
+            tabulation=None) -> SplinePath:
+    """C2 spline through ``waypoints`` with the given unit start tangent and a natural end
+    (``tabulation``: its dense grid from an earlier construction, as SplinePath's)."""
     bc = ((1, np.asarray(start_tangent, dtype=float)), (2, np.zeros(3)))
-    return SplinePath(waypoints, bc_type=bc, resolution=resolution, name="random smooth path")
+    return SplinePath(waypoints, bc_type=bc, resolution=resolution, name="random smooth path",
+                      tabulation=tabulation)
 
 
 def random_smooth_path(rng: np.random.Generator, *, robot: RobotConfig | None = None,
@@ -291,19 +294,25 @@ def bend_path(lead_in: float, radius: float, angle: float, after: float, *,
                        after=after, toward=tuple(t.tolist()), resolution=resolution)
 
 
-def path_from_dict(spec: Mapping, *, resolution: float = 2.5e-4) -> Path:
+def path_from_dict(spec: Mapping, *, resolution: float = 2.5e-4, tabulation=None) -> Path:
     """Rebuild a course path from :meth:`Course.to_dict`'s ``"path"`` entry:
     ``{"type": "spline", "waypoints": (m, 3), "start_tangent": (3,)}`` or
-    ``{"type": "bend", "lead_in", "radius", "angle", "after", "toward": (3,)}`` (SI units)."""
+    ``{"type": "bend", "lead_in", "radius", "angle", "after", "toward": (3,)}`` (SI units).
+    ``tabulation``: a spline's dense grid from its first construction
+    (:attr:`Path.tabulation <cdslm_gym.core.path_base.Path.tabulation>`), taken instead of
+    recomputed (the same path, about 10 ms sooner); bends take none."""
     if not isinstance(spec, Mapping):
         raise TypeError(f"spec must be a mapping, got {type(spec).__name__}")
     kind = spec.get("type")
     if kind == "spline":
         w = as_float_array("spec['waypoints']", spec["waypoints"], last_dim=3, min_ndim=2)
         h0 = as_float_array("spec['start_tangent']", spec["start_tangent"], last_dim=3)
-        path = _spline(w, h0, resolution)
+        path = _spline(w, h0, resolution, tabulation)
         path.start_tangent = h0
     elif kind == "bend":
+        if tabulation is not None:
+            raise ValueError("a bend's path takes no tabulation (its curve is analytic and "
+                             "tabulates in about 3 ms)")
         path = bend_path(spec["lead_in"], spec["radius"], spec["angle"], spec["after"],
                          toward=spec["toward"], resolution=resolution)
     else:

@@ -149,10 +149,46 @@ class Physics:
         self.feed_scale = 1.0  # this step's scale, in [0, 1]
 
     # ------------------------------------------------------------------ the model
-    def sim_for(self, scene):
+    def holds(self, scene) -> bool:
+        """Whether the model of ``scene`` is among those kept (:meth:`sim_for` would not
+        build one)."""
+        return any(held is scene for held, _ in self._sim_cache)
+
+    def _water(self):
+        from cdslm_gym.sim import WaterOptions
+
+        cfg = self.config
+        return WaterOptions(current=cfg.current) if (cfg.water and self._is_mujoco) else None
+
+    def model_settings(self) -> dict:
+        """Everything besides the scene that this physics' MuJoCo models are built from
+        (the robot, the water of the backend, the drive's physics, the solver), as plain
+        values (exact reprs): the key of a cache of compiled models
+        (:func:`cdslm_gym.courses.cache.model_key`)."""
+        cfg = self.config
+        return {"robot": repr(self.robot), "water": repr(self._water()),
+                "physics": repr(cfg.robot_physics()), "solver": repr(cfg.solver_options())}
+
+    def compile_model(self, scene):
+        """The compiled MuJoCo model of ``scene`` in this physics (what :meth:`sim_for`
+        steps: :func:`~cdslm_gym.sim.model.build_model` of the robot, the scene, the
+        backend's water, the drive's physics and the solver; MuJoCo's autoreset off)."""
+        import mujoco
+
+        from cdslm_gym.sim.model import build_model
+
+        cfg = self.config
+        model = build_model(self.robot, scene, water=self._water(), physics=cfg.robot_physics(),
+                            solver=cfg.solver_options())
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+        return model
+
+    def sim_for(self, scene, model=None):
         """The MuJoCo model of this scene (:class:`~cdslm_gym.sim.CDSLMSim`): built once
-        per scene and kept for the last ``cache_size`` scenes."""
-        from cdslm_gym.sim import CDSLMSim, Scene, WaterOptions
+        per scene and kept for the last ``cache_size`` scenes. ``model``: the scene's
+        compiled model to use instead of building it (read from a cache of models built
+        with the same :meth:`model_settings`; ignored where the scene's is kept)."""
+        from cdslm_gym.sim import CDSLMSim, Scene
 
         cache = self._sim_cache
         for i, (held, sim) in enumerate(cache):
@@ -161,10 +197,10 @@ class Physics:
                 self._sim = sim
                 return sim
         cfg = self.config
-        water = WaterOptions(current=cfg.current) if (cfg.water and self._is_mujoco) else None
-        sim = CDSLMSim(self.robot, Scene() if scene is None else scene, water=water,
-                       physics=cfg.robot_physics(), solver=cfg.solver_options(),
-                       chain=cfg.command_chain)
+        world = Scene() if scene is None else scene
+        sim = CDSLMSim(self.robot, world, water=self._water(), physics=cfg.robot_physics(),
+                       solver=cfg.solver_options(), chain=cfg.command_chain,
+                       model=self.compile_model(world) if model is None else model)
         cache.append((scene, sim))
         while len(cache) > self.cache_size:
             _, old = cache.pop(0)
@@ -187,11 +223,12 @@ class Physics:
 
     # ------------------------------------------------------------------ the world
     def load(self, path: Path, scene=None, max_feed: float | None = None,
-             reference: ReferenceTable | None = None) -> None:
+             reference: ReferenceTable | None = None, model=None) -> None:
         """A new episode in a world: ``path`` (starting at the port), ``scene`` (None:
         free water), ``max_feed`` (m; None: as far as the arm and path allow) and the
         reward's ``reference`` (None: built here, kept for the last world); the arm
-        straight at feed 0, measured."""
+        straight at feed 0, measured. ``model``: the scene's compiled model, as
+        :meth:`sim_for`'s."""
         if np.linalg.norm(path.start) > 1e-9:
             raise ValueError(f"path must start at the entry port (the origin), got start "
                              f"{path.start.tolist()} m; use path.shifted(-path.start)")
@@ -213,7 +250,7 @@ class Physics:
         self._foot_arc = 0.0
         self.diverged = False
         self.feed_limited, self.feed_scale = 0, 1.0
-        sim = self.sim_for(scene)
+        sim = self.sim_for(scene, model)
         self.has_obstacles = bool(scene is not None and scene.obstacles)
         self._view = self._model_view(sim)
         self.model_arrays = self._view["kernel"]

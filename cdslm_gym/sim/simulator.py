@@ -154,7 +154,9 @@ class CDSLMSim:
             The paper's 0.16 s: ``substeps_for(PAPER_CONTROL_PERIOD, solver.timestep)``.
         model: this model, compiled earlier by :func:`~cdslm_gym.sim.model.build_model` from
             the same robot, scene, water, physics and solver (e.g. read back from a course
-            cache's MJB file), instead of building it; default None: built here.
+            cache's MJB file), instead of building it; default None: built here. Where it
+            is given, the start configuration is not checked against the obstacles again
+            (``build_model`` checked it when it compiled the model).
 
     Attributes:
         model, data: the ``mujoco.MjModel`` and ``mujoco.MjData``.
@@ -187,7 +189,8 @@ class CDSLMSim:
         if control_substeps is not None:
             self.solver = replace(self.solver, n_substeps=check_int(
                 "control_substeps", control_substeps, low=1, high=10000))
-        if model is None:
+        compiled_here = model is None
+        if compiled_here:
             model = build_model(self.robot, self.scene, water=water, physics=self.physics,
                                 solver=self.solver)
         elif not isinstance(model, mujoco.MjModel):
@@ -213,7 +216,9 @@ class CDSLMSim:
                            if self.index.drive == "tensioned" else None)
         self._tension_view = None
         self.trajectory: list | None = None
-        self.reset()
+        # build_model checked the start configuration against the scene's obstacles; a
+        # model compiled earlier was checked then (the same model, the same check)
+        self.reset(check_overlap=compiled_here)
 
     # ------------------------------------------------------------------ timing
     @property

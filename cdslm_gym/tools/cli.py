@@ -99,6 +99,12 @@ def _courses_build(argv: list[str]) -> int:
                          "courses)")
     ap.add_argument("--no-verify", action="store_true",
                     help="count existing files as valid without reading them")
+    ap.add_argument("--models", choices=("both", "kinematic", "mujoco", "none"),
+                    default="both",
+                    help="also store each course's compiled MuJoCo model for the env's "
+                         "physics in these backends, as training stores them at first use "
+                         "(a reset that meets a course not in memory then reads it instead "
+                         "of compiling)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     if args.num_courses < 1:
@@ -113,13 +119,16 @@ def _courses_build(argv: list[str]) -> int:
 
     if not args.env_id.startswith("cdslm_gym/ObstacleCourse"):
         ap.error(f"--env-id must be a cdslm_gym/ObstacleCourse id, got {args.env_id!r}")
+    def make(backend):
+        return gym.make(args.env_id, backend=backend, num_courses=args.num_courses,
+                        start_course=args.start_course, course_kind=args.kind,
+                        course_clearance=args.clearance,
+                        course_physics=not args.no_course_physics,
+                        course_cache=True if args.cache_dir is None else args.cache_dir,
+                        course_workers=args.workers)
+
     try:
-        env = gym.make(args.env_id, backend="kinematic", num_courses=args.num_courses,
-                       start_course=args.start_course, course_kind=args.kind,
-                       course_clearance=args.clearance,
-                       course_physics=not args.no_course_physics,
-                       course_cache=True if args.cache_dir is None else args.cache_dir,
-                       course_workers=args.workers)
+        env = make("kinematic")
     except (ValueError, TypeError, gym.error.Error) as exc:
         ap.error(str(exc))
     task = env.unwrapped.task
@@ -128,10 +137,18 @@ def _courses_build(argv: list[str]) -> int:
     print(f"courses {args.start_course} .. {args.start_course + args.num_courses - 1} of "
           f"{args.env_id}, kind {args.kind or 'drawn'}, clearance {args.clearance:g} m")
     report = task.ensure_courses(quiet=args.quiet, verify=not args.no_verify)
-    env.close()
     for index, why in sorted(report.rebuilt.items()):
         print(f"rebuilt course {index}: {why}")
     print(report.summary())
+    backends = {"both": ("kinematic", "mujoco"), "none": ()}.get(args.models, (args.models,))
+    for backend in backends:
+        model_env = env if backend == "kinematic" else make(backend)
+        compiled, kept = model_env.unwrapped.task.ensure_models(
+            quiet=args.quiet, verify=not args.no_verify)
+        print(f"{backend} models: {compiled} compiled, {kept} kept")
+        if model_env is not env:
+            model_env.close()
+    env.close()
     return 0
 
 

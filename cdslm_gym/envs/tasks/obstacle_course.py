@@ -4,6 +4,7 @@ baseline's body in this env's physics (:meth:`ObstacleCourse.baseline_states`)."
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -16,7 +17,7 @@ from gymnasium.utils import EzPickle
 from cdslm_gym.core.paths import Path
 from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.core.validation import check_int, check_real
-from cdslm_gym.courses.cache import CourseCache
+from cdslm_gym.courses.cache import CourseCache, model_key
 from cdslm_gym.envs.base import CDSLMEnv
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
 from cdslm_gym.envs.config import (
@@ -180,6 +181,7 @@ class ObstacleCourse(PathTask):
             self._builder.key_args(), self._builder, robot=env.robot,
             directory=self.course_cache)
         self._ensured = False
+        self._model_keys: dict = {}  # per physics: its models' key in the cache
 
     @property
     def uses_physics_model(self) -> bool:
@@ -220,6 +222,50 @@ class ObstacleCourse(PathTask):
             quiet=(not self.course_progress) if quiet is None else quiet, verify=verify)
         self._ensured = True
         return report
+
+    def ensure_models(self, *, quiet: bool | None = None, verify: bool = False
+                      ) -> tuple[int, int]:
+        """Store in the on-disk cache the compiled model of every course of the pool for
+        this env's physics (:meth:`Physics.model_settings
+        <cdslm_gym.envs.physics.Physics.model_settings>`: backend, water, drive, solver),
+        as the env stores each one at its first use; those already stored are kept
+        (``verify``: read and checked, else counted by their files). Returns ``(compiled,
+        kept)``."""
+        if self._cache is None:
+            raise ValueError("ensure_models needs course_cache (an on-disk cache)")
+        from tqdm.auto import tqdm
+
+        physics, cache = self.env.physics, self._cache
+        key = model_key(physics.model_settings())
+        compiled = kept = 0
+        quiet = (not self.course_progress) if quiet is None else quiet
+        for k in tqdm(self.course_indices(), desc=f"compiling {physics.backend} models",
+                      unit="model", disable=quiet):
+            held = cache.read_model(k, key) is not None if verify else \
+                cache.model_path(k, key).is_file()
+            if held:
+                kept += 1
+                continue
+            cache.store_model(k, key, physics.compile_model(cache.get(k).scene))
+            compiled += 1
+        return compiled, kept
+
+    def initialize_episode(self, physics, rng: np.random.Generator) -> None:
+        """The next course loaded; with an on-disk cache its compiled model too, read
+        from the cache where one was stored for this physics' model settings, else
+        compiled and stored there (a reset that meets a course not in memory then skips
+        MuJoCo's compiler)."""
+        path, scene, max_feed, reference = self.make_world(rng)
+        model = key = None
+        if self._cache is not None and not physics.holds(scene):
+            key = self._model_keys.get(id(physics))
+            if key is None:
+                key = self._model_keys[id(physics)] = model_key(physics.model_settings())
+            model = self._cache.read_model(self.course_index, key)
+        physics.load(path, scene, max_feed, reference, model=model)
+        if key is not None and model is None:  # compiled here: kept for the next miss
+            with contextlib.suppress(OSError):
+                self._cache.store_model(self.course_index, key, physics.sim.model)
 
     def make_world(self, rng: np.random.Generator):
         if self.num_courses is None:

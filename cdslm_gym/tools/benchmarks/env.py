@@ -126,8 +126,9 @@ def vectorised(env_id: str, kwargs: dict, steps: int, n_envs: int = 2, seed: int
 
 def batched(env_id: str, kwargs: dict, steps: int, num_envs: int, seed: int = 0) -> float:
     """Total steps per second of ``gymnasium.make_vec(env_id, num_envs)`` in this process:
-    ours through its vector entry point (:class:`cdslm_gym.envs.vector.TipFollowVectorEnv`),
-    the peer's as a ``SyncVectorEnv``."""
+    ours through its vector entry point (:class:`cdslm_gym.envs.vector.TipFollowVectorEnv`
+    for the kinematic backend, :class:`cdslm_gym.envs.vector_physics.PhysicsVectorEnv`
+    for the physics), the peer's as a ``SyncVectorEnv``."""
     import cdslm_gym  # noqa: F401
 
     mode = "vector_entry_point" if env_id.startswith("cdslm_gym") else "sync"
@@ -321,5 +322,15 @@ def main(argv: list[str] | None = None) -> int:
                                 {"backend": "kinematic", "random_path": True}, 20 * n, k),
             lambda k=k: batched("Reacher-v5", {}, 5 * n, k), R)
         print(f"{'  ... random_path=True':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}")
-    print("\ngoals: kinematic >= Reacher-v5, mujoco >= Ant-v5 (ratio 1p >= 1)")
+    if sizes:  # the physics: the pool's threads (PhysicsVectorEnv) against Ant-v5's sync
+        print(f"\n{'batched physics, one process':<30}{'num_envs':>9}{'steps/s':>11}"
+              f"{'Ant-v5 sync':>17}{'ratio':>8}")
+    for k in sizes:
+        for env_id in ("cdslm_gym/TipFollow-v0", "cdslm_gym/TipFollow-v1"):
+            ours, peer, ratio = paired(
+                lambda k=k, env_id=env_id: batched(env_id, {"backend": "mujoco"}, 2 * n, k),
+                lambda k=k: batched("Ant-v5", {}, 2 * n, k), R)
+            print(f"{env_id:<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}")
+    print("\ngoals: kinematic >= Reacher-v5, mujoco >= Ant-v5 (ratio 1p >= 1); batched "
+          "physics >= 2x Ant-v5")
     return 0
