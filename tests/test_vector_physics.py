@@ -177,3 +177,31 @@ def test_sb3_infos_of_the_batched_env_equal_the_generic_adapters(kw):
     assert ends >= n
     fast.close()
     generic.close()
+
+
+def test_obstacle_course_make_vec_is_batched_in_the_physics_and_equals_single_envs(tmp_path):
+    """ObstacleCourse's vector entry point: the batched physics env for the mujoco
+    backend (a pool of cached courses shared through the disk), equal to a SyncVectorEnv
+    of the same single envs to the bit, autoresets included; the kinematic backend falls
+    back to single envs with a warning naming it."""
+    kw = dict(num_courses=2, course_kind="pipe", course_cache=tmp_path, course_progress=False)
+    batched = gym.make_vec("cdslm_gym/ObstacleCourse-v1", num_envs=3, **kw)
+    assert isinstance(batched, PhysicsVectorEnv)
+    serial = CheckedSyncVectorEnv(_singles(3, "cdslm_gym/ObstacleCourse-v1", **kw),
+                                  autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    _assert_same(batched.reset(seed=4), serial.reset(seed=4), "reset")
+    rng = np.random.default_rng(2)
+    ends = 0
+    for t in range(60):
+        a = rng.uniform(-1.0, 1.0, batched.action_space.shape)
+        a[:, 0] = 1.0
+        got, want = batched.step(a), serial.step(a)
+        _assert_same(got, want, f"step {t}")
+        ends += int(np.sum(got[2] | got[3]))
+    assert ends >= 3
+    batched.close()
+    serial.close()
+    with pytest.warns(UserWarning, match=r"ObstacleCourse with backend='kinematic'.*not batched"):
+        v = gym.make_vec("cdslm_gym/ObstacleCourse-v1", num_envs=2, backend="kinematic", **kw)
+    assert type(v) is CheckedSyncVectorEnv
+    v.close()

@@ -144,6 +144,38 @@ def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
     return CheckedSyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
 
 
+def make_obstacle_course_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
+                                    asynchronous: bool = False, nthread: int | None = None,
+                                    **kwargs) -> VectorEnv:
+    """The vector entry point of ``cdslm_gym/ObstacleCourse-v*``: with the mujoco backend
+    a :class:`~cdslm_gym.envs.vector_physics.PhysicsVectorEnv` (the single envs' MuJoCo
+    steps on ``nthread`` threads, default one per core; every course option, a course
+    cache shared by the arms through the disk); with ``asynchronous=True`` a
+    :class:`CheckedAsyncVectorEnv`. The kinematic backend and rendering are not batched
+    (no numpy batch of the clearance): a :class:`CheckedSyncVectorEnv` of single envs,
+    with a warning naming the option."""
+    num_envs = check_int("num_envs", num_envs, low=1)
+    asynchronous = check_bool("asynchronous", asynchronous)
+    kwargs.setdefault("backend", "mujoco")
+
+    def single():
+        return gym.make("cdslm_gym/ObstacleCourse-v0", max_episode_steps=max_episode_steps,
+                        **kwargs)
+
+    if asynchronous:
+        return CheckedAsyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+    unbatched = [f"{k}={kwargs[k]!r}" for k, v in (("backend", "mujoco"), ("render_mode", None))
+                 if kwargs.get(k, v) != v]
+    if not unbatched:
+        from cdslm_gym.envs.vector_physics import PhysicsVectorEnv
+
+        return PhysicsVectorEnv([single] * num_envs, nthread=nthread)
+    gym.logger.warn(f"cdslm_gym/ObstacleCourse with {', '.join(unbatched)} is not batched: "
+                    f"make_vec returns a SyncVectorEnv of {num_envs} single envs, stepped one "
+                    "after another")
+    return CheckedSyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+
+
 def unbatched_options(kwargs: dict) -> list[str]:
     """The options among ``kwargs`` (``CDSLMEnv``'s, ``backend`` included) that no batched
     vector env takes, as ``"name=value"`` (empty: batched): rendering for either backend;

@@ -449,4 +449,5 @@ for _name in ("course_kind", "course_clearance", "course_physics", "num_courses"
 for _version, _physics in PHYSICS_VERSIONS.items():  # v0, v1: cdslm_gym.envs.config
     register(f"cdslm_gym/ObstacleCourse-{_version}",
              "cdslm_gym.envs.tasks.obstacle_course:ObstacleCourseEnv", kwargs=dict(_physics),
-             backends=("mujoco", "kinematic"), max_episode_steps=400)
+             backends=("mujoco", "kinematic"), max_episode_steps=400,
+             vector_entry_point="cdslm_gym.envs.vector:make_obstacle_course_vector_env")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import tempfile
 import time
 
 import gymnasium as gym
@@ -134,6 +135,9 @@ def batched(env_id: str, kwargs: dict, steps: int, num_envs: int, seed: int = 0)
     mode = "vector_entry_point" if env_id.startswith("cdslm_gym") else "sync"
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode, **kwargs)
     rng = np.random.default_rng(seed)
+    for env in getattr(venv, "envs", ()) if kwargs.get("num_courses") else ():
+        for _ in range(4 * kwargs["num_courses"]):  # each arm's course pool first
+            env.reset()
     venv.reset(seed=seed)
     for _ in range(5):
         venv.step(_policy_action(env_id, venv.action_space, rng))
@@ -331,6 +335,14 @@ def main(argv: list[str] | None = None) -> int:
                 lambda k=k, env_id=env_id: batched(env_id, {"backend": "mujoco"}, 2 * n, k),
                 lambda k=k: batched("Ant-v5", {}, 2 * n, k), R)
             print(f"{env_id:<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}")
+        with tempfile.TemporaryDirectory() as folder:  # the arms share the pool's 4 courses
+            pool = {"backend": "mujoco", "num_courses": 4, "course_cache": folder,
+                    "course_progress": False}
+            ours, peer, ratio = paired(
+                lambda k=k, pool=pool: batched("cdslm_gym/ObstacleCourse-v0", pool, 2 * n, k),
+                lambda k=k: batched("Ant-v5", {}, 2 * n, k), R)
+            print(f"{'cdslm_gym/ObstacleCourse-v0':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}"
+                  f"{ratio:>8.2f}  (num_courses=4)")
     print("\ngoals: kinematic >= Reacher-v5, mujoco >= Ant-v5 (ratio 1p >= 1); batched "
-          "physics >= 2x Ant-v5")
+          "physics >= 2x Ant-v5 (TipFollow), >= 1.5x (ObstacleCourse)")
     return 0
