@@ -417,3 +417,33 @@ def test_bench_env_prints_the_cached_set_rows(tmp_path, capsys):
     assert "0 built" not in out  # nothing was built during the bench: the set was ready
     with pytest.raises(SystemExit):
         cli.main(["bench", "env", "--cached-courses", "0"])
+
+
+def test_background_build_plays_the_same_episodes_and_fills_the_set(tmp_path):
+    """course_build="background": the first reset does not wait for the set; the episodes
+    equal the plain pool's to the bit (a course the env needs first is built on the spot,
+    taken from the workers' queue), and the workers fill in every entry; without a cache
+    the option is refused."""
+    import time
+
+    kw = dict(backend="kinematic", num_courses=4, course_kind="pipe")
+    plain = gym.make("cdslm_gym/ObstacleCourse-v1", **kw)
+    want = _episodes(plain)
+    plain.close()
+    env = gym.make("cdslm_gym/ObstacleCourse-v1", **kw, course_cache=tmp_path,
+                   course_workers=2, course_progress=False, course_build="background")
+    assert _episodes(env) == want
+    task = env.unwrapped.task
+    build = task.background
+    assert build is not None and build.total <= 4
+    deadline = time.monotonic() + 120
+    while build.running and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not build.running and not build.errors
+    assert task.ensure_courses(verify=True, quiet=True).reused == [0, 1, 2, 3]
+    env.close()
+    with pytest.raises(ValueError, match="course_build='background' has no effect without"):
+        ObstacleCourseEnv(backend="kinematic", num_courses=2, course_build="background")
+    with pytest.raises(ValueError, match="course_build must be one of"):
+        ObstacleCourseEnv(backend="kinematic", num_courses=2, course_cache=tmp_path,
+                          course_build="later")

@@ -48,7 +48,7 @@ from cdslm_gym.courses.paths import path_from_dict
 from cdslm_gym.sim.scene import Scene, obstacle_from_dict, to_plain
 from cdslm_gym.tipfollow import ReferenceTable
 
-__all__ = ["FORMAT_VERSION", "CourseCache", "BuildReport", "default_cache_dir",
+__all__ = ["FORMAT_VERSION", "CourseCache", "BuildReport", "BackgroundBuild", "default_cache_dir",
            "set_key", "model_key", "course_to_arrays", "course_from_arrays"]
 
 #: Version of the entry format (and of what an entry means). Bump it whenever an entry
@@ -462,6 +462,18 @@ class CourseCache:
         report.seconds = time.perf_counter() - t0
         return report
 
+    def build_in_background(self, indices: Iterable[int], *,
+                            workers: int | None = None) -> BackgroundBuild:
+        """Start building the missing entries of ``indices`` (no file yet) in ``workers``
+        processes (default ``os.cpu_count()``; the platform's default start method, as
+        :meth:`ensure`'s) and return at once: a :class:`BackgroundBuild` that the caller
+        asks (:meth:`BackgroundBuild.claim`) before it reads an entry, and closes."""
+        indices = [_check_index(i) for i in indices]
+        workers = _check_workers(workers)
+        self._sweep_temporaries()
+        todo = [i for i in dict.fromkeys(indices) if not self.entry_path(i).is_file()]
+        return BackgroundBuild(self, todo, workers)
+
     def _sweep_temporaries(self, age: float = 3600.0) -> None:
         """Remove temporary files older than ``age`` s from the set's folder: left by a
         builder killed while writing (an entry takes well under a second to write, so a
@@ -491,6 +503,64 @@ class CourseCache:
                     bar.update()
         finally:
             bar.close()
+
+
+class BackgroundBuild:
+    """Entries being built by worker processes while their user goes on
+    (:meth:`CourseCache.build_in_background`). Before reading entry ``k`` the user calls
+    :meth:`claim`: a build of ``k`` still queued is taken back (the user builds it
+    itself, as :meth:`CourseCache.get` does for a missing entry), one under way is waited
+    for. :attr:`built` counts the finished builds, :attr:`total` the ones started;
+    :meth:`close` stops the workers (queued builds are dropped; an entry is written
+    atomically, so none is left half-written)."""
+
+    def __init__(self, cache: CourseCache, todo: list[int], workers: int):
+        self.total = len(todo)
+        self.built = 0
+        self.errors: dict[int, BaseException] = {}
+        self._pool = None
+        self._futures: dict = {}
+        if not todo:
+            return
+        self._pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+                                         initializer=_init_worker, initargs=(cache,))
+        for i in todo:
+            fut = self._futures[i] = self._pool.submit(_build_one, i)
+            fut.index = i
+            fut.add_done_callback(self._finished)
+
+    def _finished(self, fut) -> None:
+        if fut.cancelled():
+            return
+        exc = fut.exception()
+        if exc is None:
+            self.built += 1
+        else:
+            self.errors[fut.index] = exc
+
+    def claim(self, index: int) -> None:
+        """Make entry ``index`` the caller's to read: a queued build of it is cancelled
+        (the caller builds it, as :meth:`CourseCache.get` builds a missing entry), a
+        running one waited for. A worker that failed is noted in :attr:`errors` and the
+        caller builds the entry itself (where the course cannot be built, the caller's
+        own build raises the error)."""
+        fut = self._futures.pop(index, None)
+        if fut is not None and not fut.cancel():
+            try:
+                fut.result()
+            except Exception as exc:  # noqa: BLE001 - the caller's build reports it
+                self.errors[index] = exc
+
+    @property
+    def running(self) -> bool:
+        """Whether builds are still queued or under way."""
+        return any(not f.done() for f in self._futures.values())
+
+    def close(self) -> None:
+        """Stop: queued builds dropped, the builds under way finished by their workers."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
 
 
 # ---------------------------------------------------------------------- worker processes

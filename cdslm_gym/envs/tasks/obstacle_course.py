@@ -39,6 +39,13 @@ __all__ = ["ObstacleCourse", "ObstacleCourseEnv", "CourseBuilder", "DEFAULT_COUR
 DEFAULT_COURSE_MEMORY = 64
 
 
+#: ``course_build``: when the pool's missing cached courses are built: all of them at the
+#: first reset, in ``course_workers`` processes, before the episode starts
+#: (``"first_reset"``), or by those processes in the background while the env runs, each
+#: course the env needs first built on the spot (``"background"``).
+COURSE_BUILDS = ("first_reset", "background")
+
+
 def _check_cache_dir(course_cache):
     """``course_cache`` as a folder (str) or None: False / None off, True the default
     folder (:func:`~cdslm_gym.courses.cache.default_cache_dir`), a str or path-like that
@@ -139,7 +146,8 @@ class ObstacleCourse(PathTask):
     def __init__(self, env, *, course_kind: str | None = None, course_clearance: float = 0.01,
                  course_physics: bool = True, num_courses: int | None = None,
                  start_course: int = 0, course_cache=False, course_workers: int | None = None,
-                 course_memory: int | None = None, course_progress: bool = True, **kwargs):
+                 course_memory: int | None = None, course_progress: bool = True,
+                 course_build: str = "first_reset", **kwargs):
         super().__init__(env, **kwargs)
         self.course_physics = check_bool("course_physics", course_physics)
         from cdslm_gym.courses import COURSE_KINDS
@@ -168,6 +176,14 @@ class ObstacleCourse(PathTask):
                                      f"None")
                 check_int(name, value, low=1, high=high)
         self.course_workers = course_workers
+        if course_build not in COURSE_BUILDS:
+            raise ValueError(f"course_build must be one of {COURSE_BUILDS}, got "
+                             f"{course_build!r}")
+        if course_build != "first_reset" and self.course_cache is None:
+            raise ValueError(f"course_build={course_build!r} has no effect without "
+                             "course_cache: pass course_cache=True (or a folder)")
+        self.course_build = course_build
+        self.background = None  # course_build="background": the BackgroundBuild
         self.course_memory = None if self.course_cache is None else (
             min(self.num_courses, DEFAULT_COURSE_MEMORY if course_memory is None
                 else course_memory))
@@ -289,7 +305,14 @@ class ObstacleCourse(PathTask):
             course = courses[k] = self._builder.make(np.random.default_rng(k))
             return course
         if not self._ensured:
-            self.ensure_courses()
+            if self.course_build == "background":  # go on at once, workers fill the set
+                self.background = self._cache.build_in_background(
+                    self.course_indices(), workers=self.course_workers)
+                self._ensured = True
+            else:
+                self.ensure_courses()
+        if self.background is not None:
+            self.background.claim(k)  # its queued build taken back, or its running one awaited
         course = courses[k] = self._cache.get(k)
         while len(courses) > self.course_memory:
             courses.popitem(last=False)
@@ -330,6 +353,8 @@ class ObstacleCourse(PathTask):
         return self._builder.baseline_states(path, reference, max_feed)
 
     def close(self) -> None:
+        if self.background is not None:
+            self.background.close()
         self._builder.close()
 
 
@@ -365,6 +390,7 @@ class ObstacleCourseEnv(CDSLMEnv):
     | course_workers | None | processes that build missing cached courses (``os.cpu_count()``) |
     | course_memory | None | courses kept in memory with their models (64) |
     | course_progress | True | a progress bar while cached courses are built |
+    | course_build | "first_reset" | ``"background"``: missing cached courses built as it runs |
 
     ``num_courses=None`` draws a new course at every reset; an int N trains on a fixed set
     instead, as Procgen's ``num_levels``: each reset picks course ``k = start_course + j``,
@@ -389,6 +415,17 @@ class ObstacleCourseEnv(CDSLMEnv):
     Prebuild a set, e.g. 10,000 courses, with ``cdslm-gym courses build --num-courses
     10000`` (the same arguments as the env's). Training with ``num_courses=10000,
     course_cache=True`` then needs neither the build time nor the memory of 10,000 models.
+    Each course's compiled MuJoCo model is stored beside it for this env's physics and
+    backend at its first use (or ahead by ``courses build``), so that a later reset that
+    meets the course outside memory skips MuJoCo's compiler.
+
+    With ``course_build="background"`` the first reset does not wait for the set: the
+    ``course_workers`` processes build the missing courses while the env runs
+    (``env.unwrapped.task.background``: ``built`` of ``total``), and a reset that meets a
+    course not built yet builds it on the spot (taking it from the workers' queue; one a
+    worker is building is waited for). The episodes are the same as with
+    ``"first_reset"``; the workers share the machine with the env until the set is
+    complete.
     """
 
     task_class = ObstacleCourse
@@ -396,13 +433,14 @@ class ObstacleCourseEnv(CDSLMEnv):
     def __init__(self, *, course_kind: str | None = None, course_clearance: float = 0.01,
                  course_physics: bool = True, num_courses: int | None = None,
                  start_course: int = 0, course_cache=False, course_workers: int | None = None,
-                 course_memory: int | None = None, course_progress: bool = True, **kwargs):
+                 course_memory: int | None = None, course_progress: bool = True,
+                 course_build: str = "first_reset", **kwargs):
         _refuse_path_options(kwargs)
         task_kwargs = dict(course_kind=course_kind, course_clearance=course_clearance,
                            course_physics=course_physics, num_courses=num_courses,
                            start_course=start_course, course_cache=course_cache,
                            course_workers=course_workers, course_memory=course_memory,
-                           course_progress=course_progress)
+                           course_progress=course_progress, course_build=course_build)
         super().__init__(task_kwargs=task_kwargs, **kwargs)
         EzPickle.__init__(self, **task_kwargs, **kwargs)
 
