@@ -205,3 +205,16 @@ def test_obstacle_course_make_vec_is_batched_in_the_physics_and_equals_single_en
         v = gym.make_vec("cdslm_gym/ObstacleCourse-v1", num_envs=2, backend="kinematic", **kw)
     assert type(v) is CheckedSyncVectorEnv
     v.close()
+
+
+def test_a_v1_batch_is_made_of_v1_envs_without_v0s_deprecation_warning():
+    """The vector entry points make each arm under the id of the version whose physics the
+    batch carries: a v1 batch's arms are v1 envs, and nothing warns that v0 is out of
+    date."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        v = gym.make_vec("cdslm_gym/TipFollow-v1", num_envs=2)
+    assert v.envs[0].spec.id == "cdslm_gym/TipFollow-v1"
+    v.close()

@@ -126,8 +126,10 @@ def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
     kwargs.setdefault("backend", "mujoco")  # the registered default
     _check_bools(kwargs)
 
+    env_id = _single_id("TipFollow", kwargs)
+
     def single():
-        return gym.make("cdslm_gym/TipFollow-v0", max_episode_steps=max_episode_steps, **kwargs)
+        return gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
 
     if asynchronous:
         return CheckedAsyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
@@ -144,6 +146,20 @@ def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
     return CheckedSyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
 
 
+def _single_id(name: str, kwargs: dict) -> str:
+    """The id of task ``name`` (``"TipFollow"``) whose version's physics defaults
+    (:data:`~cdslm_gym.envs.config.PHYSICS_VERSIONS`) ``kwargs`` carry, the newest first:
+    the vector entry points make their single envs under it (the registration passes the
+    version's physics in ``kwargs``; naming v0 for a v1 batch would print v0's
+    deprecation warning). Where none matches, v0 (the kwargs set the physics anyway)."""
+    from cdslm_gym.envs.config import PHYSICS_VERSIONS
+
+    for version, physics in reversed(PHYSICS_VERSIONS.items()):
+        if physics and all(kwargs.get(k) == v for k, v in physics.items()):
+            return f"cdslm_gym/{name}-{version}"
+    return f"cdslm_gym/{name}-v0"
+
+
 def make_obstacle_course_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
                                     asynchronous: bool = False, nthread: int | None = None,
                                     **kwargs) -> VectorEnv:
@@ -158,9 +174,10 @@ def make_obstacle_course_vector_env(num_envs: int = 1, *, max_episode_steps: int
     asynchronous = check_bool("asynchronous", asynchronous)
     kwargs.setdefault("backend", "mujoco")
 
+    env_id = _single_id("ObstacleCourse", kwargs)
+
     def single():
-        return gym.make("cdslm_gym/ObstacleCourse-v0", max_episode_steps=max_episode_steps,
-                        **kwargs)
+        return gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
 
     if asynchronous:
         return CheckedAsyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
