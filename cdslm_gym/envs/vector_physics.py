@@ -72,9 +72,14 @@ def _merge_level(num_envs: int, infos: list, rows: list, out: dict) -> dict:
     for i, info in zip(rows, infos, strict=True):
         for key in info:
             present.setdefault(key, []).append(i)
+    position = None  # row -> its place in infos, for keys some envs lack
     for key, where in present.items():
-        values = [infos[rows.index(i)][key] for i in where] if len(where) != len(rows) \
-            else [info[key] for info in infos]
+        if len(where) == len(rows):
+            values = [info[key] for info in infos]
+        else:
+            if position is None:
+                position = {r: j for j, r in enumerate(rows)}
+            values = [infos[position[i]][key] for i in where]
         if isinstance(values[0], dict):
             if not all(isinstance(v, dict) for v in values):
                 raise TypeError(f"info[{key!r}] is a dict in some envs only")
