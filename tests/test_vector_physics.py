@@ -56,18 +56,26 @@ def test_batched_physics_equals_single_envs_to_the_bit(kw):
     batched = PhysicsVectorEnv(_singles(n, **kw), nthread=2)
     serial = CheckedSyncVectorEnv(_singles(n, **kw),
                                   autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
-    _assert_same(batched.reset(seed=3), serial.reset(seed=3), "reset")
     rng = np.random.default_rng(0)
-    dones = 0
-    for t in range(200):
+    # the feed goes on: episodes end
+    assert _lockstep(batched, serial, 3, 200, rng, lambda: rng.uniform(0.3, 1.0, n)) >= n
+
+
+def _lockstep(batched, serial, seed, steps, rng, feed) -> int:
+    """Reset both vector envs with ``seed`` and step them ``steps`` times with the same
+    random actions (the feed column ``feed()``), every return equal to the bit; both
+    closed. Returns the episode ends met."""
+    _assert_same(batched.reset(seed=seed), serial.reset(seed=seed), "reset")
+    ends = 0
+    for t in range(steps):
         a = rng.uniform(-1.0, 1.0, batched.action_space.shape)
-        a[:, 0] = rng.uniform(0.3, 1.0, n)  # the feed goes on: episodes end
+        a[:, 0] = feed()
         got, want = batched.step(a), serial.step(a)
         _assert_same(got, want, f"step {t}")
-        dones += int(np.sum(got[2] | got[3]))
-    assert dones >= n
+        ends += int(np.sum(got[2] | got[3]))
     batched.close()
     serial.close()
+    return ends
 
 
 def test_make_vec_mujoco_is_the_batched_env_and_trains_with_sb3():
@@ -189,18 +197,7 @@ def test_obstacle_course_make_vec_is_batched_in_the_physics_and_equals_single_en
     assert isinstance(batched, PhysicsVectorEnv)
     serial = CheckedSyncVectorEnv(_singles(3, "cdslm_gym/ObstacleCourse-v1", **kw),
                                   autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
-    _assert_same(batched.reset(seed=4), serial.reset(seed=4), "reset")
-    rng = np.random.default_rng(2)
-    ends = 0
-    for t in range(60):
-        a = rng.uniform(-1.0, 1.0, batched.action_space.shape)
-        a[:, 0] = 1.0
-        got, want = batched.step(a), serial.step(a)
-        _assert_same(got, want, f"step {t}")
-        ends += int(np.sum(got[2] | got[3]))
-    assert ends >= 3
-    batched.close()
-    serial.close()
+    assert _lockstep(batched, serial, 4, 60, np.random.default_rng(2), lambda: 1.0) >= 3
     with pytest.warns(UserWarning, match=r"ObstacleCourse with backend='kinematic'.*not batched"):
         v = gym.make_vec("cdslm_gym/ObstacleCourse-v1", num_envs=2, backend="kinematic", **kw)
     assert type(v) is CheckedSyncVectorEnv

@@ -164,6 +164,32 @@ def course_from_arrays(header: Mapping, arrays: Mapping[str, np.ndarray],
                   robot, None, spec, float(header["min_clearance"]), table, extra)
 
 
+def _check_fields(entry: Mapping, want: Mapping, names: tuple[str, ...]) -> None:
+    """StaleEntry where ``entry`` disagrees with ``want`` on one of ``names``."""
+    for name in names:
+        if entry.get(name) != want[name]:
+            raise StaleEntry(f"stale: its {name} {entry.get(name)!r} is not {want[name]!r}")
+
+
+def _write_entry(target: FilePath, text: str, arrays: Mapping[str, np.ndarray], *,
+                 compress: bool) -> None:
+    """``arrays`` with the header ``text`` and their checksum as one ``.npz`` at ``target``,
+    written atomically: a temporary file in its folder, flushed to disk, then
+    ``os.replace`` (removed where anything fails)."""
+    payload = dict(arrays, header=np.array(text), checksum=np.array(_checksum(text, arrays)))
+    fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            (np.savez_compressed if compress else np.savez)(f, **payload)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
 def _checksum(header_text: str, arrays: Mapping[str, np.ndarray]) -> str:
     """BLAKE2b (hex) of the header and every array (name, dtype, shape, bytes), by name."""
     h = hashlib.blake2b(header_text.encode(), digest_size=20)
@@ -242,22 +268,9 @@ class CourseCache:
         header, arrays = course_to_arrays(course)
         text = json.dumps({"entry": self._header(index), "course": to_plain(header)},
                           sort_keys=True, allow_nan=True)
-        payload = dict(arrays, header=np.array(text),
-                       checksum=np.array(_checksum(text, arrays)))
         self.directory.mkdir(parents=True, exist_ok=True)
         self._write_set_file()
-        fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp",
-                                   dir=self.directory)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez_compressed(f, **payload)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+        _write_entry(target, text, arrays, compress=True)
         return target
 
     def _write_set_file(self) -> None:
@@ -286,26 +299,35 @@ class CourseCache:
     def _read(self, index: int) -> tuple[Course, bool]:
         """:meth:`read`, and whether the entry lacks the spline path's dense grid (written
         before entries held it: :meth:`get` rewrites it with the grid)."""
-        arrays = self._read_arrays(self.entry_path(index))
-        text, checksum = arrays.pop("header"), arrays.pop("checksum")
-        if _checksum(text, arrays) != checksum:
-            raise StaleEntry("checksum mismatch (corrupted)")
+        data, arrays = self._read_checked(self.entry_path(index))
         try:
-            data = json.loads(text)
             entry, header = data["entry"], data["course"]
-        except (ValueError, KeyError, TypeError) as exc:
+        except (KeyError, TypeError) as exc:
             raise StaleEntry(f"bad header ({exc})") from None
-        want = self._header(index)
-        for name in ("versions", "set_key", "index", "key_args"):
-            if entry.get(name) != want[name]:
-                raise StaleEntry(f"stale: its {name} {entry.get(name)!r} is not "
-                                 f"{want[name]!r}")
+        _check_fields(entry, self._header(index), ("versions", "set_key", "index", "key_args"))
         try:
             course = course_from_arrays(header, arrays, self.robot)
         except (KeyError, ValueError, TypeError) as exc:
             raise StaleEntry(f"bad course in the entry ({type(exc).__name__}: {exc})") \
                 from None
         return course, header["path"].get("type") == "spline" and "path_params" not in arrays
+
+    @classmethod
+    def _read_checked(cls, p: FilePath) -> tuple[object, dict]:
+        """An entry file's JSON header and its arrays, its checksum checked.
+
+        Raises:
+            FileNotFoundError: no file.
+            StaleEntry: unreadable, without its header or checksum, a checksum that
+                disagrees, or a header that is not JSON."""
+        arrays = cls._read_arrays(p)
+        text, checksum = arrays.pop("header"), arrays.pop("checksum")
+        if _checksum(text, arrays) != checksum:
+            raise StaleEntry("checksum mismatch (corrupted)")
+        try:
+            return json.loads(text), arrays
+        except ValueError as exc:
+            raise StaleEntry(f"bad header ({exc})") from None
 
     @staticmethod
     def _read_arrays(p: FilePath) -> dict:
@@ -379,19 +401,11 @@ class CourseCache:
 
         p = self.model_path(index, model_key)
         try:
-            arrays = self._read_arrays(p)
-            text, checksum = arrays.pop("header"), arrays.pop("checksum")
-            if _checksum(text, arrays) != checksum:
-                raise StaleEntry("checksum mismatch (corrupted)")
-            try:
-                entry = json.loads(text)
-            except ValueError as exc:
-                raise StaleEntry(f"bad header ({exc})") from None
-            want = dict(self._header(index), model_key=model_key)
-            for name in ("versions", "set_key", "index", "model_key"):
-                if entry.get(name) != want[name]:
-                    raise StaleEntry(f"stale: its {name} {entry.get(name)!r} is not "
-                                     f"{want[name]!r}")
+            entry, arrays = self._read_checked(p)
+            if not isinstance(entry, dict):
+                raise StaleEntry(f"bad header ({entry!r})")
+            _check_fields(entry, dict(self._header(index), model_key=model_key),
+                          ("versions", "set_key", "index", "model_key"))
             try:
                 return mujoco.MjModel.from_binary_path(
                     "model.mjb", {"model.mjb": arrays["mjb"].tobytes()})
@@ -414,21 +428,9 @@ class CourseCache:
         target = self.model_path(index, model_key)
         mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
         mujoco.mj_saveModel(model, None, mjb)
-        arrays = {"mjb": mjb}
         text = json.dumps(dict(self._header(index), model_key=model_key), sort_keys=True)
-        payload = dict(arrays, header=np.array(text), checksum=np.array(_checksum(text, arrays)))
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, **payload)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+        _write_entry(target, text, {"mjb": mjb}, compress=False)
         return target
 
     # ------------------------------------------------------------------ sets

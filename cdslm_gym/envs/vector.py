@@ -125,25 +125,38 @@ def make_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
     asynchronous = check_bool("asynchronous", asynchronous)
     kwargs.setdefault("backend", "mujoco")  # the registered default
     _check_bools(kwargs)
+    return _vector_env("TipFollow", num_envs, max_episode_steps, asynchronous, nthread, kwargs,
+                       unbatched_options(kwargs),
+                       lambda: TipFollowVectorEnv(num_envs, max_episode_steps=max_episode_steps,
+                                                  **kwargs))
 
-    env_id = _single_id("TipFollow", kwargs)
+
+def _vector_env(name: str, num_envs: int, max_episode_steps, asynchronous: bool, nthread,
+                kwargs: dict, unbatched: list[str], batch_kinematic=None) -> VectorEnv:
+    """What the vector entry points of task ``name`` share: its single envs (under
+    :func:`_single_id`), a :class:`CheckedAsyncVectorEnv` of them if ``asynchronous``;
+    else, with no ``unbatched`` option, the batched env (the mujoco backend's
+    :class:`~cdslm_gym.envs.vector_physics.PhysicsVectorEnv`, the kinematic one's
+    ``batch_kinematic()``); else a :class:`CheckedSyncVectorEnv` with a warning naming
+    the ``unbatched`` options."""
+    env_id = _single_id(name, kwargs)
 
     def single():
         return gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
 
+    singles = [single] * num_envs
     if asynchronous:
-        return CheckedAsyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
-    unbatched = unbatched_options(kwargs)
+        return CheckedAsyncVectorEnv(singles, autoreset_mode=AutoresetMode.SAME_STEP)
     if not unbatched:
         if kwargs["backend"] == "mujoco":
             from cdslm_gym.envs.vector_physics import PhysicsVectorEnv
 
-            return PhysicsVectorEnv([single] * num_envs, nthread=nthread)
-        return TipFollowVectorEnv(num_envs, max_episode_steps=max_episode_steps, **kwargs)
-    gym.logger.warn(f"cdslm_gym/TipFollow-v0 with {', '.join(unbatched)} is not batched: "
-                    f"make_vec returns a SyncVectorEnv of {num_envs} single envs, stepped "
-                    "one after another")
-    return CheckedSyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+            return PhysicsVectorEnv(singles, nthread=nthread)
+        return batch_kinematic()
+    gym.logger.warn(f"cdslm_gym/{name} with {', '.join(unbatched)} is not batched: make_vec "
+                    f"returns a SyncVectorEnv of {num_envs} single envs, stepped one after "
+                    "another")
+    return CheckedSyncVectorEnv(singles, autoreset_mode=AutoresetMode.SAME_STEP)
 
 
 def _single_id(name: str, kwargs: dict) -> str:
@@ -173,24 +186,10 @@ def make_obstacle_course_vector_env(num_envs: int = 1, *, max_episode_steps: int
     num_envs = check_int("num_envs", num_envs, low=1)
     asynchronous = check_bool("asynchronous", asynchronous)
     kwargs.setdefault("backend", "mujoco")
-
-    env_id = _single_id("ObstacleCourse", kwargs)
-
-    def single():
-        return gym.make(env_id, max_episode_steps=max_episode_steps, **kwargs)
-
-    if asynchronous:
-        return CheckedAsyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
     unbatched = [f"{k}={kwargs[k]!r}" for k, v in (("backend", "mujoco"), ("render_mode", None))
                  if kwargs.get(k, v) != v]
-    if not unbatched:
-        from cdslm_gym.envs.vector_physics import PhysicsVectorEnv
-
-        return PhysicsVectorEnv([single] * num_envs, nthread=nthread)
-    gym.logger.warn(f"cdslm_gym/ObstacleCourse with {', '.join(unbatched)} is not batched: "
-                    f"make_vec returns a SyncVectorEnv of {num_envs} single envs, stepped one "
-                    "after another")
-    return CheckedSyncVectorEnv([single] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP)
+    return _vector_env("ObstacleCourse", num_envs, max_episode_steps, asynchronous, nthread,
+                       kwargs, unbatched)
 
 
 def unbatched_options(kwargs: dict) -> list[str]:

@@ -38,7 +38,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import concatenate, iterate
 
 from cdslm_gym.core.validation import check_int
-from cdslm_gym.envs.vector import CheckedSyncVectorEnv, check_batch
+from cdslm_gym.envs.vector import CheckedSyncVectorEnv, _item, check_batch
 from cdslm_gym.sim.simulator import STEP_BATON
 
 __all__ = ["PhysicsVectorEnv", "default_threads", "merge_infos"]
@@ -125,8 +125,6 @@ def _sb3_value(info: dict, key, infos: list[dict]):
     """An env's ``info[key]`` as :func:`~cdslm_gym.envs.vector.sb3_vec_env` reads it out of
     the batched info: numpy scalars as Python's, nested dicts key by key, and for an env
     without the key the batched array's filler (zero of the first value's type, or None)."""
-    from cdslm_gym.envs.vector import _item
-
     if key in info:
         value = info[key]
         if isinstance(value, dict):
@@ -137,8 +135,6 @@ def _sb3_value(info: dict, key, infos: list[dict]):
 
 def _sb3_filler(first):
     """The batched info's filler for an env without a key whose first value is ``first``."""
-    from cdslm_gym.envs.vector import _item
-
     if isinstance(first, dict):
         return {k: _sb3_filler(first[k]) for k in _sb3_keys([first])}
     return _item(_info_array(1, first)[0])
@@ -248,15 +244,14 @@ class PhysicsVectorEnv(CheckedSyncVectorEnv):
         ``TimeLimit.truncated``."""
         env_infos, finals = self._step_all(actions)
         keys = _sb3_keys(env_infos)
-        final_keys = set(_sb3_keys([f[1] for f in finals if f is not None]))
+        done = [f[1] for f in finals if f is not None]  # the ended envs' last infos
+        final_keys = set(_sb3_keys(done))
         infos = []
         for i, (info, final) in enumerate(zip(env_infos, finals, strict=True)):
             if final is None:
                 d = {k: _sb3_value(info, k, env_infos) for k in keys}
             else:
-                last = final[1]
-                done = [f[1] for f in finals if f is not None]
-                d = {k: _sb3_value(last, k, done) for k in keys if k in final_keys}
+                d = {k: _sb3_value(final[1], k, done) for k in keys if k in final_keys}
                 d["terminal_observation"] = final[0]
                 d["TimeLimit.truncated"] = bool(self._truncations[i] and
                                                 not self._terminations[i])

@@ -197,7 +197,7 @@ class ObstacleCourse(PathTask):
             self._builder.key_args(), self._builder, robot=env.robot,
             directory=self.course_cache)
         self._ensured = False
-        self._model_keys: dict = {}  # per physics: its models' key in the cache
+        self._model_key: str | None = None  # the env's physics' models' key in the cache
 
     @property
     def uses_physics_model(self) -> bool:
@@ -239,6 +239,14 @@ class ObstacleCourse(PathTask):
         self._ensured = True
         return report
 
+    def model_key(self) -> str:
+        """The key under which the cache keeps this env's compiled models
+        (:func:`~cdslm_gym.courses.cache.model_key` of its physics' :meth:`model_settings
+        <cdslm_gym.envs.physics.Physics.model_settings>`; the settings never change)."""
+        if self._model_key is None:
+            self._model_key = model_key(self.env.physics.model_settings())
+        return self._model_key
+
     def ensure_models(self, *, quiet: bool | None = None, verify: bool = False
                       ) -> tuple[int, int]:
         """Store in the on-disk cache the compiled model of every course of the pool for
@@ -252,7 +260,7 @@ class ObstacleCourse(PathTask):
         from tqdm.auto import tqdm
 
         physics, cache = self.env.physics, self._cache
-        key = model_key(physics.model_settings())
+        key = self.model_key()
         compiled = kept = 0
         quiet = (not self.course_progress) if quiet is None else quiet
         for k in tqdm(self.course_indices(), desc=f"compiling {physics.backend} models",
@@ -274,9 +282,7 @@ class ObstacleCourse(PathTask):
         path, scene, max_feed, reference = self.make_world(rng)
         model = key = None
         if self._cache is not None and not physics.holds(scene):
-            key = self._model_keys.get(id(physics))
-            if key is None:
-                key = self._model_keys[id(physics)] = model_key(physics.model_settings())
+            key = self.model_key()
             model = self._cache.read_model(self.course_index, key)
         physics.load(path, scene, max_feed, reference, model=model)
         if key is not None and model is None:  # compiled here: kept for the next miss
