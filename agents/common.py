@@ -10,7 +10,11 @@ needed here. Supported keys: ``n_timesteps``, ``policy``, ``n_envs``, ``normaliz
 ``noise_std`` (``normal`` or ``ornstein-uhlenbeck``), ``lin_<x>`` schedules for
 ``learning_rate``, ``clip_range`` and ``clip_range_vf``, ``train_freq`` as a list, and any
 keyword of the algorithm's constructor. The zoo's wrapper, callback and frame-stack keys
-are rejected with a message (use rl_zoo3 for those).
+are rejected with a message (use rl_zoo3 for those). One key is this project's own (the
+zoo does not read it): ``zero_init_action: true`` sets the policy's last action layer to
+zero before training (:func:`zero_action_layer`), so that the untrained deterministic
+policy outputs exactly 0: in a residual action mode, exactly the base controller (the
+initialisation of residual policy learning, Silver et al. 2018).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import numpy as np
 import yaml
 
 __all__ = ["ALGO_NAMES", "REPO_ROOT", "HYPERPARAMS_DIR", "MONITOR_KEYWORDS", "EnvSetup",
+           "zero_action_layer",
            "Prepared", "algo_class", "bare_env_id", "resolve_env", "load_hyperparams",
            "parse_key_values", "prepare_hyperparams", "make_env", "read_yaml", "check_env_id",
            "check_env_kwargs", "check_model_kwargs",
@@ -155,14 +160,22 @@ def check_env_kwargs(env_id: str, kwargs: Mapping, *, what: str = "env_kwargs") 
 
     entry = gym.spec(bare_env_id(env_id)).entry_point
     creator = load_env_creator(entry) if isinstance(entry, str) else entry
-    try:
-        params = inspect.signature(creator).parameters
-    except (TypeError, ValueError):
-        return
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        return
-    allowed = [n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY,
-                                                         p.POSITIONAL_OR_KEYWORD)]
+    # a class whose __init__ passes **kwargs on takes its bases' keywords too (the task
+    # envs: TipFollowEnv's path-set keywords, then CDSLMEnv's)
+    chain = [c.__init__ for c in creator.__mro__ if "__init__" in vars(c)] \
+        if isinstance(creator, type) else [creator]
+    allowed = []
+    for fn in chain:
+        try:
+            params = inspect.signature(fn).parameters
+        except (TypeError, ValueError):
+            return
+        allowed += [n for n, p in params.items() if n != "self" and n not in allowed and
+                    p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            break
+    else:
+        return  # every __init__ takes **kwargs: nothing to check against
     unknown = [k for k in kwargs if k not in allowed]
     if unknown:
         raise ValueError(f"{what}: {bare_env_id(env_id)} takes no keyword {unknown[0]!r}; "
@@ -345,6 +358,7 @@ class Prepared:
     normalize: dict | None  # VecNormalize kwargs, or None for no normalisation
     env_kwargs: dict
     noise: tuple[str, float] | None = None  # (noise_type, noise_std)
+    zero_init_action: bool = False  # the policy's last action layer set to zero
 
     def action_noise(self, n_actions: int):
         """The SB3 action noise of ``noise_type`` / ``noise_std`` (None without)."""
@@ -420,8 +434,36 @@ def prepare_hyperparams(raw: Mapping) -> Prepared:
         if noise_std is None:
             raise ValueError(f"noise_type {noise_type!r} needs noise_std")
         noise = (noise_type.strip(), float(noise_std))
+    zero_init = hp.pop("zero_init_action", False)
+    if not isinstance(zero_init, bool):
+        raise ValueError(f"zero_init_action must be true or false, got {zero_init!r}")
     hp.setdefault("policy", "MlpPolicy")
-    return Prepared(hp, n_envs, n_timesteps, normalize, env_kwargs, noise)
+    return Prepared(hp, n_envs, n_timesteps, normalize, env_kwargs, noise, zero_init)
+
+
+def zero_action_layer(model) -> None:
+    """Set the last layer of ``model``'s action output to zero (weights and bias): PPO's
+    ``policy.action_net`` (the Gaussian's mean; its log-std stays), SAC's ``actor.mu``
+    (before the tanh squash), TD3's ``actor.mu`` last linear layer (and its target's
+    copy). The deterministic action is then 0 in every state until training moves it."""
+    import torch
+
+    policy = model.policy
+    if hasattr(policy, "action_net"):
+        layers = [policy.action_net]
+    else:
+        mu = policy.actor.mu
+        layers = [mu] if isinstance(mu, torch.nn.Linear) else \
+            [m for m in mu if isinstance(m, torch.nn.Linear)][-1:]
+        target = getattr(policy, "actor_target", None)
+        if target is not None:
+            tmu = target.mu
+            layers += [tmu] if isinstance(tmu, torch.nn.Linear) else \
+                [m for m in tmu if isinstance(m, torch.nn.Linear)][-1:]
+    with torch.no_grad():
+        for layer in layers:
+            layer.weight.zero_()
+            layer.bias.zero_()
 
 
 def check_model_kwargs(algo: str, kwargs: Mapping) -> None:
@@ -436,7 +478,8 @@ def check_model_kwargs(algo: str, kwargs: Mapping) -> None:
     if unknown:
         raise ValueError(f"hyperparameter {unknown[0]!r} is not one of {algo}'s (-params / "
                          f"--hyperparams); it takes {', '.join(sorted(allowed))}, n_envs, "
-                         "n_timesteps, normalize, env_kwargs, noise_type, noise_std")
+                         "n_timesteps, normalize, env_kwargs, noise_type, noise_std, "
+                         "zero_init_action")
 
 
 # ----------------------------------------------------------------------------- provenance

@@ -68,6 +68,7 @@ from agents.common import (
     resolve_env,
     vec_episode_tracking,
     versions,
+    zero_action_layer,
 )
 from agents.runfolder import (
     RunStage,
@@ -423,6 +424,8 @@ def _build(plan: _Plan, run_dir: Path, *, device, eval_freq, eval_episodes, save
         kwargs["action_noise"] = noise
     model = plan.cls(env=env, seed=plan.seed, device=device, verbose=verbose,
                      tensorboard_log=str(run_dir / "tb") if tensorboard else None, **kwargs)
+    if plan.prep.zero_init_action:
+        zero_action_layer(model)
     return model, envs, curve, cbs
 
 

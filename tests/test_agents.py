@@ -311,3 +311,30 @@ def test_obstacle_course_baseline_evaluates(tmp_path):
     rows = ev.evaluate(None, config=REPO_ROOT / "configs" / "obstacle_course_kinematic.yaml",
                        episodes=1, seed=3, out=tmp_path, plots=False)
     assert rows[0]["collisions"] == 0 and rows[0]["success_rate"] == 1
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+def test_zero_init_action_starts_at_the_base_controller(algo, tmp_path):
+    """``zero_init_action: true``: before any update the deterministic action is exactly 0
+    in every state, so that in a residual mode the untrained policy is the baseline to the
+    bit (residual policy learning's initialisation)."""
+    from agents.common import zero_action_layer
+
+    cfg = REPO_ROOT / "configs" / "tipfollow_residual_kinematic.yaml"
+    plan_env = resolve_env(config=cfg, env_kwargs=SHORT)
+    env = plan_env.make()
+    prep = prepare_hyperparams({**TINY[algo], "zero_init_action": True})
+    assert prep.zero_init_action and "zero_init_action" not in prep.model_kwargs
+    model = tr.algo_class(algo)(env=env, seed=0, **{k: v for k, v in prep.model_kwargs.items()
+                                                   if k != "n_envs"})
+    zero_action_layer(model)
+    obs, _ = env.reset(seed=3)
+    for _ in range(15):
+        a = model.predict(obs, deterministic=True)[0]
+        np.testing.assert_array_equal(a, np.zeros_like(a))
+        obs, _, term, trunc, info = env.step(a)
+        np.testing.assert_array_equal(info["residual"], np.zeros_like(a))
+        if term or trunc:
+            break
+    with pytest.raises(ValueError, match="zero_init_action must be true or false"):
+        prepare_hyperparams({"zero_init_action": "yes"})

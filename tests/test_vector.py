@@ -26,8 +26,11 @@ def _singles(n, **kw):
     # random paths: arm i's path from its own seed (seed + i), a new one at each autoreset
     {"random_path": True, "max_feed": 0.1, "max_episode_steps": 400},
     {"random_path": True, "max_feed": None, "max_episode_steps": 37},
+    # a set of 3 paths, 2 kept in memory: the arms share it, paths are drawn again
+    {"random_path": True, "max_feed": 0.1, "max_episode_steps": 400, "num_paths": 3,
+     "path_memory": 2},
 ], ids=["long", "terminated", "truncated", "paper-chain", "random-terminated",
-        "random-truncated"])
+        "random-truncated", "path-set"])
 def test_batched_steps_equal_single_envs(kw):
     """Same actions, same everything: observations, rewards, episode ends, every info key,
     the final observation of a finished episode and the fresh one after it; with random
@@ -55,7 +58,7 @@ def test_batched_steps_equal_single_envs(kw):
             assert (term[i], trunc[i]) == (te, tr)
             assert rew[i] == pytest.approx(r, abs=1e-12)
             src = info["final_info"] if te or tr else info
-            for key in KEYS:
+            for key in KEYS + (("path_index",) if "num_paths" in kw else ()):
                 assert src[key][i] == pytest.approx(inf[key], abs=1e-12), key
             np.testing.assert_allclose(src["tip_position"][i], inf["tip_position"], atol=1e-12)
             if te or tr:

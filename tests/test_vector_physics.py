@@ -46,8 +46,10 @@ def _singles(n, env_id="cdslm_gym/TipFollow-v0", **kw):
     {"action_mode": "residual_terminal", "randomize": "default", "max_feed": 0.12,
      "max_episode_steps": 400},
     {"env_id": "cdslm_gym/TipFollow-v1", "random_path": True, "max_feed": 0.12},
+    {"action_mode": "residual_full", "random_path": True, "num_paths": 3, "max_feed": 0.12,
+     "max_episode_steps": 400},  # a set of paths the arms share
 ], ids=["fixed-terminal", "random-terminal", "fixed-full", "random-full",
-        "residual-randomized", "v1-tensioned"])
+        "residual-randomized", "v1-tensioned", "path-set-residual"])
 def test_batched_physics_equals_single_envs_to_the_bit(kw):
     """N = 4 arms, 200 steps of random actions (several episodes each, autoreset
     included): observations, rewards, episode ends and every info entry (final

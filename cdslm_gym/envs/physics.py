@@ -42,7 +42,8 @@ from cdslm_gym.sim.distance import DistanceQuery, new_hints
 from cdslm_gym.sim.tensioned import TensionedCommand
 from cdslm_gym.tipfollow import FEED_QUANTUM, FeedRecord, ReferenceTable
 
-__all__ = ["Physics", "StepMetrics", "LookaheadTable", "ReferenceArrays", "feed_limit"]
+__all__ = ["Physics", "StepMetrics", "LookaheadTable", "ReferenceArrays", "feed_limit",
+           "build_reference", "path_arrays", "reference_arrays"]
 
 
 class StepMetrics(NamedTuple):
@@ -73,6 +74,80 @@ def _as_slice(index) -> slice | np.ndarray:
     if idx.size and np.all(np.diff(idx) == 1):
         return slice(int(idx[0]), int(idx[-1]) + 1)
     return idx
+
+
+# derived once per path / reference and shared by every physics of the process (weakly:
+# freed with the path or reference), so that a set of paths drawn again and again, or the
+# arms of a batch on one path, build them once
+_PATH_ARRAYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_REFERENCE_ARRAYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_TYPES: dict = {}  # one object per numba type: a world's kernels are found by identity
+
+
+def _interned_type(arrays) -> object:
+    """The numba type of a kernel argument, the same object for equal types."""
+    found = step_kernels.kernel_types(step_kernels.measure, arrays)[0]
+    return _TYPES.setdefault(found, found)
+
+
+def path_arrays(path: Path, stride: int, lookahead_spacing: float
+                ) -> tuple[PathArrays, object]:
+    """``path``'s :class:`PathArrays` for the step's kernels (its distance tables and its
+    :class:`LookaheadTable`: points every ``lookahead_spacing / stride`` m of arc, whose
+    every ``stride``-th row is a lookahead point) and their numba type; made once per
+    path and these settings, and kept while the path lives."""
+    held = _PATH_ARRAYS.get(path)
+    if held is None:
+        held = _PATH_ARRAYS[path] = {}
+    value = held.get((stride, lookahead_spacing))
+    if value is None:
+        ds = lookahead_spacing / stride
+        arcs = np.arange(0.0, path.length, ds)
+        look = LookaheadTable(path.point_at(arcs), 1.0 / ds, stride, arcs.size - 1)
+        arrays = PathArrays(NearTables(*path.near_tables()), path.vertex_arcs, path.vertices,
+                            look)
+        value = held[(stride, lookahead_spacing)] = arrays, _interned_type(arrays)
+    return value
+
+
+def reference_arrays(ref: ReferenceTable) -> tuple[ReferenceArrays, object]:
+    """The per-step interpolation tables of ``ref`` (:class:`ReferenceArrays`) and their
+    numba type, made once per reference (with its ``tip_errors``, where it has none) and
+    kept while it lives."""
+    held = _REFERENCE_ARRAYS.get(ref)
+    if held is None:
+        if getattr(ref, "tip_errors", None) is None:
+            # each reference tip's foot is at its own arc (to ~1e-10 m): the local search
+            # from there is the global distance, 100x cheaper than Path.distance
+            ref.tip_errors = ref.path.closest_near_many(ref.key_points[:, -1],
+                                                        ref.tip_arcs)[0]
+        arrays = ReferenceArrays(
+            np.ascontiguousarray(ref.key_points), np.diff(ref.key_points, axis=0),
+            np.ascontiguousarray(ref.tip_errors, dtype=np.float64), float(ref.feeds[-1]),
+            float(ref.spacing), float(ref.goal_arc))
+        held = _REFERENCE_ARRAYS[ref] = arrays, _interned_type(arrays)
+    return held
+
+
+def build_reference(path: Path, robot: RobotConfig, max_feed: float | None,
+                    resolution: float) -> ReferenceTable:
+    """The reward's reference on ``path``: the exact tip-following's
+    :class:`ReferenceTable` at ``resolution`` m up to ``max_feed`` (None: the arm's whole
+    length), stopped on the grid (spacing L / m) where the path ends first.
+
+    Raises:
+        ValueError: the path ends before the first reference feed.
+    """
+    limit = robot.total_length if max_feed is None else max_feed
+    reach = feed_limit(path, robot)
+    if reach < limit:  # the path ends first: the grid (spacing L / m) stops short
+        link = robot.link_length
+        spacing = link / max(1, int(round(link / resolution)))
+        limit = math.floor(reach / spacing + 1e-9) * spacing
+        if limit <= 0.0:
+            raise ValueError(f"path (length {path.length:.6g} m) ends before the "
+                             f"first reference feed {spacing:.6g} m")
+    return ReferenceTable(path, robot, max_feed=limit, resolution=resolution)
 
 
 class Physics:
@@ -134,8 +209,8 @@ class Physics:
         self._is_mujoco = self.backend == "mujoco"
         # derived once per model / reference and kept with it (weakly: freed with it)
         self._views: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-        self._ref_tables: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-        self._look_cache: list = []  # (path, (path arrays, their numba type))
+        self._ref_type = None  # the numba type of the reference's arrays
+        self._bound_types = None  # (model, path, reference) types of the bound kernel
         self.diverged = False
         self.divergence: SimulationDiverged | None = None
         self.has_obstacles = False
@@ -229,19 +304,8 @@ class Physics:
         reward's ``reference`` (None: built here, kept for the last world); the arm
         straight at feed 0, measured. ``model``: the scene's compiled model, as
         :meth:`sim_for`'s."""
-        if np.linalg.norm(path.start) > 1e-9:
-            raise ValueError(f"path must start at the entry port (the origin), got start "
-                             f"{path.start.tolist()} m; use path.shifted(-path.start)")
-        self.path, self.scene = path, scene
-        self.path_arrays, path_type = self._path_tables(path)
-        self.lookahead_table = self.path_arrays.look
-        ref = self._reference(path, max_feed, reference)
-        self.reference = ref
-        self.max_feed = ref.max_feed
-        act, robot = self.action, self.robot
-        self.command_limits = CommandLimits(act.feed_step, act.allow_retraction, self.max_feed,
-                                     act.max_joint_step, robot.joint_limit, self._terminal,
-                                     FEED_QUANTUM, robot.n_sections, robot.link_length)
+        path_type = self.load_tables(path, max_feed, reference)
+        self.scene = scene
         self.record.reset()
         self.feed = 0.0
         self.q = np.zeros(self.robot.n_joints)
@@ -259,6 +323,27 @@ class Physics:
         self._bind_kernels(path_type)
         self.metrics = self._measure()
 
+    def load_tables(self, path: Path, max_feed: float | None = None,
+                    reference: ReferenceTable | None = None) -> object:
+        """The world's tables without the episode's state (what :meth:`load` does first,
+        and all a batch reads of an arm's world): ``path``, ``path_arrays``,
+        ``reference`` (``reference_arrays``), ``max_feed`` and ``command_limits``, as
+        :meth:`load` describes them. Returns the path arrays' numba type."""
+        if np.linalg.norm(path.start) > 1e-9:
+            raise ValueError(f"path must start at the entry port (the origin), got start "
+                             f"{path.start.tolist()} m; use path.shifted(-path.start)")
+        self.path = path
+        self.path_arrays, path_type = self._path_tables(path)
+        self.lookahead_table = self.path_arrays.look
+        ref = self._reference(path, max_feed, reference)
+        self.reference = ref
+        self.max_feed = ref.max_feed
+        act, robot = self.action, self.robot
+        self.command_limits = CommandLimits(act.feed_step, act.allow_retraction, self.max_feed,
+                                     act.max_joint_step, robot.joint_limit, self._terminal,
+                                     FEED_QUANTUM, robot.n_sections, robot.link_length)
+        return path_type
+
     def _bind_kernels(self, path_type) -> None:
         """The step's two kernels compiled for this world's argument types
         (:func:`step_kernels.compiled_for`: numba's dispatch would type each NamedTuple
@@ -272,6 +357,11 @@ class Physics:
                 feeds, angles, n_rec, np.empty(self.robot.n_joints), self._counts)
             self._measure_types = step_kernels.kernel_types(
                 step_kernels.measure, self.measure_consts, 0.0, self._measure_out_arrays())
+        types = (self._view["kernel_type"], path_type, self._ref_type)
+        last = self._bound_types
+        if last is not None and all(a is b for a, b in zip(types, last, strict=True)):
+            return  # the last world's types (a set of paths, a pool of courses): its kernel
+        self._bound_types = types
         consts, scalar, out = self._measure_types
         sig = (self._view["kernel_type"], path_type, self._ref_type, consts) + (scalar,) * 8 \
             + (out,)
@@ -293,32 +383,9 @@ class Physics:
         if ref is None:
             ref = given
         if ref is None:
-            limit = self.robot.total_length if max_feed is None else max_feed
-            reach = feed_limit(path, self.robot)
-            if reach < limit:  # the path ends first: the grid (spacing L / m) stops short
-                link = self.robot.link_length
-                spacing = link / max(1, int(round(link / self.config.reference_resolution)))
-                limit = math.floor(reach / spacing + 1e-9) * spacing
-                if limit <= 0.0:
-                    raise ValueError(f"path (length {path.length:.6g} m) ends before the "
-                                     f"first reference feed {spacing:.6g} m")
-            ref = ReferenceTable(path, self.robot, max_feed=limit,
-                                 resolution=self.config.reference_resolution)
+            ref = build_reference(path, self.robot, max_feed, self.config.reference_resolution)
             self._ref_cache = {key: ref}  # keep one: random paths would pile up
-        if getattr(ref, "tip_errors", None) is None:
-            # each reference tip's foot is at its own arc (to ~1e-10 m): the local search
-            # from there is the global distance, 100x cheaper than Path.distance
-            ref.tip_errors = path.closest_near_many(ref.key_points[:, -1], ref.tip_arcs)[0]
-        held = self._ref_tables.get(ref)
-        if held is None:  # the per-step interpolation tables, once per reference
-            arrays = ReferenceArrays(
-                np.ascontiguousarray(ref.key_points), np.diff(ref.key_points, axis=0),
-                np.ascontiguousarray(ref.tip_errors, dtype=np.float64), float(ref.feeds[-1]),
-                float(ref.spacing), float(ref.goal_arc))
-            held = self._ref_tables[ref] = arrays, step_kernels.kernel_types(
-                step_kernels.measure, arrays)[0]
-        arrays, self._ref_type = held
-        self.reference_arrays = arrays
+        self.reference_arrays, self._ref_type = reference_arrays(ref)
         return ref
 
     def _model_view(self, sim) -> dict:
@@ -350,27 +417,13 @@ class Physics:
             # the drive's chain, to find the rack rate of a command before giving it
             "planner": (TensionedCommand(sim.model, ix, self.robot, sim.physics,
                                          sim.control_period) if self._limits_rate else None)}
-        view["kernel_type"] = step_kernels.kernel_types(step_kernels.measure, view["kernel"])[0]
+        view["kernel_type"] = _interned_type(view["kernel"])
         return view
 
     def _path_tables(self, path: Path) -> tuple[PathArrays, object]:
         """``path``'s :class:`PathArrays` (its :class:`LookaheadTable` at
-        ``ds = lookahead_spacing / stride``) and their numba type; kept for as many recent
-        paths as models are kept."""
-        cache = self._look_cache
-        for held, value in cache:
-            if held is path:
-                return value
-        stride = self._look_stride
-        ds = self.observation.lookahead_spacing / stride
-        arcs = np.arange(0.0, path.length, ds)
-        look = LookaheadTable(path.point_at(arcs), 1.0 / ds, stride, arcs.size - 1)
-        arrays = PathArrays(NearTables(*path.near_tables()), path.vertex_arcs, path.vertices,
-                            look)
-        value = arrays, step_kernels.kernel_types(step_kernels.measure, arrays)[0]
-        cache.append((path, value))
-        del cache[:-self.cache_size]  # as many as the models kept
-        return value
+        ``ds = lookahead_spacing / stride``) and their numba type: :func:`path_arrays`."""
+        return path_arrays(path, self._look_stride, self.observation.lookahead_spacing)
 
     # ------------------------------------------------------------------ the step
     def step(self, a: np.ndarray) -> tuple[float, int, int]:

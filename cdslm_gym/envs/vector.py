@@ -47,7 +47,7 @@ from numba.typed import List as TypedList
 from cdslm_gym.core.kinematics import link_frames
 from cdslm_gym.core.validation import check_int
 from cdslm_gym.envs import step_kernels
-from cdslm_gym.envs.base import CDSLMEnv, real_array
+from cdslm_gym.envs.base import real_array
 from cdslm_gym.envs.config import check_bool
 from cdslm_gym.envs.step_kernels import Measured, MeasureOut, ModelArrays
 from cdslm_gym.envs.task import REWARD_NAMES, total_reward
@@ -251,15 +251,19 @@ class TipFollowVectorEnv(VectorEnv):
         # One single env holds the validated options, the reference table and the path's
         # tables: the batch reads them, so each idea keeps one home. With random paths,
         # one single env per arm holds that arm's world (its generator, path, reference).
-        self.env = env = CDSLMEnv(**kwargs)
+        from cdslm_gym.envs.tasks.tip_follow import TipFollowEnv
+
+        self.env = env = TipFollowEnv(**kwargs)
         self.random_path = env.task.random_path
-        self._arms = [env] + [CDSLMEnv(**kwargs) for _ in range(self.num_envs - 1)] \
+        self._arms = [env] + [TipFollowEnv(**kwargs) for _ in range(self.num_envs - 1)] \
             if self.random_path else None
         env.reset(seed=0)
         self.physics = env.physics
         if env.physics.has_obstacles:
             raise ValueError("TipFollowVectorEnv batches scenes without obstacles only")
         self._worlds = None  # random paths: the arms' typed lists (_load_worlds)
+        self._path_index = None if env.task.num_paths is None else np.zeros(
+            self.num_envs, dtype=np.int64)  # a set of paths: each arm's (_load_worlds)
         self.single_observation_space = env.observation_space
         self.single_action_space = env.action_space
         self.observation_space = batch_space(env.observation_space, self.num_envs)
@@ -354,6 +358,16 @@ class TipFollowVectorEnv(VectorEnv):
         for arm in self._arms or [self.env]:
             arm.close()
 
+    @staticmethod
+    def _next_world(arm) -> None:
+        """Arm ``arm``'s next world, drawn from its generator as its reset would draw it
+        (:meth:`~cdslm_gym.envs.task.PathTask.make_world`; the batch takes no option that
+        draws more at reset), with the tables the batch reads
+        (:meth:`~cdslm_gym.envs.physics.Physics.load_tables`): the arm's own state is not
+        reset, the batch holds it."""
+        path, _, max_feed, reference = arm.task.make_world(arm.np_random)
+        arm.physics.load_tables(path, max_feed, reference)
+
     def _load_worlds(self, rows) -> None:
         """Random paths: the arms ``rows``' worlds, as their single envs loaded them (the
         command limits, path arrays and reference arrays of each), into the typed lists
@@ -365,12 +379,15 @@ class TipFollowVectorEnv(VectorEnv):
                             "paths": TypedList([x.path_arrays for x in p]),
                             "references": TypedList([x.reference_arrays for x in p]),
                             "max_feed": np.array([x.max_feed for x in p])}
-            return
-        w = self._worlds
-        for i in rows:
-            p = arms[i].physics
-            w["limits"][i], w["paths"][i] = p.command_limits, p.path_arrays
-            w["references"][i], w["max_feed"][i] = p.reference_arrays, p.max_feed
+        else:
+            w = self._worlds
+            for i in rows:
+                p = arms[i].physics
+                w["limits"][i], w["paths"][i] = p.command_limits, p.path_arrays
+                w["references"][i], w["max_feed"][i] = p.reference_arrays, p.max_feed
+        if self._path_index is not None:
+            for i in rows:
+                self._path_index[i] = arms[i].task.path_index
 
     # ------------------------------------------------------------------ the kernels
     def _run(self, kernel, *args) -> None:
@@ -469,6 +486,8 @@ class TipFollowVectorEnv(VectorEnv):
             "limit_clipped": limit_hits, "diverged": np.zeros(N, dtype=bool),
             "is_success": success, "tip_position": self._kp[rows, -1].copy(),
         }
+        if self._path_index is not None:  # a set of paths: each arm's path index
+            values["path_index"] = self._path_index[rows]
         values.update({k: np.asarray(v, dtype=np.float64) for k, v in terms.items()})
         info: dict[str, Any] = {}
         mask = np.ones(N, dtype=bool)
@@ -498,7 +517,7 @@ class TipFollowVectorEnv(VectorEnv):
         # fresh episodes (random paths: each arm's next world, from its own generator)
         if self._worlds is not None:
             for i in done.tolist():
-                self._arms[i].reset()
+                self._next_world(self._arms[i])
             self._load_worlds(done.tolist())
         self._feed[done] = 0.0
         self._q[done] = 0.0

@@ -150,6 +150,15 @@ def batched(env_id: str, kwargs: dict, steps: int, num_envs: int, seed: int = 0)
     return num_envs * n / dt
 
 
+def prebuild_paths(env_id: str, kwargs: dict) -> None:
+    """Draw every path of the set ``kwargs`` ask for (``num_paths``) in this process, so
+    that the batched envs timed after share it built (as a training run's later
+    episodes meet it; the first ``num_paths`` resets pay about 30 ms each)."""
+    env = gym.make(env_id, **kwargs)
+    env.unwrapped.task.ensure_paths()
+    env.close()
+
+
 def physics_share(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> tuple[float, float]:
     """Where one env step's time goes, for a MuJoCo env with a fixed model: ``(physics,
     total)`` in microseconds per step. A rollout of :func:`_policy_action` records the
@@ -326,6 +335,12 @@ def main(argv: list[str] | None = None) -> int:
                                 {"backend": "kinematic", "random_path": True}, 20 * n, k),
             lambda k=k: batched("Reacher-v5", {}, 5 * n, k), R)
         print(f"{'  ... random_path=True':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}")
+        kw = {"backend": "kinematic", "random_path": True, "num_paths": 200}
+        prebuild_paths("cdslm_gym/TipFollow-v0", kw)
+        ours, peer, ratio = paired(
+            lambda k=k, kw=kw: batched("cdslm_gym/TipFollow-v0", kw, 20 * n, k),
+            lambda k=k: batched("Reacher-v5", {}, 5 * n, k), R)
+        print(f"{'  ... num_paths=200':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}")
     if sizes:  # the physics: the pool's threads (PhysicsVectorEnv) against Ant-v5's sync
         print(f"\n{'batched physics, one process':<30}{'num_envs':>9}{'steps/s':>11}"
               f"{'Ant-v5 sync':>17}{'ratio':>8}")

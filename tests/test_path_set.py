@@ -1,0 +1,110 @@
+"""TipFollow's set of random paths (num_paths): path k is the random smooth path of seed k,
+drawn once and kept with its reference; an episode on it is the episode on that path
+given as a fixed path, to the bit."""
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cdslm_gym  # noqa: F401
+from cdslm_gym.core.robot import RobotConfig
+from cdslm_gym.courses import random_smooth_path
+from cdslm_gym.envs.suites import RESERVED_SEED_START
+from cdslm_gym.envs.tasks.tip_follow import path_set
+
+
+def _rollout(env, seed, steps=25):
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(1)
+    out = [obs]
+    for _ in range(steps):
+        a = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        a[0] = 1.0
+        obs, r, term, trunc, inf = env.step(a)
+        out += [obs, np.array([r, inf["tip_error"], inf["reference_tip_error"]])]
+        if term or trunc:
+            break
+    return info, out
+
+
+@pytest.mark.parametrize("backend", ["kinematic", "mujoco"])
+def test_an_episode_on_set_path_k_is_the_episode_on_that_path(backend):
+    env = gym.make("cdslm_gym/TipFollow-v1", backend=backend, random_path=True, num_paths=4,
+                   start_path=20)
+    info, got = _rollout(env, seed=3)
+    k = info["path_index"]
+    assert k in range(20, 24) and env.unwrapped.path_index == k
+    robot = RobotConfig()
+    path = random_smooth_path(np.random.default_rng(k), robot=robot)
+    np.testing.assert_array_equal(env.unwrapped.path.vertices, path.vertices)
+    fixed = gym.make("cdslm_gym/TipFollow-v1", backend=backend, path=path)
+    _, want = _rollout(fixed, seed=3)
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_set_draws_from_the_env_generator_and_is_shared():
+    kw = dict(backend="kinematic", random_path=True, num_paths=5)
+    a, b = (gym.make("cdslm_gym/TipFollow-v0", **kw) for _ in range(2))
+    seen_a = [a.reset(seed=0)[1]["path_index"]] + [a.reset()[1]["path_index"]
+                                                   for _ in range(11)]
+    seen_b = [b.reset(seed=0)[1]["path_index"]] + [b.reset()[1]["path_index"]
+                                                   for _ in range(11)]
+    assert seen_a == seen_b and set(seen_a) <= set(range(5)) and len(set(seen_a)) > 1
+    assert a.unwrapped.task.paths is b.unwrapped.task.paths  # one set per process
+    # a path met again is the same object: no second tip-following
+    first = {}
+    for _ in range(10):
+        _, info = a.reset()
+        k = info["path_index"]
+        assert first.setdefault(k, a.unwrapped.path) is a.unwrapped.path
+
+
+def test_path_memory_keeps_the_last_used_and_draws_the_rest_again():
+    s = path_set(RobotConfig(), 0.6, 5e-4, 2)  # max feed 0.6: a set of this test's own
+    p0, r0 = s.world(900_000)
+    s.world(900_001)
+    assert s.world(900_000)[0] is p0  # used again: now the most recent
+    s.world(900_002)  # lets 900_001 go, the least recently used
+    assert len(s) == 2 and s.built == 3
+    assert s.world(900_000)[0] is p0
+    s.world(900_001)  # drawn again: lets 900_002 go
+    s.world(900_002)  # drawn again: lets 900_000 go
+    assert s.built == 5
+    q0, rq = s.world(900_000)  # the same path, drawn again
+    assert s.built == 6 and q0 is not p0
+    np.testing.assert_array_equal(p0.vertices, q0.vertices)
+    np.testing.assert_array_equal(r0.joint_angles, rq.joint_angles)
+
+
+def test_ensure_paths_draws_the_whole_set_once():
+    env = gym.make("cdslm_gym/TipFollow-v0", backend="kinematic", random_path=True,
+                   num_paths=3, start_path=500)
+    task = env.unwrapped.task
+    assert list(task.path_indices) == [500, 501, 502]
+    task.ensure_paths()
+    assert task.ensure_paths() == 0
+
+
+def test_pickles_with_its_set():
+    env = gym.make("cdslm_gym/TipFollow-v0", backend="kinematic", random_path=True,
+                   num_paths=2, start_path=7).unwrapped
+    clone = pickle.loads(pickle.dumps(env))
+    assert (clone.task.num_paths, clone.task.start_path) == (2, 7)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"num_paths": 3}, "needs random_path=True"),
+    ({"random_path": True, "num_paths": 0}, "num_paths"),
+    ({"random_path": True, "start_path": 5}, "no effect without a path set"),
+    ({"random_path": True, "path_memory": 5}, "no effect without a path set"),
+    ({"random_path": True, "num_paths": 10, "start_path": RESERVED_SEED_START - 5},
+     "reserved for evaluation"),
+    ({"random_path": True, "num_paths": 10, "path_memory": 0}, "path_memory"),
+])
+def test_bad_path_set_arguments_raise_before_any_work(kw, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("cdslm_gym/TipFollow-v0", backend="kinematic", **kw)
