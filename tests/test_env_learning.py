@@ -388,6 +388,8 @@ def test_yaml_config_maps_to_the_new_options():
 @pytest.mark.parametrize("kw", [
     {"action_mode": "residual_terminal", "observe_body": True, "randomize": "default"},
     {"action_mode": "residual_full", "backend": "kinematic", "observe_body": True},
+    {"action_mode": "residual_full", "backend": "kinematic", "observe_body": True,
+     "observe_history": 2},
 ])
 def test_env_checker_passes_for_the_new_modes(kw):
     from gymnasium.utils.env_checker import check_env
@@ -399,7 +401,47 @@ def test_env_checker_passes_for_the_new_modes(kw):
     env.close()
 
 
+@pytest.mark.parametrize("backend, body", [("kinematic", False), ("mujoco", True)])
+def test_observe_history_appends_the_earlier_frames_newest_first(backend, body):
+    """``observe_history=h``: the observation is the plain one (that of the same env
+    without history, to the bit) followed by the h before it, newest first; at reset h
+    copies of the reset observation; the structure names each frame's entries, with the
+    plain entries' bounds."""
+    h = 3
+    kw = {"backend": backend, "observe_body": body, "max_feed": 0.06}
+    env = gym.make("cdslm_gym/TipFollow-v1", observe_history=h, **kw)
+    plain = gym.make("cdslm_gym/TipFollow-v1", **kw)
+    d = plain.observation_space.shape[0]
+    assert env.observation_space.shape == (d * (h + 1),)
+    np.testing.assert_array_equal(env.observation_space.low[d:2 * d], plain.observation_space.low)
+    s, p = env.unwrapped.observation_structure, plain.unwrapped.observation_structure
+    for name, sl in p.items():
+        assert s[name] == sl
+        assert s[f"{name}[t-{h}]"] == slice(sl.start + h * d, sl.stop + h * d)
+    frames = [plain.reset(seed=4)[0]]
+    obs, _ = env.reset(seed=4)
+    np.testing.assert_array_equal(obs, np.tile(frames[0], h + 1))
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        a = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+        obs, _, term, trunc, _ = env.step(a)
+        o, _, pterm, ptrunc, _ = plain.step(a)
+        assert (term, trunc) == (pterm, ptrunc)
+        frames.insert(0, o)
+        want = (frames + [frames[-1]] * h)[:h + 1]
+        np.testing.assert_array_equal(obs, np.concatenate(want))
+        assert env.observation_space.contains(obs)
+        if term or trunc:
+            break
+    with pytest.raises(ValueError, match="observe_history"):
+        gym.make("cdslm_gym/TipFollow-v1", backend="kinematic", observe_history=17)
+
+
 def test_vector_env_falls_back_for_the_new_options():
+    with pytest.warns(UserWarning, match="observe_history=2 is not batched"):
+        venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
+                            observe_history=2)
+    venv.close()
     with pytest.warns(UserWarning, match="observe_body=True is not batched"):
         venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
                             observe_body=True)

@@ -193,3 +193,22 @@ def test_every_version_and_backend_id_runs_its_tasks_cases():
     assert len({tuple(v) for v in names.values()}) == 1 and names["cdslm_gym/TipFollow-v0"]
     reach = {c.name for c in suite_cases("heldout", "cdslm_gym/Reach-v1")}
     assert reach.isdisjoint(names["cdslm_gym/TipFollow-v0"])
+
+
+def test_a_training_path_set_never_reaches_the_suite():
+    """A run trained on ``num_paths`` evaluates the suite's own paths: each path case
+    turns the set off (its random case draws from the reserved reset seed, not the set)."""
+    import gymnasium as gym
+
+    (c,) = [c for c in HELDOUT if c.name == "random-10000100"]
+    trained = {"backend": "kinematic", "random_path": True, "num_paths": 5}
+    env = gym.make(c.env_id, **{**trained, **c.overrides()})
+    _, info = env.reset(seed=c.seed)
+    assert "path_index" not in info and env.unwrapped.task.paths is None
+    plain = gym.make(c.env_id, backend="kinematic", **c.overrides())
+    plain.reset(seed=c.seed)
+    np.testing.assert_array_equal(env.unwrapped.path.vertices, plain.unwrapped.path.vertices)
+    fixed = HELDOUT[0]
+    env = gym.make(fixed.env_id, **{**trained, **fixed.overrides()})
+    env.reset(seed=fixed.seed)
+    np.testing.assert_array_equal(env.unwrapped.path.vertices, fixed.path().vertices)

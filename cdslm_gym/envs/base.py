@@ -157,6 +157,13 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     ``max(ctrl - ten_length, 0)`` (rest length less length), in the kinematic backend the
     geometric slack of the commanded angles.
 
+    With ``observe_history=k`` (0 to 16) the observation above (one frame) is followed by
+    the frames of the k steps before, the most recent first (at reset, k copies of the
+    reset frame, as Gymnasium's ``FrameStackObservation(padding_type="reset")``), their
+    entries named ``{name}[t-1]`` .. ``{name}[t-k]`` in ``observation_structure``: what a
+    memoryless policy needs to see a load's trend (RL Zoo's ``frame_stack``, inside the env
+    so that training, evaluation and the shipped policies see the same observation).
+
     ## Rewards
     ``reward = reward_tip + reward_body + reward_progress + reward_collision + reward_limit
     + reward_ctrl`` with
@@ -245,6 +252,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | lookahead_spacing | 0.02 | m between them |
     | clearance_radius | 0.05 | m, clearances are capped there |
     | observe_body | False | append the body observation |
+    | observe_history | 0 | append the last k steps' observations, most recent first |
 
     Reward (``reward=``, :class:`~cdslm_gym.envs.config.RewardConfig`): tip_weight=0.2,
     body_weight=0.1, progress_weight=1.0, collision_weight=10.0, limit_weight=0.1,
@@ -300,6 +308,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
                  progress_tolerance: float = 0.02,
                  terminate_on_collision: bool = True, terminate_on_divergence: bool = True,
                  clearance_radius: float = 0.05, observe_body: bool = False,
+                 observe_history: int = 0,
                  water: bool = True, current=(0.0, 0.0, 0.0),
                  drive: str = "pair", command_chain: str = "universal",
                  drive_options: dict | None = None, timestep: float = 0.004,
@@ -380,6 +389,12 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
             start += entry.size
             low += [entry.low] * entry.size
             high += [entry.high] * entry.size
+        for k in range(1, self.observe_history + 1):  # the earlier steps' frames
+            for entry in entries:
+                self.observation_structure[f"{entry.name}[t-{k}]"] = slice(
+                    start, start + entry.size)
+                start += entry.size
+        low, high = low * (self.observe_history + 1), high * (self.observe_history + 1)
         self.observation_space = spaces.Box(np.array(low, np.float32),
                                             np.array(high, np.float32), (start,), np.float32)
 
@@ -457,6 +472,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         self._state_ready = True
         self._terminated = self._warned_terminated = False
         obs = self._observation()
+        if self._history is not None:
+            obs = self._stacked(obs, fresh=True)
         info = self._info(physics.metrics, dict.fromkeys(self.task.reward_names, 0.0), 0, 0)
         if draw is not None:
             info["physics_draw"] = draw
@@ -484,6 +501,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
             terminated, success = task.get_termination(physics)
             self._terminated = self._terminated or terminated
             obs = self._observation() if self.observe_body else task.get_observation(physics)
+            if self._history is not None:
+                obs = self._stacked(obs)
             info = self._info(m, terms, clipped, limit_hits)
             info["is_success"] = success
             if self.render_mode == "human":
@@ -506,6 +525,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         obs = self.task.get_observation(physics).copy()
         if self.observe_body:  # the last finite state's (the data may hold NaN)
             obs = np.concatenate([obs, self._body_obs])
+        if self._history is not None:
+            obs = self._stacked(obs)
         return obs, reward, True, False, info
 
     def _warn_terminated(self) -> None:

@@ -275,12 +275,14 @@ class ObservationConfig:
     | lookahead_spacing | 0.02 | m | (0, 1], arc between them |
     | clearance_radius | 0.05 | m | (0, 10], clearances are capped there |
     | observe_body | False | - | append the whole body's entries (the env's Body Observation) |
+    | observe_history | 0 | - | [0, 16], earlier steps' observations appended (most recent first) |
     """
 
     n_lookahead: int = 5
     lookahead_spacing: float = 0.02
     clearance_radius: float = 0.05
     observe_body: bool = False
+    observe_history: int = 0
 
     def __post_init__(self):
         object.__setattr__(self, "n_lookahead",
@@ -290,6 +292,8 @@ class ObservationConfig:
         object.__setattr__(self, "clearance_radius", check_real(
             "clearance_radius", self.clearance_radius, low=0.0, high=10.0, low_open=True))
         object.__setattr__(self, "observe_body", check_bool("observe_body", self.observe_body))
+        object.__setattr__(self, "observe_history", check_int(
+            "observe_history", self.observe_history, low=0, high=16))
 
 
 @dataclass(frozen=True)

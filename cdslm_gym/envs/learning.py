@@ -1,7 +1,8 @@
 """The env's learning features (issue #14), joined to :class:`~cdslm_gym.envs.CDSLMEnv`
 as a mixin: the residual modes' step (:mod:`cdslm_gym.envs.residual`), the body
-observation appended to the task's (``observe_body``) and the physics' randomization per
-reset (:mod:`cdslm_gym.envs.randomization`). Each is off by default and then costs the
+observation appended to the task's (``observe_body``), the earlier steps' observations
+(``observe_history``) and the physics' randomization per reset
+(:mod:`cdslm_gym.envs.randomization`). Each is off by default and then costs the
 default step one attribute test.
 """
 
@@ -31,6 +32,16 @@ class LearningFeatures:
                                           n_joints=self.robot.n_joints)
                           if act.residual else None)
         self._body_obs = None  # the last finite state's body observation (observe_body)
+        self._history = None if self.observe_history == 0 else []  # newest first
+
+    def _stacked(self, obs: np.ndarray, fresh: bool = False) -> np.ndarray:
+        """``observe_history`` = h > 0: ``obs`` followed by the h observations before it,
+        the most recent first (at reset, ``fresh``: h copies of the reset observation, as
+        Gymnasium's ``FrameStackObservation(padding_type="reset")``)."""
+        frame = np.array(obs, dtype=np.float32)  # a copy: the kernels reuse their buffers
+        h = self.observe_history
+        self._history = [frame] * (h + 1) if fresh else [frame] + self._history[:h]
+        return np.concatenate(self._history)
 
     def _residual_command(self, a: np.ndarray):
         """The physics stepped in a residual mode: the command is the exact baseline's
