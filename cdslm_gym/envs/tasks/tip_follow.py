@@ -15,6 +15,7 @@ from cdslm_gym.envs.config import PHYSICS_VERSIONS
 from cdslm_gym.envs.physics import build_reference
 from cdslm_gym.envs.suites import RESERVED_SEED_START
 from cdslm_gym.envs.task import PathTask, register
+from cdslm_gym.tipfollow import ReferenceTable
 
 __all__ = ["TipFollow", "TipFollowEnv", "PathSet", "path_set"]
 
@@ -27,8 +28,8 @@ class PathSet:
     :class:`~cdslm_gym.tipfollow.ReferenceTable` up to the episode's ``max_feed`` at
     ``resolution`` (what a fresh random path's reset builds, about 30 ms per path).
 
-    The most recently used ``memory`` paths are kept (about 1 MB each: the spline's tables
-    and the reference); a path let go is drawn again, the same to the bit, when it is met
+    The most recently used ``memory`` paths are kept (about 1.7 MB each: the spline's
+    tables, the reference and the step's path tables); a path let go is drawn again, the same to the bit, when it is met
     again. The envs of one process share one set per robot, max feed and resolution
     (:func:`path_set`), so that the arms of a batch build each path once."""
 
@@ -47,8 +48,14 @@ class PathSet:
         from cdslm_gym.courses import random_smooth_path
 
         path = random_smooth_path(np.random.default_rng(k), robot=self.robot)
-        held = self._worlds[k] = (path, build_reference(path, self.robot, self.max_feed,
-                                                        self.resolution))
+        ref = build_reference(path, self.robot, self.max_feed, self.resolution)
+        # the same tables without the follower's solved records (1.2 MB of the 3 a path
+        # would keep): its fresh follower solves on demand what is asked of it later
+        ref = ReferenceTable.from_arrays(path, self.robot, max_feed=ref.max_feed,
+                                         spacing=ref.spacing, feeds=ref.feeds,
+                                         joint_angles=ref.joint_angles,
+                                         key_points=ref.key_points, tip_arcs=ref.tip_arcs)
+        held = self._worlds[k] = (path, ref)
         self.built += 1
         while len(self._worlds) > self.memory:
             self._worlds.popitem(last=False)
@@ -163,7 +170,7 @@ class TipFollowEnv(CDSLMEnv):
     |----------|---------|---------|
     | num_paths | None | None: a new random path at every reset; N: a fixed set of N |
     | start_path | 0 | the set's first path index, >= 0 |
-    | path_memory | None | paths kept in memory (None: all N, about 1 MB each) |
+    | path_memory | None | paths kept in memory (None: all N, about 1.7 MB each) |
 
     With ``random_path=True, num_paths=N`` each reset picks path ``k = start_path + j``, j
     uniform in [0, N) from the env's generator, path k being
