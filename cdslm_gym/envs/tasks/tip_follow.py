@@ -29,8 +29,8 @@ class PathSet:
     ``resolution`` (what a fresh random path's reset builds, about 30 ms per path).
 
     The most recently used ``memory`` paths are kept (about 1.7 MB each: the spline's
-    tables, the reference and the step's path tables); a path let go is drawn again, the same to the bit, when it is met
-    again. The envs of one process share one set per robot, max feed and resolution
+    tables, the reference and the step's path tables); a path let go is drawn again, the
+    same to the bit, when it is met again. The envs of one process share one set per robot, max feed and resolution
     (:func:`path_set`), so that the arms of a batch build each path once."""
 
     def __init__(self, robot: RobotConfig, max_feed: float, resolution: float, memory: int):

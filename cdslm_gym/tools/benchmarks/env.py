@@ -344,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         fixed = {"backend": "kinematic"}
         ours, peer, ratio = paired(  # the goal's comparison: the set beside the fixed path
             lambda k=k, kw=kw: batched("cdslm_gym/TipFollow-v0", kw, 20 * n, k),
-            lambda k=k: batched("cdslm_gym/TipFollow-v0", fixed, 20 * n, k), R)
+            lambda k=k, fixed=fixed: batched("cdslm_gym/TipFollow-v0", fixed, 20 * n, k), R)
         print(f"{'  ... num_paths=200 / fixed':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}{ratio:>8.2f}"
               "  (the fixed-path batched env in the peer's column)")
     if sizes:  # the physics: the pool's threads (PhysicsVectorEnv) against Ant-v5's sync
