@@ -30,8 +30,9 @@ class PathSet:
 
     The most recently used ``memory`` paths are kept (about 1.7 MB each: the spline's
     tables, the reference and the step's path tables); a path let go is drawn again, the
-    same to the bit, when it is met again. The envs of one process share one set per robot, max feed and resolution
-    (:func:`path_set`), so that the arms of a batch build each path once."""
+    same to the bit, when it is met again. The envs of one process share one set per
+    robot, max feed and resolution (:func:`path_set`), so that the arms of a batch build
+    each path once."""
 
     def __init__(self, robot: RobotConfig, max_feed: float, resolution: float, memory: int):
         self.robot, self.max_feed, self.resolution = robot, float(max_feed), float(resolution)
