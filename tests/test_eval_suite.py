@@ -48,6 +48,8 @@ def test_training_never_reaches_the_reserved_range():
         kw = (yaml.safe_load(open(name)) or {}).get("env_kwargs") or {}
         if kw.get("num_courses") is not None:
             assert kw.get("start_course", 0) + kw["num_courses"] <= RESERVED_SEED_START, name
+        if kw.get("num_paths") is not None:  # the env refuses it too; the configs stay clear
+            assert kw.get("start_path", 0) + kw["num_paths"] <= RESERVED_SEED_START, name
     n_envs = max(int(hp.get("n_envs", 1)) for f in HYPERPARAMS_DIR.glob("*.yml")
                  for hp in yaml.safe_load(f.read_text()).values() if isinstance(hp, dict))
     import inspect

@@ -75,3 +75,21 @@ def test_compensated_peer_adds_nothing_to_the_tensioned_drives_own_feed_forward(
     ref = np.full(phys.q.shape, 0.1)
     np.testing.assert_array_equal(peer.correction(phys, 0.1, ref), np.zeros_like(ref))
     env.close()
+
+
+def test_retimed_peer_is_the_baseline_at_lead_zero_and_beats_it_on_v1():
+    """lead 0: the full-mode baseline's actions to the bit; the default lead (-0.075, swept
+    on training paths 1-4) below the open-loop baseline on training path 1 of the -v1
+    physics (0.281 -> 0.17 mm measured); a lead outside [-1, 1] refused."""
+    from cdslm_gym.envs import RetimedPeer
+
+    path = random_smooth_path(np.random.default_rng(1))
+    env = gym.make("cdslm_gym/TipFollow-v1", path=path, action_mode="full")
+    base_actions, base_errors = rollout(env, YardstickPolicy(env))
+    actions, _ = rollout(env, RetimedPeer(env, lead=0.0))
+    np.testing.assert_array_equal(actions, base_actions)
+    _, errors = rollout(env, RetimedPeer(env))
+    rmse, base = (np.sqrt(np.mean(e ** 2)) for e in (errors, base_errors))
+    assert rmse < 0.8 * base
+    with pytest.raises(ValueError, match="lead"):
+        RetimedPeer(env, lead=1.5)

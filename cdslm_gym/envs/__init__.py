@@ -23,7 +23,14 @@ from gymnasium.envs.registration import register, registry
 
 from cdslm_gym.envs.base import CDSLMEnv, StepMetrics
 from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig, RewardConfig
-from cdslm_gym.envs.peers import PEERS, CompensatedPeer, IntegralPeer, PeerPolicy, make_peer
+from cdslm_gym.envs.peers import (
+    PEERS,
+    CompensatedPeer,
+    IntegralPeer,
+    PeerPolicy,
+    RetimedPeer,
+    make_peer,
+)
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.suites import RESERVED_SEED_START, SUITES, EvalCase, suite_cases
 from cdslm_gym.envs.task import TASK_IDS, TASK_SPECS, PathTask, Task
@@ -36,7 +43,7 @@ __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_
            "register_envs", "Physics", "Task", "PathTask", "TipFollow", "ObstacleCourse",
            "Reach", "ReachEnv",
            "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
-           "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "make_peer",
+           "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "RetimedPeer", "make_peer",
            "SUITES", "EvalCase", "suite_cases", "RESERVED_SEED_START"]
 
 # one per task, the mujoco backend by default, v0 (the ids agents' configs cover)

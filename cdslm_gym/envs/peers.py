@@ -34,8 +34,20 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   on top of it counted the load twice (20.5 mm pooled on the held-out suite against the
   baseline's 0.29 mm, measured before this rule).
 
-Neither reads the path ahead of the reference beyond what the baseline reads; both read
-the env's state (feed, path, commanded angles) as the baseline does.
+* :class:`RetimedPeer` (``"retimed"``): open-loop, the baseline's step retimed for the
+  drive: every free joint commanded ``theta_ref(feed') + lead (theta_ref(feed') -
+  theta_ref(feed))``, a fraction ``lead`` of the reference's own step added (a negative
+  lead: less than the step). The default ``lead`` = -0.075 was swept on four *training*
+  paths (``random_smooth_path(default_rng(k))``, k = 1..4, the -v1 defaults: tensioned
+  drive, 0.16 s): tip RMSE 0.301 / 0.219 / 0.212 / 0.234 / 0.336 mm at lead 0 / -0.05 /
+  -0.075 / -0.1 / -0.15, and 0.57 / 0.87 mm at +0.1 / +0.2: within a control period the
+  tensioned drive carries each joint a little past its new command when the sample is
+  taken, so a command short of the step lands nearer the reference. Zero in the
+  kinematic backend (the joints are where commanded). It reads nothing the baseline does
+  not.
+
+None reads the path ahead of the reference beyond what the baseline reads; all read the
+env's state (feed, path, commanded angles) as the baseline does.
 """
 
 from __future__ import annotations
@@ -48,7 +60,7 @@ from cdslm_gym.envs.baseline import baseline_follower
 from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
-           "make_peer", "reference_step", "closed_loop_action"]
+           "RetimedPeer", "make_peer", "reference_step", "closed_loop_action"]
 
 
 def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
@@ -231,8 +243,27 @@ class CompensatedPeer(PeerPolicy):
         return cmd - reference
 
 
+class RetimedPeer(PeerPolicy):
+    """The exact baseline's step retimed for the drive (module docstring): each free
+    joint commanded ``theta_ref(feed') + lead (theta_ref(feed') - theta_ref(feed))``.
+    ``lead``: the fraction of the reference's step added, in [-1, 1]; default -0.075
+    (swept on training paths of the -v1 physics)."""
+
+    name = "retimed"
+
+    def __init__(self, env, *, lead: float = -0.075):
+        super().__init__(env)
+        self.lead = check_real("lead", lead, low=-1.0, high=1.0)
+
+    def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        if physics.backend != "mujoco":
+            return np.zeros_like(reference)  # the joints are where commanded
+        step = reference - self.follower().joint_angles(physics.feed)
+        return np.where(np.repeat(physics.sim.free_sections(feed), 2), self.lead * step, 0.0)
+
+
 #: The peers by name (``agents.evaluate --model peer:<name>``).
-PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer}
+PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer, "retimed": RetimedPeer}
 
 
 def make_peer(name: str, env, **kwargs) -> PeerPolicy:
