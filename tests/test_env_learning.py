@@ -89,16 +89,17 @@ def test_residual_scale_maps_as_documented():
 
 
 
-@pytest.mark.parametrize("env_id, kw", [
-    ("cdslm_gym/TipFollow-v0", {"random_path": True}),
-    ("cdslm_gym/TipFollow-v1", {"random_path": True, "randomize": "default"}),
+@pytest.mark.parametrize("env_id, kw, base", [
+    ("cdslm_gym/TipFollow-v0", {"random_path": True}, "integral"),
+    ("cdslm_gym/TipFollow-v1", {"random_path": True, "randomize": "default"}, "integral"),
+    ("cdslm_gym/TipFollow-v1", {"random_path": True}, "retimed"),
 ])
-def test_zero_residual_on_the_integral_base_is_the_integral_peer_to_the_bit(env_id, kw):
-    from cdslm_gym.envs.peers import IntegralPeer
+def test_zero_residual_on_a_peer_base_is_that_peer_to_the_bit(env_id, kw, base):
+    from cdslm_gym.envs.peers import make_peer
 
     plain = gym.make(env_id, action_mode="full", **kw)
-    resid = gym.make(env_id, action_mode="residual_full", residual_base="integral", **kw)
-    peer = IntegralPeer(plain)
+    resid = gym.make(env_id, action_mode="residual_full", residual_base=base, **kw)
+    peer = make_peer(base, plain)
     zero = np.zeros(resid.action_space.shape)
     for seed in (5, 6):  # two episodes: the integral starts afresh
         o1, _ = plain.reset(seed=seed)
@@ -113,7 +114,9 @@ def test_zero_residual_on_the_integral_base_is_the_integral_peer_to_the_bit(env_
             assert (te1, tr1, i1["tip_error"]) == (te2, tr2, i2["tip_error"])
             if te1 or tr1:
                 break
-        assert t > 20 and np.any(peer.integral != 0.0)
+        assert t > 20
+        if base == "integral":
+            assert np.any(peer.integral != 0.0)
     # and the base matters: the peer's tip error differs from the open-loop baseline's
     exact = gym.make(env_id, action_mode="residual_full", **kw)
     exact.reset(seed=6)

@@ -116,7 +116,9 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     max_joint_step`` rad. With ``residual_base="integral"`` (``"residual_full"`` only)
     ``b`` is the closed-loop integral peer's action (:class:`~cdslm_gym.envs.peers.
     IntegralPeer`: the exact baseline plus an integral term, gain 0.2 per step, on each
-    joint's measured error) and a zero correction is that peer to the bit.
+    joint's measured error) and a zero correction is that peer to the bit; with
+    ``residual_base="retimed"`` the retimed peer's (:class:`~cdslm_gym.envs.peers.
+    RetimedPeer`: the baseline's step shortened by 7.5 % for the drive), likewise.
 
     A zero correction is the baseline to the bit (:class:`~cdslm_gym.envs.baseline.
     YardstickPolicy` in the plain mode). ``info["baseline_action"]`` and
@@ -242,7 +244,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | allow_retraction | False | the feed action spans [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | or ``"full"``, ``"residual_terminal"``, ``"residual_full"`` |
     | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
-    | residual_base | ``"exact"`` | or ``"integral"`` (the integral peer; ``"residual_full"``) |
+    | residual_base | ``"exact"`` | or ``"integral"``, ``"retimed"`` (peers; ``"residual_full"``) |
 
     Observation (``observation=``, :class:`~cdslm_gym.envs.config.ObservationConfig`):
 

@@ -27,7 +27,7 @@ __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
 ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
 #: What a residual mode's correction is added to: the open-loop exact baseline or the
 #: closed-loop integral peer (:mod:`cdslm_gym.envs.residual`).
-RESIDUAL_BASES = ("exact", "integral")
+RESIDUAL_BASES = ("exact", "integral", "retimed")
 
 
 def check_bool(name: str, value) -> bool:
@@ -307,7 +307,7 @@ class ActionConfig:
     | allow_retraction | False | - | a bool: the feed in [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | - | one of :data:`ACTION_MODES` (below) |
     | residual_scale | 0.25 | - | (0, 2], a residual mode's +-1 correction in plain units |
-    | residual_base | ``"exact"`` | - | ``"exact"`` or ``"integral"`` (``"residual_full"`` only) |
+    | residual_base | ``"exact"`` | - | ``"exact"``, ``"integral"``, ``"retimed"`` (below) |
 
     ``action_mode``: ``"terminal"`` (the feed and the terminal pair, the body replayed),
     ``"full"`` (the feed and all 2n joints), or their residual forms
@@ -319,7 +319,9 @@ class ActionConfig:
     retraction), a joint by ``residual_scale * max_joint_step`` rad. ``residual_base``:
     ``"exact"`` adds the correction to the open-loop exact baseline's action,
     ``"integral"`` to the closed-loop integral peer's (:class:`~cdslm_gym.envs.peers.
-    IntegralPeer`, ``ki`` 0.2), which commands every joint: ``"residual_full"`` only.
+    IntegralPeer`, ``ki`` 0.2), ``"retimed"`` to the retimed peer's
+    (:class:`~cdslm_gym.envs.peers.RetimedPeer`, ``lead`` -0.075); both command every
+    joint: ``"residual_full"`` only.
     """
 
     feed_step: float = 0.006
@@ -334,7 +336,7 @@ class ActionConfig:
         _choice("residual_base", self.residual_base, RESIDUAL_BASES)
         if self.residual_base != "exact" and self.action_mode != "residual_full":
             raise ValueError(f"residual_base = {self.residual_base!r} needs "
-                             f"action_mode='residual_full' (the integral peer commands "
+                             f"action_mode='residual_full' (the peer commands "
                              f"every joint), got action_mode={self.action_mode!r}")
         object.__setattr__(self, "residual_scale", check_real(
             "residual_scale", self.residual_scale, low=0.0, high=2.0, low_open=True))

@@ -60,7 +60,11 @@ from cdslm_gym.envs.baseline import baseline_follower
 from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
-           "RetimedPeer", "make_peer", "reference_step", "closed_loop_action"]
+           "RetimedPeer", "RetimedTerm", "RETIMED_LEAD", "make_peer", "reference_step",
+           "closed_loop_action"]
+
+#: The retimed peer's default lead (swept on training paths of the -v1 physics).
+RETIMED_LEAD = -0.075
 
 
 def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
@@ -243,23 +247,48 @@ class CompensatedPeer(PeerPolicy):
         return cmd - reference
 
 
+class RetimedTerm:
+    """The retimed peer's correction, its one home (also the base of
+    ``action_mode="residual_full", residual_base="retimed"``): ``lead (theta_ref(feed') -
+    theta_ref(feed))`` on the free joints; zero in the kinematic backend.
+
+    Args:
+        lead: the fraction of the reference's step added, in [-1, 1].
+        follower: a callable returning the exact follower of the current path.
+    """
+
+    def __init__(self, lead: float, follower):
+        self.lead = check_real("lead", lead, low=-1.0, high=1.0)
+        self._follower = follower
+
+    def reset(self) -> None:
+        """Nothing to forget (open loop)."""
+
+    def __call__(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        if physics.backend != "mujoco":
+            return np.zeros_like(reference)  # the joints are where commanded
+        step = reference - self._follower().joint_angles(physics.feed)
+        return np.where(np.repeat(physics.sim.free_sections(feed), 2), self.lead * step, 0.0)
+
+
 class RetimedPeer(PeerPolicy):
-    """The exact baseline's step retimed for the drive (module docstring): each free
-    joint commanded ``theta_ref(feed') + lead (theta_ref(feed') - theta_ref(feed))``.
-    ``lead``: the fraction of the reference's step added, in [-1, 1]; default -0.075
-    (swept on training paths of the -v1 physics)."""
+    """The exact baseline's step retimed for the drive (module docstring,
+    :class:`RetimedTerm`): each free joint commanded ``theta_ref(feed') + lead
+    (theta_ref(feed') - theta_ref(feed))``. ``lead``: the fraction of the reference's
+    step added, in [-1, 1]; default -0.075 (swept on training paths of the -v1 physics)."""
 
     name = "retimed"
 
-    def __init__(self, env, *, lead: float = -0.075):
+    def __init__(self, env, *, lead: float = RETIMED_LEAD):
         super().__init__(env)
-        self.lead = check_real("lead", lead, low=-1.0, high=1.0)
+        self.term = RetimedTerm(lead, self.follower)
+
+    @property
+    def lead(self) -> float:
+        return self.term.lead
 
     def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
-        if physics.backend != "mujoco":
-            return np.zeros_like(reference)  # the joints are where commanded
-        step = reference - self.follower().joint_angles(physics.feed)
-        return np.where(np.repeat(physics.sim.free_sections(feed), 2), self.lead * step, 0.0)
+        return self.term(physics, feed, reference)
 
 
 #: The peers by name (``agents.evaluate --model peer:<name>``).

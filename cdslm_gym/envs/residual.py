@@ -5,10 +5,11 @@ tip-following baseline would take (:func:`~cdslm_gym.envs.baseline.baseline_acti
 (``"residual_full"`` only) the base is the closed-loop integral peer's action instead
 (:class:`~cdslm_gym.envs.peers.IntegralPeer`: the exact baseline plus an integral term on
 each joint's measured error), so that the agent learns only what joint-space feedback
-misses. The analytic command and the learned
-correction stay two named terms, ``info["baseline_action"]`` and ``info["residual"]``,
-whose sum is the command, so that a zero correction is the baseline to the bit and both
-can be logged apart.
+misses; with ``residual_base="retimed"`` the retimed peer's
+(:class:`~cdslm_gym.envs.peers.RetimedPeer`: the baseline's step shortened for the
+drive). The analytic command and the learned correction stay two named terms,
+``info["baseline_action"]`` and ``info["residual"]``, whose sum is the command, so that a
+zero correction is the baseline to the bit and both can be logged apart.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
-from cdslm_gym.envs.peers import IntegralTerm, closed_loop_action
+from cdslm_gym.envs.peers import RETIMED_LEAD, IntegralTerm, RetimedTerm, closed_loop_action
 
 __all__ = ["ResidualCommand"]
 
@@ -30,8 +31,8 @@ class ResidualCommand:
     Args:
         scale: the :class:`~cdslm_gym.envs.config.ActionConfig`'s ``residual_scale``: the
             fraction of the plain action's range (+-1) a +-1 correction spans.
-        base: ``"exact"`` (the open-loop baseline) or ``"integral"`` (the integral peer,
-            gain ``ki``, per step).
+        base: ``"exact"`` (the open-loop baseline), ``"integral"`` (the integral peer,
+            gain ``ki``, per step) or ``"retimed"`` (the retimed peer, its default lead).
         n_joints: 2n (``"integral"``).
     """
 
@@ -41,24 +42,29 @@ class ResidualCommand:
         self.base = base
         self.follower = None
         self._path = None
-        self._integral = (IntegralTerm(n_joints, ki, lambda: self.follower)
-                          if base == "integral" else None)
+        follower = lambda: self.follower  # noqa: E731 - the term reads the current one
+        # the closed-loop base's correction (None: the open-loop exact baseline)
+        self._term = {"exact": None,
+                      "integral": lambda: IntegralTerm(n_joints, ki, follower),
+                      "retimed": lambda: RetimedTerm(RETIMED_LEAD, follower)}[base]
+        if self._term is not None:
+            self._term = self._term()
 
     def reset(self, physics) -> None:
         """A follower of ``physics.path`` (kept while the path is the same object)."""
         if self.follower is None or physics.path is not self._path:
             self.follower = baseline_follower(physics)
             self._path = physics.path
-        if self._integral is not None:
-            self._integral.reset()
+        if self._term is not None:
+            self._term.reset()
 
     def base_action(self, physics) -> np.ndarray:
         """The base's plain action in the current state."""
-        if self._integral is None:
+        if self._term is None:
             return baseline_action(physics, self.follower)
-        if physics.feed == 0.0:  # as the peer: a fresh integral at the tube's exit
-            self._integral.reset()
-        return closed_loop_action(physics, self.follower, self._integral)
+        if physics.feed == 0.0:  # as the peer: a fresh term at the tube's exit
+            self._term.reset()
+        return closed_loop_action(physics, self.follower, self._term)
 
     def command(self, physics, action: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                              np.ndarray, float, int]:
