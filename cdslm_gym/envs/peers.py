@@ -40,9 +40,11 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   lead: less than the step). The default ``lead`` = -0.075 was swept on four *training*
   paths (``random_smooth_path(default_rng(k))``, k = 1..4, the -v1 defaults: tensioned
   drive, 0.16 s): tip RMSE 0.301 / 0.219 / 0.212 / 0.234 / 0.336 mm at lead 0 / -0.05 /
-  -0.075 / -0.1 / -0.15, and 0.57 / 0.87 mm at +0.1 / +0.2: within a control period the
-  tensioned drive carries each joint a little past its new command when the sample is
-  taken, so a command short of the step lands nearer the reference. Zero in the
+  -0.075 / -0.1 / -0.15, and 0.57 / 0.87 mm at +0.1 / +0.2. At the end of a control
+  period the tensioned drive has carried the joints past their new commands (the measured
+  minus the commanded angles, projected on the step, +1.8 % and +2.3 % of the step on
+  training paths 1 and 2 with the baseline), so a command short of the step lands nearer
+  the reference. Zero in the
   kinematic backend (the joints are where commanded). It reads nothing the baseline does
   not.
 
