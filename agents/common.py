@@ -448,18 +448,18 @@ def zero_action_layer(model) -> None:
     copy). The deterministic action is then 0 in every state until training moves it."""
     import torch
 
+    def last_linear(mu) -> list:  # SAC's mu is a Linear, TD3's a Sequential ending in one
+        return [mu] if isinstance(mu, torch.nn.Linear) else \
+            [m for m in mu if isinstance(m, torch.nn.Linear)][-1:]
+
     policy = model.policy
     if hasattr(policy, "action_net"):
         layers = [policy.action_net]
     else:
-        mu = policy.actor.mu
-        layers = [mu] if isinstance(mu, torch.nn.Linear) else \
-            [m for m in mu if isinstance(m, torch.nn.Linear)][-1:]
+        layers = last_linear(policy.actor.mu)
         target = getattr(policy, "actor_target", None)
         if target is not None:
-            tmu = target.mu
-            layers += [tmu] if isinstance(tmu, torch.nn.Linear) else \
-                [m for m in tmu if isinstance(m, torch.nn.Linear)][-1:]
+            layers += last_linear(target.mu)
     with torch.no_grad():
         for layer in layers:
             layer.weight.zero_()

@@ -44,9 +44,8 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   period the tensioned drive has carried the joints past their new commands (the measured
   minus the commanded angles, projected on the step, +1.8 % and +2.3 % of the step on
   training paths 1 and 2 with the baseline), so a command short of the step lands nearer
-  the reference. Zero in the
-  kinematic backend (the joints are where commanded). It reads nothing the baseline does
-  not.
+  the reference. Zero in the kinematic backend (the joints are where commanded). It reads
+  nothing the baseline does not.
 
 None reads the path ahead of the reference beyond what the baseline reads; all read the
 env's state (feed, path, commanded angles) as the baseline does.

@@ -363,8 +363,7 @@ class Physics:
             return  # the last world's types (a set of paths, a pool of courses): its kernel
         self._bound_types = types
         consts, scalar, out = self._measure_types
-        sig = (self._view["kernel_type"], path_type, self._ref_type, consts) + (scalar,) * 8 \
-            + (out,)
+        sig = types + (consts,) + (scalar,) * 8 + (out,)
         fn = self._measure_fns.get(sig)
         if fn is None:
             fn = self._measure_fns[sig] = step_kernels.measure.compile(sig)

@@ -42,13 +42,12 @@ class ResidualCommand:
         self.base = base
         self.follower = None
         self._path = None
-        follower = lambda: self.follower  # noqa: E731 - the term reads the current one
+        def follower():  # the term reads the current path's follower
+            return self.follower
+
         # the closed-loop base's correction (None: the open-loop exact baseline)
-        self._term = {"exact": None,
-                      "integral": lambda: IntegralTerm(n_joints, ki, follower),
-                      "retimed": lambda: RetimedTerm(RETIMED_LEAD, follower)}[base]
-        if self._term is not None:
-            self._term = self._term()
+        self._term = (IntegralTerm(n_joints, ki, follower) if base == "integral" else
+                      RetimedTerm(RETIMED_LEAD, follower) if base == "retimed" else None)
 
     def reset(self, physics) -> None:
         """A follower of ``physics.path`` (kept while the path is the same object)."""
