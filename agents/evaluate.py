@@ -462,7 +462,7 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=HelpFormatter, epilog=EPILOG)
     ap.add_argument("--model", default="baseline",
                     help="run folder of agents.train, a model .zip, 'baseline', or "
-                    "'peer:<name>' (integral, compensated, retimed), or 'pretrained:<name>' "
+                    "'peer:<name>' (integral, compensated, retimed, aimed), or 'pretrained:<name>' "
                     "(a policy shipped in cdslm_gym.pretrained: python -m cdslm_gym.pretrained "
                     "list)")
     add_common_args(ap)

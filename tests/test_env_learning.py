@@ -93,6 +93,7 @@ def test_residual_scale_maps_as_documented():
     ("cdslm_gym/TipFollow-v0", {"random_path": True}, "integral"),
     ("cdslm_gym/TipFollow-v1", {"random_path": True, "randomize": "default"}, "integral"),
     ("cdslm_gym/TipFollow-v1", {"random_path": True}, "retimed"),
+    ("cdslm_gym/TipFollow-v1", {"random_path": True, "randomize": "default"}, "aimed"),
 ])
 def test_zero_residual_on_a_peer_base_is_that_peer_to_the_bit(env_id, kw, base):
     from cdslm_gym.envs.peers import make_peer

@@ -115,7 +115,8 @@ def test_path_option_runs_npy_csv_and_module_function(tmp_path, monkeypatch):
         with open(out / "cases.csv") as fh:
             rows = list(csv.DictReader(fh))
         assert [r["method"] for r in rows] == ["baseline (exact)", "peer (integral)",
-                                               "peer (compensated)", "peer (retimed)"]
+                                               "peer (compensated)", "peer (retimed)",
+                                               "peer (aimed)"]
         assert all(r["case"] == f"path {spec}" and float(r["progress"]) > 0.99 for r in rows)
         assert "RMSE / baseline" in (out / "report.md").read_text()
 
@@ -150,23 +151,26 @@ def test_report_ratios_are_rmse_over_the_references(tmp_path):
                        env_kwargs={"max_feed": 0.12}, episodes=2, out=out, plots=False,
                        peers=ev.DEFAULT_PEERS)
     assert [r["method"] for r in rows] == ["peer (integral)", "baseline (exact)",
-                                           "peer (compensated)", "peer (retimed)"]
+                                           "peer (compensated)", "peer (retimed)",
+                                           "peer (aimed)"]
     with open(out / "steps.csv") as fh:
         steps = [r for r in csv.DictReader(fh) if r["step"] != "0"]
     rmse = {m: np.sqrt(np.mean([float(r["tip_error_mm"]) ** 2 for r in steps
                                 if r["method"] == m])) for m in {r["method"] for r in steps}}
-    base, integ, comp, ret = (rmse[f] for f in ("baseline (exact)", "peer (integral)",
-                                                "peer (compensated)", "peer (retimed)"))
+    base, integ, comp, ret, aim = (rmse[f] for f in (
+        "baseline (exact)", "peer (integral)", "peer (compensated)", "peer (retimed)",
+        "peer (aimed)"))
     assert base > 0
     for r in rows:
         assert r["vs_baseline"] == pytest.approx(rmse[r["method"]] / base, rel=1e-9)
         assert r["vs_integral"] == pytest.approx(rmse[r["method"]] / integ, rel=1e-9)
         assert r["vs_compensated"] == pytest.approx(rmse[r["method"]] / comp, rel=1e-9)
         assert r["vs_retimed"] == pytest.approx(rmse[r["method"]] / ret, rel=1e-9)
+        assert r["vs_aimed"] == pytest.approx(rmse[r["method"]] / aim, rel=1e-9)
         assert 0 <= r["collision_free"] <= 1
     report = (out / "report.md").read_text()
     for header in ("RMSE / baseline", "RMSE / integral", "RMSE / compensated",
-                   "collision-free"):
+                   "RMSE / aimed", "collision-free"):
         assert header in report
     with open(out / "metrics.csv") as fh:
         assert {"vs_baseline", "vs_integral", "collision_free"} <= set(next(csv.DictReader(fh)))

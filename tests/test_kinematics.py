@@ -61,6 +61,38 @@ def test_fk_ik_round_trip(theta, feed):
     np.testing.assert_allclose(back, theta, atol=1e-9)
 
 
+@settings(deadline=None)
+@given(angles14, st.floats(0.0, 1.05), st.integers(0, 7),
+       arrays(np.float64, (14,), elements=st.floats(-0.05, 0.05)))
+def test_aim_sections_points_every_later_link_at_its_key_point(theta, feed, first, tilt):
+    """Aimed at theta's own key points it returns theta; with the sections before
+    ``first`` tilted, every later link points from where the chain put its start at
+    its key point (each link's direction, from the D-H frames, along the chord)."""
+    kp = K.key_points(theta, R, feed=feed)
+    np.testing.assert_allclose(K.aim_sections(kp, theta, first, R, feed=feed), theta,
+                               rtol=0, atol=1e-9)
+    tilted = theta.copy()
+    tilted[:2 * first] += tilt[:2 * first]
+    aimed = K.aim_sections(kp, tilted, first, R, feed=feed)
+    np.testing.assert_array_equal(aimed[:2 * first], tilted[:2 * first])
+    got = K.key_points(aimed, R, feed=feed)
+    for k in range(first, R.n_sections):
+        chord = kp[k + 1] - got[k]
+        link = got[k + 1] - got[k]
+        np.testing.assert_allclose(link / np.linalg.norm(link),
+                                   chord / np.linalg.norm(chord), rtol=0, atol=1e-9)
+
+
+def test_aim_sections_checks_its_arguments():
+    kp = K.key_points(np.zeros(14), R)
+    with pytest.raises(ValueError, match="first"):
+        K.aim_sections(kp, np.zeros(14), 8, R)
+    with pytest.raises(ValueError, match="points must have shape"):
+        K.aim_sections(kp[:-1], np.zeros(14), 0, R)
+    with pytest.raises(ValueError, match="theta"):
+        K.aim_sections(kp, np.zeros((2, 14)), 0, R)
+
+
 def test_fk_is_batched():
     rng = np.random.default_rng(0)
     th = rng.uniform(-LIM, LIM, (4, 3, 14))

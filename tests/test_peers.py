@@ -93,3 +93,24 @@ def test_retimed_peer_is_the_baseline_at_lead_zero_and_beats_it_on_v1():
     assert rmse < 0.8 * base
     with pytest.raises(ValueError, match="lead"):
         RetimedPeer(env, lead=1.5)
+
+
+def test_aimed_peer_undoes_the_tilt_of_the_sections_in_the_guide_tube():
+    """Training path 3 of the randomized -v1 physics: the sections in the guide tube bend
+    under the drawn load (commanded straight) and tilt the arm; re-aimed from their
+    measured angles, the free sections halve the integral peer's tip error (11.7 ->
+    4.7 mm measured); a smoothing outside (0, 1] is refused."""
+    from cdslm_gym.envs import AimedPeer
+
+    path = random_smooth_path(np.random.default_rng(3))
+    env = gym.make("cdslm_gym/TipFollow-v1", path=path, action_mode="full",
+                   randomize="default")
+    rmse = {}
+    for name in ("integral", "aimed"):
+        _, errors = rollout(env, make_peer(name, env), seed=3)
+        rmse[name] = np.sqrt(np.mean(errors ** 2))
+    assert rmse["aimed"] < 0.6 * rmse["integral"]
+    with pytest.raises(ValueError, match="beta"):
+        AimedPeer(env, beta=0.0)
+    with pytest.raises(ValueError, match="beta"):
+        AimedPeer(env, beta=1.5)

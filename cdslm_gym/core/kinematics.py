@@ -25,7 +25,7 @@ import numpy as np
 
 from cdslm_gym.core import cable_kernels
 from cdslm_gym.core.robot import RobotConfig, as_robot
-from cdslm_gym.core.validation import as_float_array
+from cdslm_gym.core.validation import as_float_array, check_int, check_real
 
 __all__ = [
     "dh_transforms",
@@ -38,6 +38,7 @@ __all__ = [
     "section_inverse",
     "section_frame",
     "inverse_kinematics",
+    "aim_sections",
     "cable_length_change",
     "cable_length_change_inverse",
     "pair_slack",
@@ -298,6 +299,57 @@ def inverse_kinematics(points, robot: RobotConfig | None = None) -> np.ndarray:
             out[i + (2 * k,)], out[i + (2 * k + 1,)] = t1, t2
             r = section_frame(r, t1, t2)
     return out
+
+
+def aim_sections(points, theta, first: int, robot: RobotConfig | None = None, *,
+                 feed: float = 0.0) -> np.ndarray:
+    """``theta`` with sections ``first``..n-1 re-aimed at key points (Eq. 10-11 from the
+    chain's actual frames): sections 0..first-1 keep their angles, which place the
+    start of section ``first`` (K(first+1)) and its previous frame; then each section k
+    from ``first`` on takes the pair that points its link from where the chain has put
+    its start at ``points[k + 1]``, its frame following (:func:`section_inverse`,
+    :func:`section_frame`). With ``points`` the key points of ``theta`` itself (or of
+    any angles equal to ``theta`` before ``first``) it returns those angles; where the
+    first sections are off, the later links still point at ``points``, so the error of
+    each key point is what the link's fixed length leaves along its own direction
+    instead of the lever of the first sections' rotation.
+
+    Used by the aimed peer (:class:`~cdslm_gym.envs.peers.AimedPeer`): the sections in
+    the guide tube bend within its clearance under a load the drive does not balance,
+    and the sections outside re-aim at the reference from the measured base.
+
+    Args:
+        points: ``(n+1, 3)`` key points K1..K(n+1), m (K1 is not read).
+        theta: ``(2n,)`` rad, the angles of sections 0..first-1 used (the rest ignored).
+        first: the first section re-aimed, in [0, n] (n: none).
+        robot: the arm.
+        feed: feed-in position (m): K1 at ``(feed - n L, 0, 0)``, as :func:`dh_frames`.
+
+    Returns:
+        ``(2n,)`` rad.
+    """
+    robot = _robot(robot)
+    th = as_float_array("theta", theta, last_dim=robot.n_joints)
+    if th.ndim != 1:
+        raise ValueError(f"theta must have shape ({robot.n_joints},), got {th.shape}")
+    n = robot.n_sections
+    pts = as_float_array("points", points, last_dim=3)
+    if pts.shape != (n + 1, 3):
+        raise ValueError(f"points must have shape ({n + 1}, 3), got {pts.shape}")
+    first = check_int("first", first, low=0, high=n)
+    f = check_real("feed", feed)
+    out = th.tolist()
+    targets = pts.tolist()
+    length = robot.link_length
+    r = np.eye(3).tolist()
+    px, py, pz = f - robot.total_length, 0.0, 0.0
+    for k in range(n):
+        if k >= first:
+            tx, ty, tz = targets[k + 1]
+            out[2 * k], out[2 * k + 1], _ = section_inverse(tx - px, ty - py, tz - pz, r)
+        r = section_frame(r, out[2 * k], out[2 * k + 1])
+        px, py, pz = px + length * r[0][0], py + length * r[1][0], pz + length * r[2][0]
+    return np.asarray(out)
 
 
 # --------------------------------------------------------------------------------------------

@@ -25,6 +25,7 @@ from cdslm_gym.envs.base import CDSLMEnv, StepMetrics
 from cdslm_gym.envs.config import ActionConfig, ObservationConfig, PhysicsConfig, RewardConfig
 from cdslm_gym.envs.peers import (
     PEERS,
+    AimedPeer,
     CompensatedPeer,
     IntegralPeer,
     PeerPolicy,
@@ -43,7 +44,8 @@ __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_
            "register_envs", "Physics", "Task", "PathTask", "TipFollow", "ObstacleCourse",
            "Reach", "ReachEnv",
            "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
-           "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "RetimedPeer", "make_peer",
+           "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "RetimedPeer", "AimedPeer",
+           "make_peer",
            "SUITES", "EvalCase", "suite_cases", "RESERVED_SEED_START"]
 
 # one per task, the mujoco backend by default, v0 (the ids agents' configs cover)

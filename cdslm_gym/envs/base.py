@@ -118,7 +118,10 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     IntegralPeer`: the exact baseline plus an integral term, gain 0.2 per step, on each
     joint's measured error) and a zero correction is that peer to the bit; with
     ``residual_base="retimed"`` the retimed peer's (:class:`~cdslm_gym.envs.peers.
-    RetimedPeer`: the baseline's step shortened by 7.5 % for the drive), likewise.
+    RetimedPeer`: the baseline's step shortened by 7.5 % for the drive), with
+    ``residual_base="aimed"`` the aimed peer's (:class:`~cdslm_gym.envs.peers.AimedPeer`:
+    the integral peer with the free sections re-aimed from the measured sections in the
+    guide tube), likewise.
 
     A zero correction is the baseline to the bit (:class:`~cdslm_gym.envs.baseline.
     YardstickPolicy` in the plain mode). ``info["baseline_action"]`` and
@@ -244,7 +247,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | allow_retraction | False | the feed action spans [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | or ``"full"``, ``"residual_terminal"``, ``"residual_full"`` |
     | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
-    | residual_base | ``"exact"`` | or ``"integral"``, ``"retimed"`` (peers; ``"residual_full"``) |
+    | residual_base | ``"exact"`` | or a peer: integral, retimed, aimed (``"residual_full"``) |
 
     Observation (``observation=``, :class:`~cdslm_gym.envs.config.ObservationConfig`):
 

@@ -27,7 +27,7 @@ __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
 ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
 #: What a residual mode's correction is added to: the open-loop exact baseline or the
 #: closed-loop integral peer (:mod:`cdslm_gym.envs.residual`).
-RESIDUAL_BASES = ("exact", "integral", "retimed")
+RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed")
 
 
 def check_bool(name: str, value) -> bool:
@@ -307,7 +307,7 @@ class ActionConfig:
     | allow_retraction | False | - | a bool: the feed in [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | - | one of :data:`ACTION_MODES` (below) |
     | residual_scale | 0.25 | - | (0, 2], a residual mode's +-1 correction in plain units |
-    | residual_base | ``"exact"`` | - | ``"exact"``, ``"integral"``, ``"retimed"`` (below) |
+    | residual_base | ``"exact"`` | - | one of :data:`RESIDUAL_BASES` (below) |
 
     ``action_mode``: ``"terminal"`` (the feed and the terminal pair, the body replayed),
     ``"full"`` (the feed and all 2n joints), or their residual forms
@@ -320,8 +320,9 @@ class ActionConfig:
     ``"exact"`` adds the correction to the open-loop exact baseline's action,
     ``"integral"`` to the closed-loop integral peer's (:class:`~cdslm_gym.envs.peers.
     IntegralPeer`, ``ki`` 0.2), ``"retimed"`` to the retimed peer's
-    (:class:`~cdslm_gym.envs.peers.RetimedPeer`, ``lead`` -0.075); both command every
-    joint: ``"residual_full"`` only.
+    (:class:`~cdslm_gym.envs.peers.RetimedPeer`, ``lead`` -0.075), ``"aimed"`` to the
+    aimed peer's (:class:`~cdslm_gym.envs.peers.AimedPeer`, ``ki`` 0.2, ``beta`` 0.3);
+    the peers command every joint: ``"residual_full"`` only.
     """
 
     feed_step: float = 0.006

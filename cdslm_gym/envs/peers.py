@@ -47,6 +47,29 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   the reference. Zero in the kinematic backend (the joints are where commanded). It reads
   nothing the baseline does not.
 
+* :class:`AimedPeer` (``"aimed"``): the integral peer with the sections outside the
+  guide tube re-aimed at the reference key points from the *measured* sections inside
+  it. The tube holds its sections within a clearance, in which they bend under a load
+  the drive does not balance (a drawn payload or current, stiffness or pretension):
+  commanded straight, their measured angles reach 0.3-0.7 deg, and with the sections
+  outside on their reference angles that tilt alone puts the tip 4.8 / 11.3 mm off the
+  path (training paths 1 and 3 of the randomized -v1 physics, whose integral-peer tip
+  RMSE is 5.2 / 11.7 mm there; the free joints' own error, 1.1 / 1.6 mm; D-H of the
+  measured angles against MuJoCo's tip, 0.2 mm). Joint-space feedback cannot undo it,
+  as the sections in the tube take no command. Each step the measured angles are
+  smoothed, ``g += beta (theta_measured - g)`` (``g`` starts at the first measurement),
+  the free sections re-aimed from ``g``'s in-tube sections at the reference key points
+  at the next feed (:func:`~cdslm_gym.core.kinematics.aim_sections`), and an integral
+  term on each free joint's error to the angles re-aimed at the current feed added,
+  ``I += ki (theta_aimed(feed) - theta_measured)``. Unsmoothed (``beta`` = 1) the loop
+  oscillates: the tilt of the tube's sections follows the load of the arm outside,
+  which the re-aiming moves (5.3 mm on the nominal -v1 physics, training paths 1-4,
+  without the integral term). ``ki`` = 0.2 and ``beta`` = 0.3 were chosen on training
+  paths 1-4 of the randomized -v1 physics (tip RMSE, mean over the four: 3.32 mm;
+  ``beta`` 0.2 / 0.5: 3.35 / 3.62; ``ki`` 0.15 / 0.3 / 0.5: 3.46 / 3.42 / 3.81; the
+  integral peer 7.36). Zero in the kinematic backend (nothing bends that is not
+  commanded).
+
 None reads the path ahead of the reference beyond what the baseline reads; all read the
 env's state (feed, path, commanded angles) as the baseline does.
 """
@@ -56,16 +79,21 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from cdslm_gym.core.kinematics import aim_sections
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs.baseline import baseline_follower
 from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
-           "RetimedPeer", "RetimedTerm", "RETIMED_LEAD", "make_peer", "reference_step",
+           "RetimedPeer", "RetimedTerm", "AimedPeer", "AimedTerm", "AIMED_KI", "AIMED_BETA",
+           "RETIMED_LEAD", "make_peer", "reference_step",
            "closed_loop_action"]
 
 #: The retimed peer's default lead (swept on training paths of the -v1 physics).
 RETIMED_LEAD = -0.075
+#: The aimed peer's default integral gain and smoothing (chosen on training paths of the
+#: randomized -v1 physics).
+AIMED_KI, AIMED_BETA = 0.2, 0.3
 
 
 def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
@@ -292,8 +320,80 @@ class RetimedPeer(PeerPolicy):
         return self.term(physics, feed, reference)
 
 
+class AimedTerm:
+    """The aimed peer's correction, its one home (also the base of
+    ``action_mode="residual_full", residual_base="aimed"``; module docstring): the free
+    sections re-aimed at the reference key points at the next feed from the smoothed
+    measured angles of the sections in the guide tube, plus an integral term on each free
+    joint's error to its angle re-aimed at the current feed; zero on the sections in the
+    tube at the next feed, and in the kinematic backend.
+
+    Args:
+        robot: the arm.
+        ki: integral gain per step, in [0, 2].
+        beta: the measured angles' smoothing per step, in (0, 1] (1: none).
+        follower: a callable returning the exact follower of the current path.
+    """
+
+    def __init__(self, robot, ki: float, beta: float, follower):
+        self.robot = robot
+        self.ki = check_real("ki", ki, low=0.0, high=2.0)
+        self.beta = check_real("beta", beta, low=0.0, high=1.0)
+        if self.beta == 0.0:
+            raise ValueError("beta must be in (0, 1], got 0.0 (the measurement never read)")
+        self.integral = np.zeros(robot.n_joints)
+        self.smoothed: np.ndarray | None = None
+        self._follower = follower
+
+    def reset(self) -> None:
+        self.integral[:] = 0.0
+        self.smoothed = None
+
+    def _aimed(self, feed: float, free: np.ndarray) -> np.ndarray:
+        first = self.robot.n_sections - int(np.count_nonzero(free))
+        return aim_sections(self._follower().key_points(feed), self.smoothed, first,
+                            self.robot, feed=feed)
+
+    def __call__(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        if physics.backend != "mujoco":
+            return np.zeros_like(reference)  # nothing bends that is not commanded
+        sim = physics.sim
+        measured = sim.joint_angles()
+        if self.smoothed is None:
+            self.smoothed = measured.copy()
+        else:
+            self.smoothed += self.beta * (measured - self.smoothed)
+        free_now, free_next = sim.free_sections(physics.feed), sim.free_sections(feed)
+        joints_now, joints_next = np.repeat(free_now, 2), np.repeat(free_next, 2)
+        error = self._aimed(physics.feed, free_now) - measured
+        self.integral += self.ki * np.where(joints_now, error, 0.0)
+        self.integral[~joints_next] = 0.0
+        aimed = self._aimed(feed, free_next)
+        return np.where(joints_next, aimed - reference + self.integral, 0.0)
+
+
+class AimedPeer(PeerPolicy):
+    """The integral peer with the free sections re-aimed from the measured sections in
+    the guide tube (module docstring, :class:`AimedTerm`). ``ki``: integral gain per
+    step, in [0, 2], default 0.2; ``beta``: the measured angles' smoothing, in (0, 1],
+    default 0.3 (both chosen on training paths)."""
+
+    name = "aimed"
+
+    def __init__(self, env, *, ki: float = AIMED_KI, beta: float = AIMED_BETA):
+        super().__init__(env)
+        self.term = AimedTerm(self.env.robot, ki, beta, self.follower)
+
+    def reset(self) -> None:
+        self.term.reset()
+
+    def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        return self.term(physics, feed, reference)
+
+
 #: The peers by name (``agents.evaluate --model peer:<name>``).
-PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer, "retimed": RetimedPeer}
+PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer, "retimed": RetimedPeer,
+         "aimed": AimedPeer}
 
 
 def make_peer(name: str, env, **kwargs) -> PeerPolicy:

@@ -7,9 +7,12 @@ tip-following baseline would take (:func:`~cdslm_gym.envs.baseline.baseline_acti
 each joint's measured error), so that the agent learns only what joint-space feedback
 misses; with ``residual_base="retimed"`` the retimed peer's
 (:class:`~cdslm_gym.envs.peers.RetimedPeer`: the baseline's step shortened for the
-drive). The analytic command and the learned correction stay two named terms,
-``info["baseline_action"]`` and ``info["residual"]``, whose sum is the command, so that a
-zero correction is the baseline to the bit and both can be logged apart.
+drive); with ``residual_base="aimed"`` the aimed peer's
+(:class:`~cdslm_gym.envs.peers.AimedPeer`: the integral peer with the free sections
+re-aimed from the measured sections in the guide tube). The analytic command and the
+learned correction stay two named terms, ``info["baseline_action"]`` and
+``info["residual"]``, whose sum is the command, so that a zero correction is the baseline
+to the bit and both can be logged apart.
 """
 
 from __future__ import annotations
@@ -17,7 +20,15 @@ from __future__ import annotations
 import numpy as np
 
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
-from cdslm_gym.envs.peers import RETIMED_LEAD, IntegralTerm, RetimedTerm, closed_loop_action
+from cdslm_gym.envs.peers import (
+    AIMED_BETA,
+    AIMED_KI,
+    RETIMED_LEAD,
+    AimedTerm,
+    IntegralTerm,
+    RetimedTerm,
+    closed_loop_action,
+)
 
 __all__ = ["ResidualCommand"]
 
@@ -32,12 +43,14 @@ class ResidualCommand:
         scale: the :class:`~cdslm_gym.envs.config.ActionConfig`'s ``residual_scale``: the
             fraction of the plain action's range (+-1) a +-1 correction spans.
         base: ``"exact"`` (the open-loop baseline), ``"integral"`` (the integral peer,
-            gain ``ki``, per step) or ``"retimed"`` (the retimed peer, its default lead).
+            gain ``ki``, per step), ``"retimed"`` (the retimed peer, its default lead) or
+            ``"aimed"`` (the aimed peer, its default gain and smoothing).
         n_joints: 2n (``"integral"``).
+        robot: the arm (``"aimed"``).
     """
 
     def __init__(self, scale: float, base: str = "exact", *, n_joints: int = 0,
-                 ki: float = 0.2):
+                 ki: float = 0.2, robot=None):
         self.scale = float(scale)
         self.base = base
         self.follower = None
@@ -47,7 +60,9 @@ class ResidualCommand:
 
         # the closed-loop base's correction (None: the open-loop exact baseline)
         self._term = (IntegralTerm(n_joints, ki, follower) if base == "integral" else
-                      RetimedTerm(RETIMED_LEAD, follower) if base == "retimed" else None)
+                      RetimedTerm(RETIMED_LEAD, follower) if base == "retimed" else
+                      AimedTerm(robot, AIMED_KI, AIMED_BETA, follower) if base == "aimed"
+                      else None)
 
     def reset(self, physics) -> None:
         """A follower of ``physics.path`` (kept while the path is the same object)."""
