@@ -1,6 +1,6 @@
 description: >-
   Residual control on the aimed peer (action_mode residual_full, residual_base aimed: a
-  correction of the feed and all 2n joint commands, residual_scale 0.05, added to the
+  correction of the feed and all 2n joint commands, residual_scale 0.25, added to the
   aimed peer's command - the integral peer with the sections outside the guide tube
   re-aimed at the reference key points from the measured sections inside it), the whole
   body observed (observe_body), random smooth paths from a set of 1,000 (num_paths), the
@@ -18,5 +18,5 @@ env_kwargs:
   randomize: default
   action_mode: residual_full
   residual_base: aimed
-  residual_scale: 0.05
+  residual_scale: 0.25
   observe_body: true

@@ -338,9 +338,7 @@ class AimedTerm:
     def __init__(self, robot, ki: float, beta: float, follower):
         self.robot = robot
         self.ki = check_real("ki", ki, low=0.0, high=2.0)
-        self.beta = check_real("beta", beta, low=0.0, high=1.0)
-        if self.beta == 0.0:
-            raise ValueError("beta must be in (0, 1], got 0.0 (the measurement never read)")
+        self.beta = check_real("beta", beta, low=0.0, high=1.0, low_open=True)
         self.integral = np.zeros(robot.n_joints)
         self.smoothed: np.ndarray | None = None
         self._follower = follower
