@@ -31,8 +31,6 @@ from cdslm_gym.tools.cliutil import HelpFormatter, add_debug_flag, guarded_main
 
 __all__ = ["read_report", "summarize_seeds", "main"]
 
-_PEERS = ("integral", "compensated", "retimed", "aimed")
-
 
 def _rows(path: Path) -> list[dict]:
     with open(path, newline="") as fh:
