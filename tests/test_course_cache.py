@@ -9,10 +9,13 @@ write leaves no entry; processes build what one process builds.
 
 import os
 import warnings
+import zipfile
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import cdslm_gym  # noqa: F401
 from cdslm_gym.core.robot import RobotConfig
@@ -116,18 +119,15 @@ def _flip(path, at):
 
 
 def _rewrite_header(cache, index, edit):
-    """Rewrite entry ``index`` with ``edit(header)`` applied and a correct checksum: a
-    stale entry, not a corrupted one."""
+    """Rewrite entry ``index`` with ``edit(header)`` applied, as the cache writes entries
+    (its members' CRC-32s correct): a stale entry, not a corrupted one."""
     import json
 
     with np.load(cache.entry_path(index)) as z:
         arrays = {k: z[k] for k in z.files}
     data = json.loads(str(arrays.pop("header")))
-    arrays.pop("checksum")
     edit(data)
-    text = json.dumps(data, sort_keys=True)
-    np.savez_compressed(cache.entry_path(index), **arrays, header=np.array(text),
-                        checksum=np.array(cc._checksum(text, arrays)))
+    np.savez(cache.entry_path(index), **arrays, header=np.array(json.dumps(data)))
 
 
 @pytest.mark.parametrize("damage", ["flip_data", "flip_header", "truncate", "empty",
@@ -181,7 +181,7 @@ def test_a_failed_write_leaves_no_entry_and_keeps_the_old_one(tmp_path, monkeypa
         f.write(b"PK\x03\x04 half an entry")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(np, "savez_compressed", broken)
+    monkeypatch.setattr(np, "savez", broken)
     for index in (0, 1):
         with pytest.raises(KeyboardInterrupt):
             cache.store(index, course)
@@ -252,9 +252,10 @@ def test_env_with_cache_plays_the_same_episodes_to_the_bit(tmp_path, backend):
 def test_compiled_models_are_stored_and_read_back_for_the_same_episodes(tmp_path, backend,
                                                                          monkeypatch):
     """The first run compiles each course's model and stores it (MJB) under the physics'
-    model key; a second run reads them back and never calls MuJoCo's compiler, playing
-    the same episodes; a damaged model file is reported, compiled again and replaced."""
-    from cdslm_gym.sim import simulator
+    model key, with its clearance query's geometry; a second run reads both back and
+    never calls MuJoCo's compiler nor computes a query's geometry, playing the same
+    episodes; a damaged model file is reported, compiled again and replaced."""
+    from cdslm_gym.sim import distance, simulator
 
     kw = dict(backend=backend, num_courses=3, course_kind="pipe", course_cache=tmp_path,
               course_memory=1, course_workers=1, course_progress=False)
@@ -265,13 +266,20 @@ def test_compiled_models_are_stored_and_read_back_for_the_same_episodes(tmp_path
     met = sorted({x for x in want if isinstance(x, int)})
     files = {k: task.disk_cache.model_path(k, key) for k in met}
     assert all(f.is_file() for f in files.values())
+    for k in met:
+        _, derived = task.disk_cache.read_model(k, key, derived=True)
+        assert set(derived) == set(distance.GEOMETRY_FIELDS)
     env.close()
 
     def no_compiling(*args, **kwargs):
         raise AssertionError("build_model called: the model should come from the cache")
 
+    def no_query(*args, **kwargs):
+        raise AssertionError("a query's geometry computed: it should come from the cache")
+
     with monkeypatch.context() as m:
         m.setattr(simulator, "build_model", no_compiling)
+        m.setattr(distance.DistanceQuery, "_kernel_arrays", no_query)
         env = gym.make("cdslm_gym/ObstacleCourse-v1", **kw)
         assert _episodes(env) == want
         env.close()
@@ -290,13 +298,16 @@ def test_compiled_models_are_stored_and_read_back_for_the_same_episodes(tmp_path
     env.close()
 
 
-def test_an_entry_without_the_paths_grid_is_read_and_upgraded(tmp_path, monkeypatch):
-    """Entries written before the spline path's dense grid was stored read back as the
-    same course (the path tabulated at read) and are rewritten with the grid."""
+@pytest.mark.parametrize("kind, path_type", [("forest", "spline"), ("pipe", "bend")])
+def test_an_entry_without_the_paths_grid_is_read_and_upgraded(tmp_path, monkeypatch, kind,
+                                                               path_type):
+    """An entry without its path's dense grid (splines and bends alike) reads back as the
+    same course (the path tabulated at read) and is rewritten with the grid, from which
+    the path is the same to the bit."""
     cache = _cache(tmp_path)
-    built = make_obstacle_course(np.random.default_rng(0), robot=R, kind="forest",
+    built = make_obstacle_course(np.random.default_rng(0), robot=R, kind=kind,
                                  verify=False)
-    assert built.to_dict()["path"]["type"] == "spline"
+    assert built.to_dict()["path"]["type"] == path_type
     full = cc.course_to_arrays
 
     def old_format(course):
@@ -414,6 +425,7 @@ def test_bench_env_prints_the_cached_set_rows(tmp_path, capsys):
     out = capsys.readouterr().out
     assert out.count("num_courses=2 cached") == 2
     assert "cached set beside the pool" in out and "failed" not in out
+    assert "reset ms cached" in out
     assert "0 built" not in out  # nothing was built during the bench: the set was ready
     with pytest.raises(SystemExit):
         cli.main(["bench", "env", "--cached-courses", "0"])
@@ -447,3 +459,41 @@ def test_background_build_plays_the_same_episodes_and_fills_the_set(tmp_path):
     with pytest.raises(ValueError, match="course_build must be one of"):
         ObstacleCourseEnv(backend="kinematic", num_courses=2, course_cache=tmp_path,
                           course_build="later")
+
+
+@settings(max_examples=40, deadline=None)
+@given(shapes=st.lists(st.lists(st.integers(0, 5), max_size=3), min_size=1, max_size=4),
+       dtype=st.sampled_from(["<f8", "<i8", "|u1", "<f4", "|b1"]), seed=st.integers(0, 99))
+def test_the_entry_reader_reads_what_numpy_writes(tmp_path_factory, shapes, dtype, seed):
+    """The cache's own reader of an uncompressed ``.npz`` returns numpy.load's arrays
+    (values, dtypes, shapes), each a writable, aligned copy; a byte flipped in any
+    array's data is a checksum mismatch."""
+    rng = np.random.default_rng(seed)
+    arrays = {f"a{i}": (rng.normal(size=tuple(s)) * 50).astype(dtype)
+              for i, s in enumerate(shapes)}
+    arrays["header"] = np.array('{"entry": "x"}')
+    p = tmp_path_factory.mktemp("npz") / "e.npz"
+    np.savez(p, **arrays)
+    got = cc._stored_arrays(bytearray(p.read_bytes()))
+    with np.load(p) as z:
+        assert sorted(got) == sorted(z.files)
+        for name in z.files:
+            want = z[name]
+            assert got[name].dtype == want.dtype and got[name].shape == want.shape
+            assert np.array_equal(got[name], want)
+            assert got[name].flags.writeable and got[name].flags.aligned
+    raw = bytearray(p.read_bytes())
+    with zipfile.ZipFile(p) as z:
+        info = max(z.infolist(), key=lambda i: i.file_size)
+    at = info.header_offset
+    start = at + 30 + len(info.filename) + int.from_bytes(raw[at + 28:at + 30], "little")
+    raw[start + info.file_size - 1] ^= 0x01  # the array's last data byte
+    with pytest.raises(cc.StaleEntry, match="checksum mismatch"):
+        cc._stored_arrays(raw)
+
+
+def test_a_compressed_entry_is_refused_not_misread(tmp_path):
+    p = tmp_path / "e.npz"
+    np.savez_compressed(p, a=np.arange(9.0), header=np.array("{}"))
+    with pytest.raises(cc.StaleEntry, match="not a stored .npy"):
+        cc._stored_arrays(bytearray(p.read_bytes()))

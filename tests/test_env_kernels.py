@@ -92,3 +92,25 @@ def test_command_refuses_a_non_finite_action():
                                     physics.command_limits, feeds, angles, n,
                                     np.empty(physics.robot.n_joints), counts)
     assert counts[0] == -1 and (feed, sq) == (0.1, 0.0)
+
+
+def test_the_interned_types_are_numbas_own():
+    """The physics' quick type key gives numba's own type of each kernel argument, for
+    arrays of other dtypes, dimensions, layouts, writability and alignment, bare or in
+    (named) tuples; equal types are the same (interned) object."""
+    from cdslm_gym.envs import physics as ph
+    from cdslm_gym.envs import step_kernels as sk
+
+    base = np.zeros((6, 3))
+    readonly = base.copy()
+    readonly.flags.writeable = False
+    raw = np.zeros(6 * 3 * 8 + 1, dtype=np.uint8)
+    unaligned = raw[1:].view(np.float64).reshape(6, 3)
+    variants = [base, base.copy(), base.astype(np.float32), base.ravel(), base[:, ::2],
+                np.asfortranarray(base), readonly, unaligned, base.astype(np.int64)]
+    for a in variants:
+        for value in (a, (a, 1.0, 2), sk.PathArrays(*(a,) * 4)):
+            want = sk.kernel_types(sk.measure, value)[0]
+            assert ph._interned_type(value) == want
+    assert ph._interned_type(base) is ph._interned_type(base.copy())
+    assert ph._interned_type(base) != ph._interned_type(readonly)

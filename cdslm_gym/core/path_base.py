@@ -477,18 +477,21 @@ class ParametricPath(Path):
         derivative: optional ``dP/dt`` with the same signature (central differences otherwise).
         resolution: dense-polyline spacing (m).
         name: label.
+        tabulation: ``(params, arcs)`` of an earlier construction of the same curve (see
+            :class:`Path`).
     """
 
     def __init__(self, func: Callable[[np.ndarray], np.ndarray], t_range, *,
                  derivative: Callable[[np.ndarray], np.ndarray] | None = None,
-                 resolution: float = 2.5e-4, name: str = "parametric"):
+                 resolution: float = 2.5e-4, name: str = "parametric",
+                 tabulation: tuple[np.ndarray, np.ndarray] | None = None):
         if not callable(func):
             raise TypeError(f"func must be callable, got {type(func).__name__}")
         if derivative is not None and not callable(derivative):
             raise TypeError(f"derivative must be callable or None, got {type(derivative).__name__}")
         self._func = func
         self._dfunc = derivative
-        super().__init__(t_range, resolution=resolution, name=name)
+        super().__init__(t_range, resolution=resolution, name=name, tabulation=tabulation)
 
     def _eval(self, t):
         return np.asarray(self._func(t), dtype=np.float64)

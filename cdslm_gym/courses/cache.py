@@ -1,6 +1,9 @@
 """An on-disk cache of courses (:class:`CourseCache`): each course of a set is built once,
-stored as one ``.npz`` file (numpy arrays and a JSON header, ``allow_pickle=False``, no
-pickle anywhere) and read back by later runs, equal to the built course to the bit.
+stored as one uncompressed ``.npz`` file (numpy arrays and a JSON header, no pickle
+anywhere; ``numpy.load`` reads it) and read back by later runs, equal to the built course
+to the bit. Entries are uncompressed (about 680 kB a course, 6.8 GB for 10,000) because a
+training run reads one at nearly every reset: a read takes about 0.5 ms, against 6 ms for
+a compressed one through ``numpy.load``.
 
 A *set* is every course that one list of shaping arguments makes: ``key_args``, a plain
 mapping (JSON values) of everything that shapes a course besides its index (the course
@@ -9,7 +12,8 @@ environments write it, :meth:`~cdslm_gym.envs.tasks.obstacle_course.ObstacleCour
 together with :data:`FORMAT_VERSION`, this package's and MuJoCo's versions. Its folder is
 ``<directory>/<set key>``, the set key being a SHA-256 of those; course ``k`` is the file
 ``course-<k>.npz`` in it. Each entry carries its format version, set key, index and
-shaping arguments, and a BLAKE2b checksum of its header and arrays: an entry of another
+shaping arguments, and every member (array) the zip's CRC-32 of its bytes, checked at
+every read with the member's name in its local header: an entry of another
 format version or other arguments (stale), or one that cannot be read or whose checksum
 disagrees (corrupted: truncated, a byte flipped), is never used; it is rebuilt and
 replaced, and the rebuild reported (:class:`BuildReport`, and a ``UserWarning`` where it
@@ -31,10 +35,14 @@ import contextlib
 import hashlib
 import io
 import json
+import math
 import os
+import re
 import tempfile
 import time
 import warnings
+import zipfile
+import zlib
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -53,10 +61,12 @@ __all__ = ["FORMAT_VERSION", "CourseCache", "BuildReport", "BackgroundBuild", "d
 
 #: Version of the entry format (and of what an entry means). Bump it whenever an entry
 #: written before would be read differently, or the courses a set's arguments make change:
-#: every entry of another version is stale and rebuilt.
-FORMAT_VERSION = 1
+#: every entry of another version is stale and rebuilt. 2: uncompressed, each member's
+#: CRC-32 checked (1: compressed, with a BLAKE2b checksum member).
+FORMAT_VERSION = 2
 
 _ENV_VAR = "CDSLM_GYM_CACHE"
+_DERIVED = "derived_"  # the prefix of a model entry's derived arrays
 #: The reference table's arrays an entry holds, by entry name and attribute.
 _TABLE_ARRAYS = (("table_feeds", "feeds"), ("table_joint_angles", "joint_angles"),
                  ("table_key_points", "key_points"), ("table_tip_arcs", "tip_arcs"),
@@ -132,8 +142,8 @@ def course_to_arrays(course: Course) -> tuple[dict, dict[str, np.ndarray]]:
         feeds, angles = course.extra_configurations
         arrays["extra_feeds"] = np.ascontiguousarray(feeds, dtype=np.float64)
         arrays["extra_angles"] = np.ascontiguousarray(angles, dtype=np.float64)
-    if header["path"].get("type") == "spline":  # its dense grid: read back without integrals
-        arrays["path_params"], arrays["path_arcs"] = course.path.tabulation
+    # the path's dense grid: read back without the arc-length integrals
+    arrays["path_params"], arrays["path_arcs"] = course.path.tabulation
     return header, arrays
 
 
@@ -171,16 +181,15 @@ def _check_fields(entry: Mapping, want: Mapping, names: tuple[str, ...]) -> None
             raise StaleEntry(f"stale: its {name} {entry.get(name)!r} is not {want[name]!r}")
 
 
-def _write_entry(target: FilePath, text: str, arrays: Mapping[str, np.ndarray], *,
-                 compress: bool) -> None:
-    """``arrays`` with the header ``text`` and their checksum as one ``.npz`` at ``target``,
-    written atomically: a temporary file in its folder, flushed to disk, then
-    ``os.replace`` (removed where anything fails)."""
-    payload = dict(arrays, header=np.array(text), checksum=np.array(_checksum(text, arrays)))
+def _write_entry(target: FilePath, text: str, arrays: Mapping[str, np.ndarray]) -> None:
+    """``arrays`` with the header ``text`` as one uncompressed ``.npz`` at ``target`` (each
+    member carries the zip's CRC-32 of its bytes), written atomically: a temporary file in
+    its folder, flushed to disk, then ``os.replace`` (removed where anything fails)."""
+    payload = dict(arrays, header=np.array(text))
     fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            (np.savez_compressed if compress else np.savez)(f, **payload)
+            np.savez(f, **payload)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, target)
@@ -190,14 +199,62 @@ def _write_entry(target: FilePath, text: str, arrays: Mapping[str, np.ndarray], 
         raise
 
 
-def _checksum(header_text: str, arrays: Mapping[str, np.ndarray]) -> str:
-    """BLAKE2b (hex) of the header and every array (name, dtype, shape, bytes), by name."""
-    h = hashlib.blake2b(header_text.encode(), digest_size=20)
-    for name in sorted(arrays):
-        a = np.ascontiguousarray(arrays[name])
-        h.update(f"|{name}|{a.dtype.str}|{a.shape}|".encode())
-        h.update(a.data)
-    return h.hexdigest()
+#: A ``.npy`` header as ``numpy.lib.format`` writes it (version 1-3).
+_NPY_HEADER = re.compile(r"\{'descr': '([<>|][a-zA-Z]\d+)', 'fortran_order': False, "
+                         r"'shape': \(((?:\d+, ?)*\d*)\), \}\s*")
+
+
+def _stored_arrays(raw: bytearray) -> dict[str, np.ndarray]:
+    """The arrays of an uncompressed ``.npz`` held in ``raw``, each member's CRC-32 and
+    local name checked against the zip's directory, read without ``numpy.load``'s
+    per-member overhead (about 0.5 ms for a course's 680 kB, against 3.7 ms); each array
+    a fresh, aligned, writable copy.
+
+    Raises:
+        StaleEntry: not a zip, a member compressed or not an ``.npy``, a name or CRC-32
+            that disagrees, a header this reader does not know (why in the message).
+    """
+    try:
+        members = zipfile.ZipFile(io.BytesIO(raw)).infolist()
+    except (zipfile.BadZipFile, ValueError, OSError) as exc:
+        raise StaleEntry(f"unreadable ({type(exc).__name__}: {exc})") from None
+    view = memoryview(raw)
+    arrays = {}
+    for info in members:
+        name = info.filename
+        if info.compress_type != zipfile.ZIP_STORED or not name.endswith(".npy"):
+            raise StaleEntry(f"unreadable (member {name!r} is not a stored .npy)")
+        at = info.header_offset
+        n_name = int.from_bytes(raw[at + 26:at + 28], "little")
+        n_extra = int.from_bytes(raw[at + 28:at + 30], "little")
+        if raw[at:at + 4] != b"PK\x03\x04" or raw[at + 30:at + 30 + n_name] != name.encode():
+            raise StaleEntry(f"checksum mismatch (corrupted: the local header of {name!r})")
+        start = at + 30 + n_name + n_extra
+        data = view[start:start + info.file_size]
+        if len(data) != info.file_size or zlib.crc32(data) != info.CRC:
+            raise StaleEntry(f"checksum mismatch (corrupted: {name!r})")
+        arrays[name[:-4]] = _npy_array(data, name)
+    return arrays
+
+
+def _npy_array(data: memoryview, name: str) -> np.ndarray:
+    """The array of one ``.npy`` file's bytes (a copy); StaleEntry where its header is not
+    one :data:`_NPY_HEADER` reads."""
+    if bytes(data[:6]) != b"\x93NUMPY" or data[6] not in (1, 2, 3):
+        raise StaleEntry(f"unreadable ({name!r} is not an .npy)")
+    width = 2 if data[6] == 1 else 4
+    length = int.from_bytes(data[8:8 + width], "little")
+    offset = 8 + width + length
+    m = _NPY_HEADER.fullmatch(bytes(data[8 + width:offset]).decode("latin1"))
+    if m is None:
+        raise StaleEntry(f"unreadable (the .npy header of {name!r})")
+    dtype = np.dtype(m.group(1))
+    shape = tuple(int(d) for d in m.group(2).replace(" ", "").split(",") if d)
+    count = math.prod(shape)
+    if len(data) - offset != count * dtype.itemsize:
+        raise StaleEntry(f"unreadable ({name!r} holds {len(data) - offset} bytes, not "
+                         f"{count * dtype.itemsize})")
+    return np.frombuffer(data, dtype=dtype, count=count, offset=offset).reshape(shape).copy()
 
 
 class StaleEntry(Exception):
@@ -270,7 +327,7 @@ class CourseCache:
                           sort_keys=True, allow_nan=True)
         self.directory.mkdir(parents=True, exist_ok=True)
         self._write_set_file()
-        _write_entry(target, text, arrays, compress=True)
+        _write_entry(target, text, arrays)
         return target
 
     def _write_set_file(self) -> None:
@@ -297,7 +354,7 @@ class CourseCache:
         return self._read(index)[0]
 
     def _read(self, index: int) -> tuple[Course, bool]:
-        """:meth:`read`, and whether the entry lacks the spline path's dense grid (written
+        """:meth:`read`, and whether the entry lacks its path's dense grid (written
         before entries held it: :meth:`get` rewrites it with the grid)."""
         data, arrays = self._read_checked(self.entry_path(index))
         try:
@@ -310,20 +367,18 @@ class CourseCache:
         except (KeyError, ValueError, TypeError) as exc:
             raise StaleEntry(f"bad course in the entry ({type(exc).__name__}: {exc})") \
                 from None
-        return course, header["path"].get("type") == "spline" and "path_params" not in arrays
+        return course, "path_params" not in arrays
 
     @classmethod
     def _read_checked(cls, p: FilePath) -> tuple[object, dict]:
-        """An entry file's JSON header and its arrays, its checksum checked.
+        """An entry file's JSON header and its arrays, every member's CRC-32 checked.
 
         Raises:
             FileNotFoundError: no file.
-            StaleEntry: unreadable, without its header or checksum, a checksum that
-                disagrees, or a header that is not JSON."""
+            StaleEntry: unreadable, without its header, a checksum that disagrees, or a
+                header that is not JSON."""
         arrays = cls._read_arrays(p)
-        text, checksum = arrays.pop("header"), arrays.pop("checksum")
-        if _checksum(text, arrays) != checksum:
-            raise StaleEntry("checksum mismatch (corrupted)")
+        text = arrays.pop("header")
         try:
             return json.loads(text), arrays
         except ValueError as exc:
@@ -331,27 +386,29 @@ class CourseCache:
 
     @staticmethod
     def _read_arrays(p: FilePath) -> dict:
-        """An entry file's arrays, its ``header`` and ``checksum`` as str.
+        """An entry file's arrays (:func:`_stored_arrays`), its ``header`` as str.
 
         Raises:
             FileNotFoundError: no file.
-            StaleEntry: unreadable, or without its header or checksum."""
+            StaleEntry: unreadable, corrupted, or without its header."""
         try:
-            raw = p.read_bytes()
+            with open(p, "rb") as f:
+                raw = bytearray(os.fstat(f.fileno()).st_size)
+                got = f.readinto(raw)
         except FileNotFoundError:
             raise
         except OSError as exc:
             raise StaleEntry(f"unreadable ({exc})") from None
+        if got != len(raw):
+            raise StaleEntry(f"unreadable (read {got} of {len(raw)} bytes)")
+        arrays = _stored_arrays(raw)
         try:
-            with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-                arrays = {name: z[name] for name in z.files}
-        except Exception as exc:  # a truncated or damaged zip, a bad CRC, a pickle
-            raise StaleEntry(f"unreadable ({type(exc).__name__}: {exc})") from None
-        try:
-            arrays["header"] = str(arrays["header"])
-            arrays["checksum"] = str(arrays["checksum"])
-        except KeyError as exc:
-            raise StaleEntry(f"no {exc.args[0]} in the entry") from None
+            header = arrays["header"]
+        except KeyError:
+            raise StaleEntry("no header in the entry") from None
+        if header.dtype.kind != "U" or header.shape != ():
+            raise StaleEntry(f"bad header (a {header.dtype} array of shape {header.shape})")
+        arrays["header"] = str(header)
         return arrays
 
     def status(self, index: int) -> str | None:
@@ -392,11 +449,13 @@ class CourseCache:
             raise ValueError(f"model_key must be an alphanumeric str, got {model_key!r}")
         return self.directory / "models" / model_key / f"course-{_check_index(index)}.npz"
 
-    def read_model(self, index: int, model_key: str):
+    def read_model(self, index: int, model_key: str, *, derived: bool = False):
         """Course ``index``'s stored model (a ``mujoco.MjModel`` from its MJB bytes) for
-        ``model_key``, checked as entries are (checksum, versions, set key, index, model
-        key); None where there is none. A stale or corrupted one is removed with a
-        ``UserWarning`` (its caller compiles the model and stores it anew)."""
+        ``model_key``, checked as entries are (CRC-32s, versions, set key, index, model
+        key); None where there is none. With ``derived``: ``(model, arrays)``, ``arrays``
+        the named arrays stored with it (:meth:`store_model`), or None where there is no
+        model. A stale or corrupted one is removed with a ``UserWarning`` (its caller
+        compiles the model and stores it anew)."""
         import mujoco
 
         p = self.model_path(index, model_key)
@@ -407,30 +466,44 @@ class CourseCache:
             _check_fields(entry, dict(self._header(index), model_key=model_key),
                           ("versions", "set_key", "index", "model_key"))
             try:
-                return mujoco.MjModel.from_binary_path(
-                    "model.mjb", {"model.mjb": arrays["mjb"].tobytes()})
+                model = mujoco.MjModel.from_binary_path(
+                    "model.mjb", {"model.mjb": arrays.pop("mjb").tobytes()})
             except (KeyError, ValueError) as exc:
                 raise StaleEntry(f"bad model ({type(exc).__name__}: {exc})") from None
         except FileNotFoundError:
-            return None
+            return (None, None) if derived else None
         except StaleEntry as exc:
             warnings.warn(f"course cache model {p} is not usable ({exc}): compiling it "
                           f"again", stacklevel=2)
             with contextlib.suppress(OSError):
                 p.unlink()
-            return None
+            return (None, None) if derived else None
+        if not derived:
+            return model
+        return model, {name[len(_DERIVED):]: a for name, a in arrays.items()
+                       if name.startswith(_DERIVED)}
 
-    def store_model(self, index: int, model_key: str, model) -> FilePath:
+    def store_model(self, index: int, model_key: str, model, derived=None) -> FilePath:
         """Write course ``index``'s compiled ``model`` (MJB bytes, ``mujoco.mj_saveModel``)
-        for ``model_key`` atomically; returns its file."""
+        for ``model_key`` atomically, with ``derived``: named numeric arrays computed from
+        this model that its users would otherwise compute again (the env's distance
+        query's geometry); returns its file."""
         import mujoco
 
+        arrays = {}
+        for name, a in ({} if derived is None else dict(derived)).items():
+            a = np.asarray(a)
+            if not (isinstance(name, str) and name.isidentifier()) or a.dtype.kind not in "biuf":
+                raise ValueError(f"derived arrays must be named by identifiers and numeric, "
+                                 f"got {name!r} of dtype {a.dtype}")
+            arrays[_DERIVED + name] = np.ascontiguousarray(a)
         target = self.model_path(index, model_key)
         mjb = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
         mujoco.mj_saveModel(model, None, mjb)
+        arrays["mjb"] = mjb
         text = json.dumps(dict(self._header(index), model_key=model_key), sort_keys=True)
         target.parent.mkdir(parents=True, exist_ok=True)
-        _write_entry(target, text, {"mjb": mjb}, compress=False)
+        _write_entry(target, text, arrays)
         return target
 
     # ------------------------------------------------------------------ sets

@@ -244,7 +244,8 @@ def _path_rejection(path: Path, robot: RobotConfig, *, step: float, n_steps: int
 
 
 def bend_path(lead_in: float, radius: float, angle: float, after: float, *,
-              toward=(0.0, 1.0, 0.0), resolution: float = 2.5e-4) -> ParametricPath:
+              toward=(0.0, 1.0, 0.0), resolution: float = 2.5e-4,
+              tabulation=None) -> ParametricPath:
     """A pipe-bend centre line from the origin: ``lead_in`` m straight along +x, a circular
     arc of ``radius`` m through ``angle`` rad turning toward ``toward`` (its part across +x),
     then ``after`` m straight. Tangent-continuous; parametrised by arc length.
@@ -254,6 +255,9 @@ def bend_path(lead_in: float, radius: float, angle: float, after: float, *,
     Args:
         lead_in: m, >= 0. radius: m, > 0. angle: rad, in (0, pi]. after: m, >= 0.
         toward: (3,) the side the bend turns to; must not be parallel to +x.
+        tabulation: the dense grid of an earlier construction of the same bend
+            (:attr:`Path.tabulation <cdslm_gym.core.path_base.Path.tabulation>`), taken
+            instead of recomputed (a course cache stores it).
     """
     lead_in = check_real("lead_in", lead_in, low=0.0, high=100.0)
     radius = check_real("radius", radius, low=0.0, high=100.0, low_open=True)
@@ -288,7 +292,8 @@ def bend_path(lead_in: float, radius: float, angle: float, after: float, *,
         return d
 
     path = ParametricPath(f, (0.0, total), derivative=df, resolution=resolution,
-                          name=f"bend R={radius:.3g} angle={math.degrees(angle):.0f} deg")
+                          name=f"bend R={radius:.3g} angle={math.degrees(angle):.0f} deg",
+                          tabulation=tabulation)
     # pickles as this call (its curve functions are closures), like paths.py's constructors
     return with_recipe(path, bend_path, lead_in=lead_in, radius=radius, angle=angle,
                        after=after, toward=tuple(t.tolist()), resolution=resolution)
@@ -300,7 +305,7 @@ def path_from_dict(spec: Mapping, *, resolution: float = 2.5e-4, tabulation=None
     ``{"type": "bend", "lead_in", "radius", "angle", "after", "toward": (3,)}`` (SI units).
     ``tabulation``: a spline's dense grid from its first construction
     (:attr:`Path.tabulation <cdslm_gym.core.path_base.Path.tabulation>`), taken instead of
-    recomputed (the same path, about 10 ms sooner); bends take none."""
+    recomputed (the same path, about 3-10 ms sooner)."""
     if not isinstance(spec, Mapping):
         raise TypeError(f"spec must be a mapping, got {type(spec).__name__}")
     kind = spec.get("type")
@@ -310,11 +315,8 @@ def path_from_dict(spec: Mapping, *, resolution: float = 2.5e-4, tabulation=None
         path = _spline(w, h0, resolution, tabulation)
         path.start_tangent = h0
     elif kind == "bend":
-        if tabulation is not None:
-            raise ValueError("a bend's path takes no tabulation (its curve is analytic and "
-                             "tabulates in about 3 ms)")
         path = bend_path(spec["lead_in"], spec["radius"], spec["angle"], spec["after"],
-                         toward=spec["toward"], resolution=resolution)
+                         toward=spec["toward"], resolution=resolution, tabulation=tabulation)
     else:
         raise ValueError(f"spec['type'] must be 'spline' or 'bend', got {kind!r}")
     return path

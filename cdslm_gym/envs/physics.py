@@ -82,12 +82,32 @@ def _as_slice(index) -> slice | np.ndarray:
 _PATH_ARRAYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _REFERENCE_ARRAYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _TYPES: dict = {}  # one object per numba type: a world's kernels are found by identity
+_TYPE_OF_KEY: dict = {}  # _type_key -> that interned numba type
+
+
+def _type_key(value) -> object:
+    """What numba's type of a kernel argument depends on, found in microseconds: each
+    array's dtype, dimensions, layout (C / F contiguity), writability and alignment, each
+    other leaf's Python type, each (named) tuple's class; numba's own ``typeof`` of a
+    world's NamedTuples takes about 0.3 ms each."""
+    if isinstance(value, np.ndarray):
+        f = value.flags
+        return (value.dtype.str, value.ndim, f.c_contiguous, f.f_contiguous, f.writeable,
+                f.aligned)
+    if isinstance(value, tuple):
+        return (type(value), *(_type_key(v) for v in value))
+    return type(value)
 
 
 def _interned_type(arrays) -> object:
-    """The numba type of a kernel argument, the same object for equal types."""
-    found = step_kernels.kernel_types(step_kernels.measure, arrays)[0]
-    return _TYPES.setdefault(found, found)
+    """The numba type of a kernel argument, the same object for equal types (numba's
+    ``typeof`` once per :func:`_type_key`)."""
+    key = _type_key(arrays)
+    found = _TYPE_OF_KEY.get(key)
+    if found is None:
+        found = step_kernels.kernel_types(step_kernels.measure, arrays)[0]
+        found = _TYPE_OF_KEY[key] = _TYPES.setdefault(found, found)
+    return found
 
 
 def path_arrays(path: Path, stride: int, lookahead_spacing: float
@@ -298,12 +318,14 @@ class Physics:
 
     # ------------------------------------------------------------------ the world
     def load(self, path: Path, scene=None, max_feed: float | None = None,
-             reference: ReferenceTable | None = None, model=None) -> None:
+             reference: ReferenceTable | None = None, model=None, distance=None) -> None:
         """A new episode in a world: ``path`` (starting at the port), ``scene`` (None:
         free water), ``max_feed`` (m; None: as far as the arm and path allow) and the
         reward's ``reference`` (None: built here, kept for the last world); the arm
         straight at feed 0, measured. ``model``: the scene's compiled model, as
-        :meth:`sim_for`'s."""
+        :meth:`sim_for`'s; ``distance``: the clearance query's geometry for that model
+        (:meth:`distance_geometry` of an earlier load of it; used where the model's
+        query is not made yet)."""
         path_type = self.load_tables(path, max_feed, reference)
         self.scene = scene
         self.record.reset()
@@ -317,6 +339,8 @@ class Physics:
         sim = self.sim_for(scene, model)
         self.has_obstacles = bool(scene is not None and scene.obstacles)
         self._view = self._model_view(sim)
+        if distance is not None and self._view["distance"] is None:
+            self._view["distance"] = self._distance_from(sim, distance)
         self.model_arrays = self._view["kernel"]
         if self._is_mujoco:
             self.control_period = sim.control_period
@@ -624,6 +648,45 @@ class Physics:
         out = np.empty(t1.shape + (4,))
         drive_kernels.geometric_slack_many(t1, t2, *self._slack_consts, out)
         return out
+
+    @staticmethod
+    def _distance_from(sim, geometry) -> DistanceQuery:
+        """The clearance query of ``sim``'s model from its stored ``geometry`` (a
+        ``Geometry``, or a mapping of its fields' arrays); ValueError where its geoms are
+        not this model's robot and world geoms."""
+        from cdslm_gym.sim._distance_kernels import Geometry
+
+        if not isinstance(geometry, Geometry):
+            try:
+                geometry = Geometry(**geometry)
+            except TypeError as exc:
+                raise ValueError(f"distance must be a Geometry or a mapping of its fields "
+                                 f"{Geometry._fields}: {exc}") from None
+        ix = sim.index
+        if not (np.array_equal(geometry.moving, ix.robot_geoms)
+                and np.array_equal(geometry.static, ix.world_geoms)):
+            raise ValueError("distance's geoms are not this model's robot and world geoms: "
+                             "it was made for another model")
+        return DistanceQuery.from_geometry(sim.model, geometry)
+
+    def query_geometry(self, model, scene) -> dict:
+        """The clearance query's fixed arrays for ``model``, the compiled model of
+        ``scene`` in this physics (:meth:`compile_model`): what :meth:`distance_geometry`
+        gives once that model is loaded and measured, made without loading it."""
+        from cdslm_gym.sim import Scene
+        from cdslm_gym.sim.index import ModelIndex
+
+        world = Scene() if scene is None else scene
+        index = ModelIndex.from_model(model, self.robot, world)
+        return DistanceQuery.for_scene(model, index, world).geometry._asdict()
+
+    def distance_geometry(self) -> dict | None:
+        """The current model's clearance query's fixed arrays (``Geometry``'s fields by
+        name), once made (None before): what :meth:`load` takes back as ``distance`` for
+        the same model."""
+        view = getattr(self, "_view", None)
+        q = None if view is None else view.get("distance")
+        return None if q is None else q.geometry._asdict()
 
     def clearance(self) -> tuple[float, float, bool]:
         """Tip and body clearance (m, capped at clearance_radius) and collision, from MuJoCo's

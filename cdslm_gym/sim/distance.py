@@ -41,7 +41,7 @@ import numpy as np
 
 from cdslm_gym.sim import _distance_kernels as _k
 
-__all__ = ["DistanceQuery", "c_geom_distance", "new_hints"]
+__all__ = ["DistanceQuery", "GEOMETRY_FIELDS", "c_geom_distance", "new_hints"]
 
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
 _SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
@@ -78,6 +78,10 @@ def c_geom_distance() -> int:
         if fn and _k.probe(fn, model._address, data._address, 0, 1, 10.0) == want:
             return fn
     return 0
+
+
+#: The names of a query's fixed arrays (:attr:`DistanceQuery.geometry`'s fields).
+GEOMETRY_FIELDS: tuple[str, ...] = _k.Geometry._fields
 
 
 def new_hints() -> np.ndarray:
@@ -144,11 +148,29 @@ def _axial_ring(box: np.ndarray, o: np.ndarray, u: np.ndarray):
     return zc - ext, zc + ext, r0, rho.max(axis=1), sin_t <= 1e-6
 
 
+_SPHERES: dict = {}  # the covering spheres of a set of moving geoms, by their shapes
+
+
 def _spheres(model: mujoco.MjModel, moving: np.ndarray, pieces_per_radius: float):
     """The covering spheres of the ``moving`` geoms (:func:`_cover`): ``sph`` ``(S, 4)``
     (centre in its geom's frame, radius; m), ``sph_start`` ``(A + 1,)`` int64 and
     ``outer`` ``(A, 4)``: each geom's bounding sphere, its covering sphere or, for a
-    cylinder cut in several, the sphere about its centre through its rims."""
+    cylinder cut in several, the sphere about its centre through its rims. Made once per
+    geoms' types, sizes and bounds (the arm's, the same in every course's model) and shared
+    (read-only use)."""
+    key = (float(pieces_per_radius), model.geom_type[moving].tobytes(),
+           model.geom_size[moving].tobytes(), model.geom_aabb[moving].tobytes(),
+           model.geom_rbound[moving].tobytes())
+    found = _SPHERES.get(key)
+    if found is None:
+        if len(_SPHERES) >= 64:
+            _SPHERES.clear()
+        found = _SPHERES[key] = _cover_all(model, moving, pieces_per_radius)
+    return found
+
+
+def _cover_all(model: mujoco.MjModel, moving: np.ndarray, pieces_per_radius: float):
+    """:func:`_spheres`, computed."""
     centres, radii, counts = [np.zeros((0, 3))], [np.zeros(0)], []
     for g in moving.tolist():
         c, r = _cover(model, g, pieces_per_radius)
@@ -286,14 +308,48 @@ class DistanceQuery:
                              f"{[model.geom(int(g)).name for g in bad]} on moving bodies")
         if not (isinstance(pieces_per_radius, int | float) and 0 < pieces_per_radius <= 10):
             raise ValueError(f"pieces_per_radius must be in (0, 10], got {pieces_per_radius!r}")
+        self._set_geoms(model, moving, static)
+        data0 = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data0)
+        self._kernel_arrays(data0, [] if groups is None else groups, pieces_per_radius)
+
+    def _set_geoms(self, model: mujoco.MjModel, moving: np.ndarray, static: np.ndarray) -> None:
         self.model = model
         self.moving = moving
         self.static = static
         self._moving_list = moving.tolist()
         self._static_list = static.tolist()
-        data0 = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data0)
-        self._kernel_arrays(data0, [] if groups is None else groups, pieces_per_radius)
+
+    @classmethod
+    def from_geometry(cls, model: mujoco.MjModel, geometry: _k.Geometry) -> DistanceQuery:
+        """The query whose fixed arrays are ``geometry``: the :attr:`geometry` of a query
+        built for this same compiled model (e.g. stored beside it in a course cache), so
+        that nothing is computed again (about 1.5 ms for a course's scene). Its answers are
+        that query's to the bit.
+
+        Raises:
+            TypeError: ``geometry`` is not a ``Geometry``.
+            ValueError: its geom ids or array shapes do not fit ``model``."""
+        if not isinstance(geometry, _k.Geometry):
+            raise TypeError(f"geometry must be a Geometry (a DistanceQuery's .geometry), got "
+                            f"{type(geometry).__name__}")
+        g = geometry
+        a, nb = g.moving.shape[0], g.static.shape[0]
+        shapes_ok = (
+            g.moving.ndim == 1 and g.static.ndim == 1 and g.sph.ndim == 2
+            and g.sph.shape[1:] == (4,) and g.sph_start.shape == (a + 1,)
+            and g.outer.shape == (a, 4) and g.box.shape[0] == nb and g.is_plane.shape == (nb,)
+            and g.grp_start.ndim == 1 and g.grp_start.shape[0] == g.grp.shape[0] + 1
+            and g.sph_start[-1] == g.sph.shape[0])
+        ids = np.concatenate([g.moving, g.static])
+        if not shapes_ok or (ids.size and (ids.min() < 0 or ids.max() >= model.ngeom)):
+            raise ValueError(f"geometry does not fit this model ({model.ngeom} geoms): "
+                             f"{a} moving, {nb} static geoms, spheres {g.sph.shape}")
+        q = cls.__new__(cls)
+        q._set_geoms(model, g.moving.astype(int), g.static.astype(int))
+        q.geometry = g
+        q._scratch_arrays()
+        return q
 
     @classmethod
     def for_scene(cls, model: mujoco.MjModel, index, scene, **kwargs) -> DistanceQuery:
@@ -330,12 +386,18 @@ class DistanceQuery:
         box, plane = _static_boxes(m, data, self.static)
         group_rows = _group_rows(groups, self.static.size)
         grp, grp_start, members, single = _group_rings(box, plane, group_rows)
-        a, nb, n_sph = self.moving.size, self.static.size, sph.shape[0]
-        self._all_rows = np.arange(a, dtype=np.int64)
         #: the kernels' fixed arrays, as a named structure (read-only use)
         self.geometry = _k.Geometry(self.moving.astype(np.int64), self.static.astype(np.int64),
                                     sph, sph_start, outer, box, plane, grp, grp_start,
                                     members, single)
+        self._scratch_arrays()
+
+    def _scratch_arrays(self) -> None:
+        """The kernels' working arrays, fresh, for :attr:`geometry`."""
+        g = self.geometry
+        a, nb, n_sph = g.moving.shape[0], g.static.shape[0], g.sph.shape[0]
+        grp, single = g.grp, g.single
+        self._all_rows = np.arange(a, dtype=np.int64)
         #: the kernels' working arrays: per call, the memo of each moving geom's bounds to
         #: the groups and single boxes (kept from call to call), the candidates' outputs
         self.scratch = _k.Scratch(np.zeros((n_sph, 3)), np.zeros(n_sph),

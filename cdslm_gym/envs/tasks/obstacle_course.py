@@ -30,6 +30,7 @@ from cdslm_gym.envs.config import (
 )
 from cdslm_gym.envs.physics import Physics
 from cdslm_gym.envs.task import PathTask, register
+from cdslm_gym.sim.distance import GEOMETRY_FIELDS
 from cdslm_gym.tipfollow import ReferenceTable
 
 __all__ = ["ObstacleCourse", "ObstacleCourseEnv", "CourseBuilder", "DEFAULT_COURSE_MEMORY"]
@@ -270,7 +271,9 @@ class ObstacleCourse(PathTask):
             if held:
                 kept += 1
                 continue
-            cache.store_model(k, key, physics.compile_model(cache.get(k).scene))
+            scene = cache.get(k).scene
+            model = physics.compile_model(scene)
+            cache.store_model(k, key, model, physics.query_geometry(model, scene))
             compiled += 1
         return compiled, kept
 
@@ -280,14 +283,18 @@ class ObstacleCourse(PathTask):
         compiled and stored there (a reset that meets a course not in memory then skips
         MuJoCo's compiler)."""
         path, scene, max_feed, reference = self.make_world(rng)
-        model = key = None
+        model = key = distance = None
         if self._cache is not None and not physics.holds(scene):
             key = self.model_key()
-            model = self._cache.read_model(self.course_index, key)
-        physics.load(path, scene, max_feed, reference, model=model)
-        if key is not None and model is None:  # compiled here: kept for the next miss
+            model, distance = self._cache.read_model(self.course_index, key, derived=True)
+            if model is not None and set(distance) != set(GEOMETRY_FIELDS):
+                distance = None  # (made again at load, and stored with the model)
+        physics.load(path, scene, max_feed, reference, model=model, distance=distance)
+        if key is not None and (model is None or distance is None):
+            # compiled here, or its clearance query made here: kept for the next miss
             with contextlib.suppress(OSError):
-                self._cache.store_model(self.course_index, key, physics.sim.model)
+                self._cache.store_model(self.course_index, key, physics.sim.model,
+                                        physics.distance_geometry())
 
     def make_world(self, rng: np.random.Generator):
         if self.num_courses is None:

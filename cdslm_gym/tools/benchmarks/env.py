@@ -61,6 +61,26 @@ def single(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> float:
     return steps / dt
 
 
+def reset_ms(env_id: str, kwargs: dict, resets: int = 40, seed: int = 0) -> float:
+    """The median time (ms) of one ``env.reset()`` of ``env_id``, over ``resets`` resets
+    after the first (a set's first reset checks the set): with a cached set nearly every
+    reset reads a course from the disk cache, with a pool of 4 every one finds its course
+    in memory."""
+    import cdslm_gym  # noqa: F401
+
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=seed)
+    for _ in range(4 * kwargs.get("num_courses", 0) if not kwargs.get("course_cache") else 0):
+        env.reset()
+    times = []
+    for _ in range(resets):
+        t0 = time.perf_counter()
+        env.reset()
+        times.append(time.perf_counter() - t0)
+    env.close()
+    return 1e3 * statistics.median(times)
+
+
 def baseline_actions(env_id: str = "cdslm_gym/TipFollow-v0") -> np.ndarray:
     """The exact tip-following baseline's actions for one episode of ``env_id`` (kinematic
     backend, seed 0), ``(steps, 3)``: what a trained agent's actions look like, replayed
@@ -290,12 +310,12 @@ def main(argv: list[str] | None = None) -> int:
             continue
         label = env_id if "num_courses" not in kw else f"  ... num_courses={kw['num_courses']}"
         if kw.get("course_cache"):
-            label += " cached"
+            label += " cached "  # (its backend column shifts right rather than touch it)
         print(f"{label:<30}{kw['backend']:<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}"
               f"{peer:>12}{p1:>12.0f}{ratio:>10.2f}")
     if args.course_cache:
         print(f"\n{'cached set beside the pool':<30}{'backend':<11}{'cached /s':>11}"
-              f"{'4-course pool /s':>18}{'ratio':>8}")
+              f"{'4-course pool /s':>18}{'ratio':>8}{'reset ms cached':>17}{'pool':>7}")
         for backend in ("kinematic", "mujoco"):
             pool = {"backend": backend, "num_courses": 4}
             cached = {**pool, "num_courses": args.cached_courses,
@@ -303,8 +323,10 @@ def main(argv: list[str] | None = None) -> int:
             c1, p1, ratio = paired(
                 lambda cached=cached: single("cdslm_gym/ObstacleCourse-v0", cached, n),
                 lambda pool=pool: single("cdslm_gym/ObstacleCourse-v0", pool, n), R)
+            rc = reset_ms("cdslm_gym/ObstacleCourse-v0", cached)
+            rp = reset_ms("cdslm_gym/ObstacleCourse-v0", pool)
             print(f"{'cdslm_gym/ObstacleCourse-v0':<30}{backend:<11}{c1:>11.0f}{p1:>18.0f}"
-                  f"{ratio:>8.2f}")
+                  f"{ratio:>8.2f}{rc:>17.2f}{rp:>7.2f}")
     actions = baseline_actions()
     print(f"\n{'baseline actions, one process':<30}{'backend':<11}{'1 proc /s':>11}"
           f"{'peer':>14}{'peer 1p /s':>12}{'ratio 1p':>10}")
