@@ -468,3 +468,76 @@ def test_docstring_body_table_matches_the_structure():
         assert sizes[size] == sl.stop - sl.start, name
     assert "``11 n + 3`` entries" in doc
     assert sum(sl.stop - sl.start for sl in body.values()) == 11 * n + 3
+
+
+# ---------------------------------------------------------------- the relative reward
+@pytest.mark.parametrize("env_id, kw", [
+    ("cdslm_gym/TipFollow-v0", dict(backend="kinematic", action_mode="residual_terminal",
+                                    random_path=True, num_paths=3)),
+    ("cdslm_gym/TipFollow-v1", dict(backend="mujoco", action_mode="residual_full",
+                                    residual_base="integral", randomize="default",
+                                    max_feed=0.3)),
+])
+def test_relative_reward_is_the_reward_less_the_bases_own(env_id, kw):
+    """``relative_reward``: a zero correction earns 0 at every step, to the bit, and
+    plays the base's episode; a correction earns its reward less the base's at the same
+    step of the same world and physics draw (a plain env of the same kwargs, reset with
+    the episode's seed, running the base alone, gives that base reward)."""
+    env = gym.make(env_id, relative_reward=True, **kw)
+    plain = gym.make(env_id, **kw)
+    zero = np.zeros(env.action_space.shape)
+    rng = np.random.default_rng(1)
+    for episode in range(2):
+        _, info = env.reset(seed=7 if episode == 0 else None)
+        base_rewards = list(env.unwrapped._base_rewards)
+        assert len(base_rewards) > 5
+        plain.reset(seed=info["episode_seed"])  # the same episode, the base alone
+        want = []
+        while True:
+            _, r, term, trunc, _ = plain.step(zero)
+            want.append(r)
+            if term or trunc:
+                break
+        assert base_rewards == want
+        steps = 0
+        while True:
+            a = zero if episode == 0 else rng.uniform(-1, 1, env.action_space.shape)
+            _, r, term, trunc, info = env.step(a)
+            if episode == 0:
+                assert r == 0.0
+            total = sum(info[f"reward_{n}"] for n in
+                        ("tip", "body", "progress", "collision", "limit", "ctrl"))
+            assert r == pytest.approx(total - info["base_reward"], abs=1e-9)
+            steps += 1
+            if term or trunc:
+                break
+        if episode == 0:
+            assert steps == len(base_rewards)
+    env.close()
+    plain.close()
+
+
+def test_relative_reward_world_is_the_plain_envs_of_its_seed():
+    """The base's run (the second env) and the episode meet the same world: the episode
+    with a zero correction has the base's rewards step by step."""
+    kw = dict(backend="kinematic", action_mode="residual_terminal", random_path=True,
+              num_paths=4)
+    env = gym.make("cdslm_gym/TipFollow-v0", relative_reward=True, **kw).unwrapped
+    env.reset(seed=11)
+    shadow = env._shadow
+    assert np.array_equal(shadow.path.vertices, env.path.vertices)
+    assert shadow.relative_reward is False
+    env.close()
+    assert env._shadow is None
+
+
+def test_relative_reward_options_are_checked():
+    with pytest.raises(ValueError, match="relative_reward=True needs a residual action mode"):
+        gym.make("cdslm_gym/TipFollow-v0", backend="kinematic", relative_reward=True)
+    with pytest.raises(TypeError, match="relative_reward"):
+        gym.make("cdslm_gym/TipFollow-v0", backend="kinematic",
+                 action_mode="residual_terminal", relative_reward="yes")
+    with pytest.warns(UserWarning, match="relative_reward=True is not batched"):
+        venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
+                            action_mode="residual_terminal", relative_reward=True)
+    venv.close()

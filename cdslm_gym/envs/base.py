@@ -188,6 +188,17 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
 
     Each term is also in ``info`` and they sum exactly to the reward.
 
+    ``relative_reward=True`` (residual modes only): the reward less ``info["base_reward"]``,
+    the residual base's own reward at the same step of the same episode (same world,
+    same physics draw), from a run of the base alone (a zero correction) on a second env
+    at each reset. A zero correction then earns 0 at every step, to the bit, and a
+    correction earns what it changes: a control variate that takes out the level that
+    each path and physics draw set (so PPO's advantages carry less noise), at the cost
+    of one more episode of the base per episode. The ``reward_*`` terms stay the
+    absolute ones. Each episode's world and draw come from a seed drawn from the env's
+    stream, ``info["episode_seed"]`` at reset (a plain env reset with it meets the same
+    episode; the episodes differ from those of ``relative_reward=False``).
+
     ## Info
     ``tip_error`` (m, distance of the tip to the path), ``tip_position`` ((3,) m, world),
     ``reference_tip_error`` (m, the
@@ -321,7 +332,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
                  reference_resolution: float = 5e-4, render_mode: str | None = None,
                  width: int = 480, height: int = 480, camera: str = "overview",
                  reward=None, physics=None, observation=None, action=None,
-                 randomize=None, task_kwargs: dict | None = None):
+                 randomize=None, relative_reward: bool = False,
+                 task_kwargs: dict | None = None):
         flat = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
         EzPickle.__init__(self, **{k: v for k, v in flat.items() if k != "task_kwargs"})
         self.robot = _robot_from(robot)
@@ -334,7 +346,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         for group in groups.values():  # each setting also read as the env's attribute
             self.__dict__.update(vars(group))
         self.weights = self.reward_config.weights
-        self._init_learning(randomize)
+        self._init_learning(randomize, relative_reward)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
@@ -469,6 +481,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if self.relative_reward:  # the episode's own generator, and the base's run in it
+            self._relative_reset(seed, options)
         physics = self.physics
         self.task.initialize_episode(physics, self.np_random)
         draw = self._randomize(options)
@@ -482,6 +496,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         info = self._info(physics.metrics, dict.fromkeys(self.task.reward_names, 0.0), 0, 0)
         if draw is not None:
             info["physics_draw"] = draw
+        if self.relative_reward:  # reset(seed=episode_seed) of a plain env: this episode
+            info["episode_seed"] = self.episode_seed
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -515,6 +531,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
             out = obs, reward, terminated, False, info
         if self._residual is not None:
             out[4]["baseline_action"], out[4]["residual"] = base
+        if self.relative_reward:
+            out = self._relative_step(out)
         return out
 
     def _diverged_step(self, action_sq: float, clipped: int, limit_hits: int):
@@ -625,6 +643,9 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+        if self._shadow is not None:
+            self._shadow.close()
+            self._shadow = None
         self.physics.close()
         close = getattr(self.task, "close", None)
         if close is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from cdslm_gym.envs.config import check_bool
 from cdslm_gym.envs.randomization import PhysicsRandomizer, as_randomization
 from cdslm_gym.envs.residual import ResidualCommand
 
@@ -21,9 +22,9 @@ class LearningFeatures:
     """The env's residual step, body observation and randomization (the env's Action
     Space, Observation Space and Randomization sections)."""
 
-    def _init_learning(self, randomize) -> None:
-        """After the argument groups: the randomizer (None: off) and the residual command
-        (None: a plain mode)."""
+    def _init_learning(self, randomize, relative_reward: bool = False) -> None:
+        """After the argument groups: the randomizer (None: off), the residual command
+        (None: a plain mode) and the relative reward's state."""
         self.randomization = as_randomization(randomize)
         self._randomizer = (PhysicsRandomizer(self.randomization, self.physics_config)
                             if self.randomization.active else None)
@@ -33,6 +34,54 @@ class LearningFeatures:
                           if act.residual else None)
         self._body_obs = None  # the last finite state's body observation (observe_body)
         self._history = None if self.observe_history == 0 else []  # newest first
+        self.relative_reward = check_bool("relative_reward", relative_reward)
+        if self.relative_reward and self._residual is None:
+            raise ValueError(f"relative_reward=True needs a residual action mode (the base "
+                             f"whose reward it subtracts): pass action_mode="
+                             f"'residual_terminal' or 'residual_full', got "
+                             f"{act.action_mode!r}")
+        self._shadow = None  # the second env that runs the base alone (relative_reward)
+        self._seed_stream = None  # the generator the episodes' seeds come from
+        self._base_rewards: list[float] = []
+        self._episode_step = 0
+
+    # ------------------------------------------------------------------ relative reward
+    def _relative_reset(self, seed, options) -> None:
+        """``relative_reward``: the episode's seed drawn from the env's stream (reset with
+        a seed: a new stream), the env's generator made from it, and the base run alone
+        on the second env reset with that seed to the episode's end: its rewards by step
+        (the same world and physics draw, the same state at every step)."""
+        if seed is not None or self._seed_stream is None:
+            self._seed_stream = self.np_random
+        episode_seed = self.episode_seed = int(self._seed_stream.integers(2**63 - 1))
+        self.np_random = np.random.Generator(np.random.PCG64(
+            np.random.SeedSequence(episode_seed)))  # as Gymnasium's seeding makes it
+        shadow = self._shadow
+        if shadow is None:
+            kwargs = dict(self._ezpickle_kwargs, relative_reward=False, render_mode=None)
+            shadow = self._shadow = type(self)(*self._ezpickle_args, **kwargs)
+        shadow.reset(seed=episode_seed, options=options)
+        spec = getattr(self, "spec", None)
+        limit = getattr(spec, "max_episode_steps", None) or 100_000
+        zero = np.zeros(shadow.action_space.shape)
+        rewards = []
+        for _ in range(limit):
+            _, reward, terminated, _, _ = shadow.step(zero)
+            rewards.append(float(reward))
+            if terminated:
+                break
+        self._base_rewards = rewards
+        self._episode_step = 0
+
+    def _relative_step(self, out: tuple) -> tuple:
+        """The step's return with the base's reward of the same step subtracted (0 past
+        the base's episode end) and in ``info["base_reward"]``."""
+        obs, reward, terminated, truncated, info = out
+        k = self._episode_step
+        base = self._base_rewards[k] if k < len(self._base_rewards) else 0.0
+        self._episode_step = k + 1
+        info["base_reward"] = base
+        return obs, reward - base, terminated, truncated, info
 
     def _stacked(self, obs: np.ndarray, fresh: bool = False) -> np.ndarray:
         """``observe_history`` = h > 0: ``obs`` followed by the h observations before it,
