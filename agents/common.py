@@ -14,7 +14,11 @@ are rejected with a message (use rl_zoo3 for those). One key is this project's o
 zoo does not read it): ``zero_init_action: true`` sets the policy's last action layer to
 zero before training (:func:`zero_action_layer`), so that the untrained deterministic
 policy outputs exactly 0: in a residual action mode, exactly the base controller (the
-initialisation of residual policy learning, Silver et al. 2018).
+initialisation of residual policy learning, Silver et al. 2018). Another is
+``critic_warmup: N`` (PPO): for the first N timesteps only the value function
+learns, the policy's own parameters frozen (:func:`actor_parameters`), so that the first
+policy updates see a trained critic's advantages (the critic burn-in of residual policy
+learning); 0, the default, trains both from the start.
 """
 
 from __future__ import annotations
@@ -359,6 +363,7 @@ class Prepared:
     env_kwargs: dict
     noise: tuple[str, float] | None = None  # (noise_type, noise_std)
     zero_init_action: bool = False  # the policy's last action layer set to zero
+    critic_warmup: int = 0  # timesteps in which only the value function learns
 
     def action_noise(self, n_actions: int):
         """The SB3 action noise of ``noise_type`` / ``noise_std`` (None without)."""
@@ -437,8 +442,32 @@ def prepare_hyperparams(raw: Mapping) -> Prepared:
     zero_init = hp.pop("zero_init_action", False)
     if not isinstance(zero_init, bool):
         raise ValueError(f"zero_init_action must be true or false, got {zero_init!r}")
+    warmup = hp.pop("critic_warmup", 0)
+    if isinstance(warmup, float) and warmup.is_integer():
+        warmup = int(warmup)  # (YAML's 5e4)
+    if isinstance(warmup, bool) or not isinstance(warmup, int) or not 0 <= warmup <= 10**9:
+        raise ValueError(f"critic_warmup must be an int of timesteps in [0, 1e9], got "
+                         f"{warmup!r}")
     hp.setdefault("policy", "MlpPolicy")
-    return Prepared(hp, n_envs, n_timesteps, normalize, env_kwargs, noise, zero_init)
+    return Prepared(hp, n_envs, n_timesteps, normalize, env_kwargs, noise, zero_init, warmup)
+
+
+def actor_parameters(model) -> list:
+    """The parameters of an on-policy ``model``'s policy that only the policy loss
+    trains: its policy network, action layer and log-std (PPO's
+    ``ActorCriticPolicy``; a features extractor shared with the value function is not
+    among them). ValueError for a model without them (SAC, TD3)."""
+    policy = model.policy
+    if not (hasattr(policy, "action_net") and hasattr(policy, "mlp_extractor")):
+        raise ValueError(f"critic_warmup needs an actor-critic policy (PPO), got "
+                         f"{type(model).__name__}")
+    params = list(policy.mlp_extractor.policy_net.parameters())
+    params += list(policy.action_net.parameters())
+    if isinstance(getattr(policy, "log_std", None), __import__("torch").nn.Parameter):
+        params.append(policy.log_std)
+    if not policy.share_features_extractor:
+        params += list(policy.pi_features_extractor.parameters())
+    return params
 
 
 def zero_action_layer(model) -> None:
@@ -479,7 +508,7 @@ def check_model_kwargs(algo: str, kwargs: Mapping) -> None:
         raise ValueError(f"hyperparameter {unknown[0]!r} is not one of {algo}'s (-params / "
                          f"--hyperparams); it takes {', '.join(sorted(allowed))}, n_envs, "
                          "n_timesteps, normalize, env_kwargs, noise_type, noise_std, "
-                         "zero_init_action")
+                         "zero_init_action, critic_warmup")
 
 
 # ----------------------------------------------------------------------------- provenance

@@ -58,6 +58,7 @@ from agents.common import (
     ALGO_NAMES,
     MONITOR_KEYWORDS,
     EnvSetup,
+    actor_parameters,
     algo_class,
     check_env_kwargs,
     check_model_kwargs,
@@ -281,6 +282,8 @@ def _plan(algo, env_id, config, hyperparams, overrides, env_kwargs, n_envs, seed
     raw.update(dict(overrides or {}))
     prep = prepare_hyperparams(raw)
     check_model_kwargs(algo, prep.model_kwargs)
+    if prep.critic_warmup and algo != "ppo":
+        raise ValueError(f"critic_warmup needs an on-policy actor-critic (ppo), got {algo!r}")
     if prep.env_kwargs:  # the hyperparameter file's env_kwargs rank below everything else
         setup = dataclasses.replace(setup, env_kwargs={**prep.env_kwargs, **setup.env_kwargs})
         check_env_kwargs(setup.env_id, setup.env_kwargs, what="env_kwargs (hyperparameters)")
@@ -426,7 +429,32 @@ def _build(plan: _Plan, run_dir: Path, *, device, eval_freq, eval_episodes, save
                      tensorboard_log=str(run_dir / "tb") if tensorboard else None, **kwargs)
     if plan.prep.zero_init_action:
         zero_action_layer(model)
+    if plan.prep.critic_warmup:
+        cbs.append(_critic_warmup_callback(actor_parameters(model), plan.prep.critic_warmup))
     return model, envs, curve, cbs
+
+
+def _critic_warmup_callback(actor: list, timesteps: int):
+    """``critic_warmup``: the policy's own parameters frozen (no gradient, so the
+    optimizer leaves them) until ``timesteps`` have been collected; the updates after
+    the rollout that reaches it train both."""
+
+    class CriticWarmup(BaseCallback):
+        def _set(self, trainable: bool) -> None:
+            for p in actor:
+                p.requires_grad_(trainable)
+
+        def _on_training_start(self) -> None:
+            self._set(self.model.num_timesteps >= timesteps)
+
+        def _on_rollout_end(self) -> None:
+            if self.model.num_timesteps >= timesteps:
+                self._set(True)
+
+        def _on_step(self) -> bool:
+            return True
+
+    return CriticWarmup()
 
 
 def _save_run(run_dir: Path, model, curve, record: dict, *, status: str, wall: float) -> None:

@@ -338,3 +338,49 @@ def test_zero_init_action_starts_at_the_base_controller(algo, tmp_path):
             break
     with pytest.raises(ValueError, match="zero_init_action must be true or false"):
         prepare_hyperparams({"zero_init_action": "yes"})
+
+
+def test_critic_warmup_trains_the_value_function_alone_first(tmp_path):
+    """``critic_warmup: N``: through the first N timesteps the policy's own parameters
+    (policy net, action layer, log-std) stay as initialised while the value function
+    learns; after them both learn. Bad values are refused before any work."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.common import actor_parameters
+
+    seen = {}
+
+    class Watch(BaseCallback):
+        def _on_training_start(self):
+            seen["actor0"] = [p.detach().clone() for p in actor_parameters(self.model)]
+            seen["value0"] = [p.detach().clone()
+                              for p in self.model.policy.value_net.parameters()]
+
+        def _on_rollout_start(self):
+            if self.model.num_timesteps == 256:  # after two updates, inside the warm-up
+                seen["actor1"] = [p.detach().clone() for p in actor_parameters(self.model)]
+                seen["value1"] = [p.detach().clone()
+                                  for p in self.model.policy.value_net.parameters()]
+
+        def _on_step(self):
+            return True
+
+    watch = Watch()
+    tr.train("ppo", config=KINEMATIC, env_kwargs=SHORT,
+             overrides={**TINY["ppo"], "critic_warmup": 300}, seed=0, timesteps=512,
+             out=tmp_path / "run", eval_freq=0, save_freq=0, progress_bar=False,
+             callbacks=[watch])
+    same = lambda a, b: all(torch.equal(x, y) for x, y in zip(a, b, strict=True))  # noqa: E731
+    assert same(seen["actor0"], seen["actor1"])
+    assert not same(seen["value0"], seen["value1"])
+    assert not same(seen["actor0"], [p.detach() for p in actor_parameters(watch.model)])
+    for bad in (-1, "50k", True, 2.5):
+        with pytest.raises(ValueError, match="critic_warmup must be an int"):
+            prepare_hyperparams({"critic_warmup": bad})
+    assert prepare_hyperparams({"critic_warmup": 5e4}).critic_warmup == 50_000
+    with pytest.raises(ValueError, match="critic_warmup needs an on-policy"):
+        tr.train("sac", config=KINEMATIC, env_kwargs=SHORT,
+                 overrides={**TINY["sac"], "critic_warmup": 300}, timesteps=64,
+                 out=tmp_path / "sac", progress_bar=False)
+    assert not (tmp_path / "sac").exists()
