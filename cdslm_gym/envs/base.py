@@ -188,16 +188,17 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
 
     Each term is also in ``info`` and they sum exactly to the reward.
 
-    ``relative_reward=True`` (residual modes only): the reward less ``info["base_reward"]``,
-    the residual base's own reward at the same step of the same episode (same world,
-    same physics draw), from a run of the base alone (a zero correction) on a second env
-    at each reset. A zero correction then earns 0 at every step, to the bit, and a
-    correction earns what it changes: a control variate that takes out the level that
-    each path and physics draw set (so PPO's advantages carry less noise), at the cost
-    of one more episode of the base per episode. The ``reward_*`` terms stay the
-    absolute ones. Each episode's world and draw come from a seed drawn from the env's
-    stream, ``info["episode_seed"]`` at reset (a plain env reset with it meets the same
-    episode; the episodes differ from those of ``relative_reward=False``).
+    With ``relative_reward`` on (residual modes only; off by default), each step's reward is
+    the plain one less ``info["base_reward"]``, the residual base's own reward at the same
+    step of the same episode (same world, same physics draw), from a run of the base alone
+    (a zero correction) on a second env at each reset. A zero correction then earns 0 at
+    every step, to the bit, and a correction earns what it changes: a control variate that
+    takes out the level that each path and physics draw set (so PPO's advantages carry less
+    noise), at the cost of one more episode of the base per episode. The ``reward_*`` terms
+    stay the absolute ones. Each episode's world and draw come from a seed drawn from the
+    env's stream, ``info["episode_seed"]`` at reset (a plain env reset with it meets the
+    same episode; the episodes differ from those of ``relative_reward=False``). On the aimed
+    peer's residual it did not help (docs/results.md: 1.20x the peer against 1.01x).
 
     ## Info
     ``tip_error`` (m, distance of the tip to the path), ``tip_position`` ((3,) m, world),
