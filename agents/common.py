@@ -457,13 +457,15 @@ def actor_parameters(model) -> list:
     trains: its policy network, action layer and log-std (PPO's
     ``ActorCriticPolicy``; a features extractor shared with the value function is not
     among them). ValueError for a model without them (SAC, TD3)."""
+    import torch
+
     policy = model.policy
     if not (hasattr(policy, "action_net") and hasattr(policy, "mlp_extractor")):
         raise ValueError(f"critic_warmup needs an actor-critic policy (PPO), got "
                          f"{type(model).__name__}")
     params = list(policy.mlp_extractor.policy_net.parameters())
     params += list(policy.action_net.parameters())
-    if isinstance(getattr(policy, "log_std", None), __import__("torch").nn.Parameter):
+    if isinstance(getattr(policy, "log_std", None), torch.nn.Parameter):
         params.append(policy.log_std)
     if not policy.share_features_extractor:
         params += list(policy.pi_features_extractor.parameters())

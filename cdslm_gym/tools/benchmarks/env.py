@@ -39,6 +39,14 @@ def _policy_action(env_id: str, space, rng):
     return a
 
 
+def _fill_pool(env, kwargs: dict) -> None:
+    """Generate an in-memory course pool (``num_courses``) before timing: 4 resets per
+    course; a cached set is read as the episodes need it."""
+    if not kwargs.get("course_cache"):
+        for _ in range(4 * kwargs.get("num_courses", 0)):
+            env.reset()
+
+
 def single(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> float:
     """Steps per second of one env (resets included, as in training)."""
     import cdslm_gym  # noqa: F401
@@ -46,9 +54,7 @@ def single(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> float:
     env = gym.make(env_id, **kwargs)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    if not kwargs.get("course_cache"):  # (a cached set is read as the episodes need it)
-        for _ in range(4 * kwargs.get("num_courses", 0)):  # generate a course pool first
-            env.reset()
+    _fill_pool(env, kwargs)
     for _ in range(10):
         env.step(_policy_action(env_id, env.action_space, rng))
     t0 = time.perf_counter()
@@ -70,8 +76,7 @@ def reset_ms(env_id: str, kwargs: dict, resets: int = 40, seed: int = 0) -> floa
 
     env = gym.make(env_id, **kwargs)
     env.reset(seed=seed)
-    for _ in range(4 * kwargs.get("num_courses", 0) if not kwargs.get("course_cache") else 0):
-        env.reset()
+    _fill_pool(env, kwargs)
     times = []
     for _ in range(resets):
         t0 = time.perf_counter()
