@@ -200,7 +200,9 @@ def run_methods(methods: Sequence[Method], names: Sequence[str], setup: EnvSetup
 
 
 
-_RESIDUAL_ONLY = ("residual_scale", "residual_base")
+# the policy's own action settings, which a scripted method's env does not take (a peer
+# that needs command_tube names it in its own env_kwargs)
+_RESIDUAL_ONLY = ("residual_scale", "residual_base", "command_tube")
 
 
 def _method_env(setup: EnvSetup, method: Method, overrides: dict):

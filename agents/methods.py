@@ -40,7 +40,7 @@ class Method:
 
 #: The scripted peers every evaluation runs beside the baseline by default
 #: (:data:`cdslm_gym.envs.peers.PEERS`; ``--no-peers`` skips them).
-DEFAULT_PEERS = ("integral", "compensated", "retimed", "aimed")
+DEFAULT_PEERS = ("integral", "compensated", "retimed", "aimed", "tube")
 
 
 def peer_method(name: str) -> Method:
@@ -57,7 +57,7 @@ def peer_method(name: str) -> Method:
         return lambda obs: pol.predict(obs, deterministic=True)[0]
 
     return Method(f"peer ({name})", bind, {"kind": "peer", "peer": name},
-                  {"action_mode": "full"})
+                  dict(PEERS[name].env_kwargs))
 
 
 def baseline_method(method: str = "exact", *, spacing: float = 1e-3) -> Method:

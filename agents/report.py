@@ -203,7 +203,7 @@ def _report_md(rows, setup: EnvSetup, methods, seeds, files, wall) -> str:
 def method_line(m) -> str:
     """The report's line on a scripted method (baseline or peer)."""
     if m.info.get("kind") == "peer":
+        env = ", ".join(f"{k}={v!r}" for k, v in m.env_kwargs.items()).replace("'", '"')
         return (f"* **{m.name}**: `cdslm_gym.envs.peers.PEERS[\"{m.info['peer']}\"]`, "
-                f"closed loop on the measured joint angles, env with "
-                f"`action_mode=\"full\"` (same scenes)")
+                f"closed loop on the measured joint angles, env with `{env}` (same scenes)")
     return f"* **{m.name}**: `YardstickPolicy(env, method=\"{m.info.get('solver')}\")`"

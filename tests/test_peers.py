@@ -28,11 +28,14 @@ def rollout(env, policy, seed=0):
 
 @pytest.mark.parametrize("name", sorted(PEERS))
 def test_peer_is_the_exact_baseline_without_error(name):
-    full = gym.make(TIP, backend="kinematic", action_mode="full")
+    full = gym.make(TIP, backend="kinematic", **PEERS[name].env_kwargs)
     base_actions, base_errors = rollout(full, YardstickPolicy(full))
     peer = make_peer(name, full)
     actions, errors = rollout(full, peer)
-    np.testing.assert_array_equal(actions, base_actions)
+    # the tube peer's gain (0.3) turns the measured angles' last bit (1e-17 rad) into an
+    # integral of 1e-18: equal to 1e-12, not to the bit
+    np.testing.assert_allclose(actions, base_actions, rtol=0,
+                               atol=1e-12 if name == "tube" else 0.0)
     terminal = gym.make(TIP, backend="kinematic")
     np.testing.assert_allclose(errors, rollout(terminal, YardstickPolicy(terminal))[1],
                                rtol=0, atol=1e-12)
@@ -45,7 +48,7 @@ def test_peer_improves_on_the_open_loop_baseline_in_the_physics(name):
     path = random_smooth_path(np.random.default_rng(1))  # a training path (gains tuned here)
     base = gym.make(TIP, path=path)
     base_rmse = np.sqrt(np.mean(rollout(base, YardstickPolicy(base))[1] ** 2))
-    env = gym.make(TIP, path=path, action_mode="full")
+    env = gym.make(TIP, path=path, **PEERS[name].env_kwargs)
     rmse = np.sqrt(np.mean(rollout(env, make_peer(name, env))[1] ** 2))
     assert rmse < base_rmse
     if name == "integral":
@@ -114,3 +117,72 @@ def test_aimed_peer_undoes_the_tilt_of_the_sections_in_the_guide_tube():
         AimedPeer(env, beta=0.0)
     with pytest.raises(ValueError, match="beta"):
         AimedPeer(env, beta=1.5)
+
+
+def tube_angles(env):
+    """The measured angles (rad) of the sections in the guide tube, (2n,) with zeros
+    for the free ones."""
+    phys = env.unwrapped.physics
+    free = np.repeat(phys.sim.free_sections(phys.feed), 2)
+    return np.where(free, 0.0, phys.sim.joint_angles())
+
+
+def test_command_tube_commands_the_sections_in_the_guide_tube_in_the_physics_only():
+    """``command_tube``: a "full" action moves the joints of the sections still in the
+    guide tube too (they bend within the tube's clearance), where without it they stay
+    commanded straight; the kinematic backend's tube (no clearance) holds them straight
+    either way; the terminal modes and a tube base without it are refused."""
+    action = np.zeros(15)
+    action[0], action[1:] = -1.0, 0.5  # no feed, every joint half a step
+    q = {}
+    for backend in ("mujoco", "kinematic"):
+        for tube in (False, True):
+            env = gym.make("cdslm_gym/TipFollow-v1", backend=backend, action_mode="full",
+                           command_tube=tube)
+            env.reset(seed=0)
+            env.step(action)
+            q[backend, tube] = env.unwrapped.physics.q.copy()
+            env.close()
+    step = 0.5 * np.radians(8.0)
+    # at feed 0 every section is in the tube: commanded with command_tube, in the physics
+    np.testing.assert_allclose(q["mujoco", True], step, rtol=1e-12)
+    for key in (("mujoco", False), ("kinematic", False), ("kinematic", True)):
+        np.testing.assert_array_equal(q[key], 0.0)
+    with pytest.raises(ValueError, match="command_tube=True needs action_mode"):
+        gym.make("cdslm_gym/TipFollow-v1", command_tube=True)
+    with pytest.raises(ValueError, match="residual_base='tube' needs command_tube"):
+        gym.make("cdslm_gym/TipFollow-v1", action_mode="residual_full", residual_base="tube")
+    with pytest.raises(TypeError, match="command_tube"):
+        gym.make("cdslm_gym/TipFollow-v1", action_mode="full", command_tube="yes")
+
+
+def test_tube_peer_holds_the_sections_in_the_guide_tube_straight():
+    """Training path 3 of the randomized -v1 physics: the sections in the guide tube bend
+    under the drawn load; the tube peer commands them back (its integral term on their
+    measured angles), so they bend less than under the integral and aimed peers, and its
+    tip error is below both; it refuses an env that does not command the tube."""
+    from cdslm_gym.envs import TubePeer
+
+    path = random_smooth_path(np.random.default_rng(3))
+    kw = dict(path=path, action_mode="full", randomize="default")
+    rmse, bend = {}, {}
+    for name in ("integral", "aimed", "tube"):
+        env = gym.make("cdslm_gym/TipFollow-v1", **kw, command_tube=name == "tube")
+        peer = make_peer(name, env)
+        obs, _ = env.reset(seed=3)
+        errors, angles, done = [], [], False
+        while not done:
+            obs, _, term, trunc, info = env.step(peer.predict(obs)[0])
+            errors.append(info["tip_error"])
+            angles.append(tube_angles(env))
+            done = term or trunc
+        rmse[name] = np.sqrt(np.mean(np.square(errors)))
+        bend[name] = np.sqrt(np.mean(np.square(angles)))
+        env.close()
+    assert bend["tube"] < 0.5 * bend["integral"]
+    assert rmse["tube"] < 0.8 * rmse["aimed"] < 0.8 * rmse["integral"]
+    with pytest.raises(ValueError, match="command_tube=True"):
+        TubePeer(gym.make("cdslm_gym/TipFollow-v1", action_mode="full"))
+    with pytest.raises(ValueError, match="tube_ki"):
+        TubePeer(gym.make("cdslm_gym/TipFollow-v1", action_mode="full", command_tube=True),
+                 tube_ki=3.0)

@@ -121,7 +121,10 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     RetimedPeer`: the baseline's step shortened by 7.5 % for the drive), with
     ``residual_base="aimed"`` the aimed peer's (:class:`~cdslm_gym.envs.peers.AimedPeer`:
     the integral peer with the free sections re-aimed from the measured sections in the
-    guide tube), likewise.
+    guide tube), likewise, and with ``residual_base="tube"`` the tube peer's
+    (:class:`~cdslm_gym.envs.peers.TubePeer`, which needs ``command_tube=True``: the
+    full modes then command the sections still in the guide tube too, which bend within
+    its clearance; physics only).
 
     A zero correction is the baseline to the bit (:class:`~cdslm_gym.envs.baseline.
     YardstickPolicy` in the plain mode). ``info["baseline_action"]`` and
@@ -259,7 +262,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | allow_retraction | False | the feed action spans [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | or ``"full"``, ``"residual_terminal"``, ``"residual_full"`` |
     | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
-    | residual_base | ``"exact"`` | or a peer: integral, retimed, aimed (``"residual_full"``) |
+    | residual_base | ``"exact"`` | or a peer: integral, retimed, aimed, tube (residual_full) |
+    | command_tube | False | the full modes command the sections in the guide tube too |
 
     Observation (``observation=``, :class:`~cdslm_gym.envs.config.ObservationConfig`):
 
@@ -316,7 +320,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
                  robot=None, max_feed: float | None = None, feed_step: float = 0.006,
                  max_joint_step: float = math.radians(8.0), allow_retraction: bool = False,
                  action_mode: str = "terminal", residual_scale: float = 0.25,
-                 residual_base: str = "exact",
+                 residual_base: str = "exact", command_tube: bool = False,
                  n_lookahead: int = 5,
                  lookahead_spacing: float = 0.02, tip_weight: float = 0.2,
                  body_weight: float = 0.1, progress_weight: float = 1.0,

@@ -27,7 +27,7 @@ __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
 ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
 #: What a residual mode's correction is added to: the open-loop exact baseline or the
 #: closed-loop integral peer (:mod:`cdslm_gym.envs.residual`).
-RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed")
+RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed", "tube")
 
 
 def check_bool(name: str, value) -> bool:
@@ -308,6 +308,7 @@ class ActionConfig:
     | action_mode | ``"terminal"`` | - | one of :data:`ACTION_MODES` (below) |
     | residual_scale | 0.25 | - | (0, 2], a residual mode's +-1 correction in plain units |
     | residual_base | ``"exact"`` | - | one of :data:`RESIDUAL_BASES` (below) |
+    | command_tube | False | - | a bool: ``"full"`` modes command the sections in the tube |
 
     ``action_mode``: ``"terminal"`` (the feed and the terminal pair, the body replayed),
     ``"full"`` (the feed and all 2n joints), or their residual forms
@@ -322,7 +323,18 @@ class ActionConfig:
     IntegralPeer`, ``ki`` 0.2), ``"retimed"`` to the retimed peer's
     (:class:`~cdslm_gym.envs.peers.RetimedPeer`, ``lead`` -0.075), ``"aimed"`` to the
     aimed peer's (:class:`~cdslm_gym.envs.peers.AimedPeer`, ``ki`` 0.2, ``beta`` 0.3);
-    the peers command every joint: ``"residual_full"`` only.
+    ``"tube"`` to the tube peer's (:class:`~cdslm_gym.envs.peers.TubePeer`: the integral
+    peer whose integral term also holds the sections in the guide tube straight; it needs
+    ``command_tube``); the peers command every joint: ``"residual_full"`` only.
+
+    ``command_tube``: in ``"full"`` and ``"residual_full"``, the joint commands of the
+    sections still in the guide tube are applied instead of held at zero. The tube holds
+    those sections only within its clearance (``GUIDE_CLEARANCE``), in which a load the
+    drive does not balance bends them (0.3-0.7 deg under the randomized physics, each such
+    tilt swinging the whole free arm); with ``command_tube`` a controller can command
+    them back. Physics only: the kinematic backend's tube has no clearance, and holds its
+    sections straight whatever the command. The terminal modes replay the body and
+    command no section in the tube: ``command_tube`` raises ``ValueError`` there.
     """
 
     feed_step: float = 0.006
@@ -331,6 +343,7 @@ class ActionConfig:
     action_mode: str = "terminal"
     residual_scale: float = 0.25
     residual_base: str = "exact"
+    command_tube: bool = False
 
     def __post_init__(self):
         _choice("action_mode", self.action_mode, ACTION_MODES)
@@ -351,6 +364,14 @@ class ActionConfig:
             "max_joint_step", self.max_joint_step, low=0.0, low_open=True))
         object.__setattr__(self, "allow_retraction",
                            check_bool("allow_retraction", self.allow_retraction))
+        object.__setattr__(self, "command_tube", check_bool("command_tube", self.command_tube))
+        if self.command_tube and self.plain_mode != "full":
+            raise ValueError(f"command_tube=True needs action_mode 'full' or 'residual_full' "
+                             f"(the terminal modes replay the body and command no section "
+                             f"in the guide tube), got action_mode={self.action_mode!r}")
+        if self.residual_base == "tube" and not self.command_tube:
+            raise ValueError("residual_base='tube' needs command_tube=True (the tube peer "
+                             "commands the sections in the guide tube)")
 
     @property
     def plain_mode(self) -> str:

@@ -2,7 +2,7 @@
 (:class:`~cdslm_gym.envs.baseline.YardstickPolicy`'s ``"exact"``) with a correction from
 what an agent could observe, scored beside it as agents are (SB3's ``predict``).
 
-Both command all 2n joints (``action_mode="full"``) at the baseline's pace: the feed
+All command all 2n joints (``action_mode="full"``) at the baseline's pace: the feed
 advances by ``feed_step``, halved (up to 30 times) where the reference angles would move
 more than ``max_joint_step`` in one step, and every joint goes to its reference angle at
 the new feed plus the peer's correction (clipped to the step; sections still in the guide
@@ -70,6 +70,23 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   integral peer 7.36). Zero in the kinematic backend (nothing bends that is not
   commanded).
 
+* :class:`TubePeer` (``"tube"``): the integral peer that also commands the sections in
+  the guide tube, for an env made with ``command_tube=True``. Where the aimed peer undoes
+  their tilt downstream, this one removes it at its source: each section in the tube gets
+  an integral term on its measured angles, ``I_tube += tube_ki (0 - theta_measured)``,
+  commanded as its angle (the tube holds it within its clearance, in which the command
+  bends it back), starting afresh when the section leaves the tube; the free joints keep
+  the integral peer's term. ``ki`` = ``tube_ki`` = 0.3 were chosen on training paths 1-4
+  (pooled mean tip RMSE, randomized / nominal -v1 physics): 1.87 / 0.28 mm, against
+  2.10 / 0.28 at ``ki`` 0.2, 1.72 / 0.52 at ``tube_ki`` 0.4 (above 0.3 the tube's term
+  oscillates on the nominal physics: 1.81 mm at 0.5 with ``ki`` 0.2), 2.17 / 0.23 at
+  ``tube_ki`` 0.2; the aimed peer 3.20 / 0.33 and the integral peer 7.38 / 0.39 mm there
+  (the same script). A re-aiming on top of it (the aimed peer with a tube term) did
+  worse on the nominal physics (1.48 mm at ``tube_ki`` 0.2): the two loops correct the
+  same tilt. With the v0 pair drive it does not help (the tube's sections sit in the
+  drive's play): 13.3 mm against the integral peer's 13.4 on training paths 1-4. Zero in
+  the kinematic backend (its tube holds the sections straight).
+
 None reads the path ahead of the reference beyond what the baseline reads; all read the
 env's state (feed, path, commanded angles) as the baseline does.
 """
@@ -86,7 +103,7 @@ from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
            "RetimedPeer", "RetimedTerm", "AimedPeer", "AimedTerm", "AIMED_KI", "AIMED_BETA",
-           "RETIMED_LEAD", "make_peer", "reference_step",
+           "RETIMED_LEAD", "TubePeer", "TUBE_KI", "make_peer", "reference_step",
            "closed_loop_action"]
 
 #: The retimed peer's default lead (swept on training paths of the -v1 physics).
@@ -94,6 +111,9 @@ RETIMED_LEAD = -0.075
 #: The aimed peer's default integral gain and smoothing (chosen on training paths of the
 #: randomized -v1 physics).
 AIMED_KI, AIMED_BETA = 0.2, 0.3
+#: The tube peer's integral gain per step, on the free joints and on the sections in the
+#: guide tube alike (chosen on training paths of the -v1 physics, randomized and nominal).
+TUBE_KI = 0.3
 
 
 def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
@@ -121,12 +141,15 @@ def closed_loop_action(physics, follower: TipFollower, correction) -> np.ndarray
     """A peer's ``"full"``-mode action (float64) in the current state: the feed to the
     baseline's next feed ``f`` (:func:`reference_step`), every free joint to its
     reference angle there plus ``correction(physics, f, reference)`` ((2n,) rad; sections
-    in the guide tube straight), each clipped to the step. A zero correction gives the
+    in the guide tube straight, or, where the env commands them (``command_tube``), at
+    the correction's angle), each clipped to the step. A zero correction gives the
     full-mode baseline's action."""
     act = physics.action
     f, ref = reference_step(physics, follower)
-    free = np.repeat(physics.sim.free_sections(f), 2)
-    cmd = np.where(free, ref + correction(physics, f, ref), 0.0)
+    commanded = np.repeat(physics.sim.free_sections(f), 2)
+    if not physics.command_limits.hold_tube:
+        commanded[:] = True
+    cmd = np.where(commanded, ref + correction(physics, f, ref), 0.0)
     df = f - physics.feed
     a_feed = df / act.feed_step if act.allow_retraction else 2.0 * df / act.feed_step - 1.0
     return np.concatenate([[a_feed], np.clip((cmd - physics.q) / act.max_joint_step,
@@ -139,12 +162,18 @@ class PeerPolicy:
     0 or ``episode_start`` says so)."""
 
     name = "peer"
+    #: the env arguments the peer needs (``agents.evaluate`` makes its env with them)
+    env_kwargs = {"action_mode": "full"}
 
     def __init__(self, env):
         u = env.unwrapped
         if getattr(u, "action_mode", None) != "full":
             raise ValueError(f"peer {self.name!r} commands every joint: make its env with "
                              f"action_mode='full' (got {getattr(u, 'action_mode', None)!r})")
+        for key, value in self.env_kwargs.items():
+            if getattr(u, key, None) != value:
+                raise ValueError(f"peer {self.name!r} needs its env made with {key}="
+                                 f"{value!r} (got {getattr(u, key, None)!r})")
         self.env = u
         self._follower: tuple[int, TipFollower] | None = None
 
@@ -180,28 +209,41 @@ class IntegralTerm:
     """The integral peer's correction, its one home (also the base of
     ``action_mode="residual_full", residual_base="integral"``): ``I += ki (theta_ref(feed)
     - theta_measured)`` each call, zero on the sections still in the guide tube at the
-    next feed.
+    next feed. With ``tube_ki`` > 0 (the tube peer) the sections in the tube get a term
+    of their own, ``I_tube += tube_ki (0 - theta_measured)``, that commands them back to
+    straight; a section's term starts afresh when it leaves the tube.
 
     Args:
         n_joints: 2n.
         ki: integral gain per step, in [0, 2].
         follower: a callable returning the exact follower of the current path.
+        tube_ki: the tube sections' integral gain per step, in [0, 2] (0: none).
     """
 
-    def __init__(self, n_joints: int, ki: float, follower):
+    def __init__(self, n_joints: int, ki: float, follower, tube_ki: float = 0.0):
         self.ki = check_real("ki", ki, low=0.0, high=2.0)
+        self.tube_ki = check_real("tube_ki", tube_ki, low=0.0, high=2.0)
         self.integral = np.zeros(int(n_joints))
+        self.tube_integral = np.zeros(int(n_joints))
         self._follower = follower
 
     def reset(self) -> None:
         self.integral[:] = 0.0
+        self.tube_integral[:] = 0.0
 
     def __call__(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
         # the error at the current feed: the reference there minus the measured angles
-        error = self._follower().joint_angles(physics.feed) - physics.sim.joint_angles()
+        measured = physics.sim.joint_angles()
+        error = self._follower().joint_angles(physics.feed) - measured
         self.integral += self.ki * error
-        self.integral[~np.repeat(physics.sim.free_sections(feed), 2)] = 0.0
-        return self.integral
+        free_next = np.repeat(physics.sim.free_sections(feed), 2)
+        self.integral[~free_next] = 0.0
+        if self.tube_ki == 0.0:
+            return self.integral
+        in_tube = ~np.repeat(physics.sim.free_sections(physics.feed), 2)
+        self.tube_integral -= self.tube_ki * np.where(in_tube, measured, 0.0)
+        self.tube_integral[free_next] = 0.0
+        return self.integral + self.tube_integral
 
 
 class IntegralPeer(PeerPolicy):
@@ -228,6 +270,20 @@ class IntegralPeer(PeerPolicy):
 
     def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
         return self.term(physics, feed, reference)
+
+
+class TubePeer(IntegralPeer):
+    """The integral peer with the sections in the guide tube held straight by feedback
+    (module docstring, :class:`IntegralTerm` with ``tube_ki``); its env must command them
+    (``command_tube=True``). ``ki``: the free joints' integral gain per step;
+    ``tube_ki``: the tube sections'; both in [0, 2], default :data:`TUBE_KI`."""
+
+    name = "tube"
+    env_kwargs = {"action_mode": "full", "command_tube": True}
+
+    def __init__(self, env, *, ki: float = TUBE_KI, tube_ki: float = TUBE_KI):
+        PeerPolicy.__init__(self, env)
+        self.term = IntegralTerm(self.env.robot.n_joints, ki, self.follower, tube_ki)
 
 
 class CompensatedPeer(PeerPolicy):
@@ -391,7 +447,7 @@ class AimedPeer(PeerPolicy):
 
 #: The peers by name (``agents.evaluate --model peer:<name>``).
 PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer, "retimed": RetimedPeer,
-         "aimed": AimedPeer}
+         "aimed": AimedPeer, "tube": TubePeer}
 
 
 def make_peer(name: str, env, **kwargs) -> PeerPolicy:

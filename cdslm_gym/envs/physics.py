@@ -365,7 +365,9 @@ class Physics:
         act, robot = self.action, self.robot
         self.command_limits = CommandLimits(act.feed_step, act.allow_retraction, self.max_feed,
                                      act.max_joint_step, robot.joint_limit, self._terminal,
-                                     FEED_QUANTUM, robot.n_sections, robot.link_length)
+                                     FEED_QUANTUM, robot.n_sections, robot.link_length,
+                                     # the kinematic backend's tube has no clearance
+                                     not (act.command_tube and self._is_mujoco))
         return path_type
 
     def _bind_kernels(self, path_type) -> None:

@@ -9,7 +9,9 @@ misses; with ``residual_base="retimed"`` the retimed peer's
 (:class:`~cdslm_gym.envs.peers.RetimedPeer`: the baseline's step shortened for the
 drive); with ``residual_base="aimed"`` the aimed peer's
 (:class:`~cdslm_gym.envs.peers.AimedPeer`: the integral peer with the free sections
-re-aimed from the measured sections in the guide tube). The analytic command and the
+re-aimed from the measured sections in the guide tube); with ``residual_base="tube"`` the
+tube peer's (:class:`~cdslm_gym.envs.peers.TubePeer`: the integral peer that also holds
+the sections in the guide tube straight; ``command_tube=True``). The analytic command and the
 learned correction stay two named terms, ``info["baseline_action"]`` and
 ``info["residual"]``, whose sum is the command, so that a zero correction is the baseline
 to the bit and both can be logged apart.
@@ -24,6 +26,7 @@ from cdslm_gym.envs.peers import (
     AIMED_BETA,
     AIMED_KI,
     RETIMED_LEAD,
+    TUBE_KI,
     AimedTerm,
     IntegralTerm,
     RetimedTerm,
@@ -44,7 +47,8 @@ class ResidualCommand:
             fraction of the plain action's range (+-1) a +-1 correction spans.
         base: ``"exact"`` (the open-loop baseline), ``"integral"`` (the integral peer,
             gain ``ki``, per step), ``"retimed"`` (the retimed peer, its default lead) or
-            ``"aimed"`` (the aimed peer, its default gain and smoothing).
+            ``"aimed"`` (the aimed peer, its default gain and smoothing) or ``"tube"`` (the
+            tube peer, its default gains).
         n_joints: 2n (``"integral"``).
         robot: the arm (``"aimed"``).
     """
@@ -62,6 +66,7 @@ class ResidualCommand:
         self._term = (IntegralTerm(n_joints, ki, follower) if base == "integral" else
                       RetimedTerm(RETIMED_LEAD, follower) if base == "retimed" else
                       AimedTerm(robot, AIMED_KI, AIMED_BETA, follower) if base == "aimed"
+                      else IntegralTerm(n_joints, TUBE_KI, follower, TUBE_KI) if base == "tube"
                       else None)
 
     def reset(self, physics) -> None:

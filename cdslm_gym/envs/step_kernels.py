@@ -39,6 +39,7 @@ class CommandLimits(NamedTuple):
     quantum: float  # m, the record's feed quantum (FEED_QUANTUM)
     n_sections: int
     link_length: float  # m
+    hold_tube: bool  # "full": the sections in the guide tube held straight
 
 
 class ModelArrays(NamedTuple):
@@ -213,7 +214,8 @@ def command(action, feed0, q_prev, lim, rec_feeds, rec_angles, rec_n, q_out, cou
     used, at least one free; :func:`record_write`) and every section replayed from it
     (:func:`record_replay`, sections on the feed line straight), else the moved joints with
     the sections still in the guide tube (joint centre ``K_k`` at x <= -L,
-    ``feed - (n - 1 - k) L <= 1e-12``) straight. Returns the feed and
+    ``feed - (n - 1 - k) L <= 1e-12``) straight unless ``lim.hold_tube`` is False
+    (``command_tube``). Returns the feed and
     ``sum(clipped action ** 2)``; ``counts`` (3,) int gets the clipped entries, the
     joint-limit hits and the record's new count; ``counts[0] = -1`` and nothing changed if
     the action is not finite."""
@@ -249,7 +251,7 @@ def command(action, feed0, q_prev, lim, rec_feeds, rec_angles, rec_n, q_out, cou
         record_replay(rec_feeds, rec_angles, n, feed, n_sec, link, 1e-12, q_out)
     else:
         k = 0
-        while k < n_sec and feed - (n_sec - 1 - k) * link <= 1e-12:
+        while lim.hold_tube and k < n_sec and feed - (n_sec - 1 - k) * link <= 1e-12:
             q_out[2 * k] = 0.0
             q_out[2 * k + 1] = 0.0
             k += 1
