@@ -127,6 +127,37 @@ def tube_angles(env):
     return np.where(free, 0.0, phys.sim.joint_angles())
 
 
+def test_the_command_and_the_simulator_agree_on_the_sections_in_the_guide_tube():
+    """One rule: a "full" command holds straight exactly the sections the simulator's
+    ``free_sections`` counts as in the tube, at every feed of a sweep across each
+    section's exit (the joint centre within PORT_TOLERANCE of the exit is free)."""
+    from cdslm_gym.sim.robot_spec import PORT_TOLERANCE
+
+    env = gym.make("cdslm_gym/TipFollow-v1", action_mode="full")
+    env.reset(seed=0)
+    phys = env.unwrapped.physics
+    robot = env.unwrapped.robot
+    n, L = robot.n_sections, robot.link_length
+    feeds = [k * L + d for k in range(n) for d in (-2 * PORT_TOLERANCE, -1.01 * PORT_TOLERANCE,
+                                                   -0.99 * PORT_TOLERANCE, 0.0, 1e-6)]
+    feeds = [f for f in feeds if 0.0 <= f < phys.max_feed]
+    for f in feeds:
+        feeds_buf, angles, n_rec = phys.record.kernel_buffers()
+        q_out = np.empty(robot.n_joints)
+        counts = np.zeros(3, dtype=np.int64)
+        lim = phys.command_limits._replace(max_step=0.01, feed_step=1.0)
+        action = np.ones(1 + robot.n_joints)
+        action[0] = 2 * f - 1  # the feed advances by (a + 1) / 2 feed_step = f from 0
+        from cdslm_gym.envs import step_kernels
+
+        feed, _ = step_kernels.command(action, 0.0, np.zeros(robot.n_joints), lim,
+                                       feeds_buf.copy(), angles.copy(), n_rec, q_out, counts)
+        assert feed == pytest.approx(f, abs=1e-15)
+        free = np.repeat(phys.sim.free_sections(feed), 2)
+        np.testing.assert_array_equal(q_out != 0.0, free, err_msg=f"feed {feed}")
+    env.close()
+
+
 def test_command_tube_commands_the_sections_in_the_guide_tube_in_the_physics_only():
     """``command_tube``: a "full" action moves the joints of the sections still in the
     guide tube too (they bend within the tube's clearance), where without it they stay
@@ -144,10 +175,12 @@ def test_command_tube_commands_the_sections_in_the_guide_tube_in_the_physics_onl
             q[backend, tube] = env.unwrapped.physics.q.copy()
             env.close()
     step = 0.5 * np.radians(8.0)
-    # at feed 0 every section is in the tube: commanded with command_tube, in the physics
+    # at feed 0 the terminal joint is at the guide exit (free) and the six sections behind
+    # it in the tube: commanded with command_tube, in the physics
     np.testing.assert_allclose(q["mujoco", True], step, rtol=1e-12)
     for key in (("mujoco", False), ("kinematic", False), ("kinematic", True)):
-        np.testing.assert_array_equal(q[key], 0.0)
+        np.testing.assert_array_equal(q[key][:-2], 0.0)
+        np.testing.assert_allclose(q[key][-2:], step, rtol=1e-12)
     with pytest.raises(ValueError, match="command_tube=True needs action_mode"):
         gym.make("cdslm_gym/TipFollow-v1", command_tube=True)
     with pytest.raises(ValueError, match="residual_base='tube' needs command_tube"):

@@ -15,6 +15,7 @@ from numba import njit
 
 from cdslm_gym.core.path_kernels import foot_near
 from cdslm_gym.sim.drive_kernels import geometric_slack
+from cdslm_gym.sim.robot_spec import PORT_TOLERANCE
 from cdslm_gym.tipfollow.record_kernels import record_replay, record_write, reference_deviation
 
 __all__ = ["observation", "command", "command_many", "measure", "measure_many", "compiled_for",
@@ -213,9 +214,10 @@ def command(action, feed0, q_prev, lim, rec_feeds, rec_angles, rec_n, q_out, cou
     written to the feed record (``rec_feeds`` (K,), ``rec_angles`` (K, 2), ``rec_n`` rows
     used, at least one free; :func:`record_write`) and every section replayed from it
     (:func:`record_replay`, sections on the feed line straight), else the moved joints with
-    the sections still in the guide tube (joint centre ``K_k`` at x <= -L,
-    ``feed - (n - 1 - k) L <= 1e-12``) straight unless ``lim.hold_tube`` is False
-    (``command_tube``). Returns the feed and
+    the sections still in the guide tube (joint centre ``K_k`` more than
+    ``PORT_TOLERANCE`` behind the guide exit x = -L, ``feed - (n - 1 - k) L <=
+    -PORT_TOLERANCE``: the simulator's ``free_sections`` rule) straight unless
+    ``lim.hold_tube`` is False (``command_tube``). Returns the feed and
     ``sum(clipped action ** 2)``; ``counts`` (3,) int gets the clipped entries, the
     joint-limit hits and the record's new count; ``counts[0] = -1`` and nothing changed if
     the action is not finite."""
@@ -251,7 +253,7 @@ def command(action, feed0, q_prev, lim, rec_feeds, rec_angles, rec_n, q_out, cou
         record_replay(rec_feeds, rec_angles, n, feed, n_sec, link, 1e-12, q_out)
     else:
         k = 0
-        while lim.hold_tube and k < n_sec and feed - (n_sec - 1 - k) * link <= 1e-12:
+        while lim.hold_tube and k < n_sec and feed - (n_sec - 1 - k) * link <= -PORT_TOLERANCE:
             q_out[2 * k] = 0.0
             q_out[2 * k + 1] = 0.0
             k += 1

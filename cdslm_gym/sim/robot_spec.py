@@ -24,6 +24,7 @@ from cdslm_gym.sim.options import (
 
 __all__ = [
     "build_robot_spec",
+    "PORT_TOLERANCE",
     "motor_limit",
     "motor_cables",
     "rack_travel",
@@ -200,6 +201,14 @@ def look_at(pos, target) -> np.ndarray:
     right = np.cross([0.0, 0.0, 1.0], back)
     right /= np.linalg.norm(right)
     return quat_from_axes(right, np.cross(back, right))
+
+
+#: How far behind the guide exit (m) a joint centre may be and still count as free: the feed
+#: servo settles a fraction of a millimetre short of its target, and the guide tube ends
+#: more than a disc spacing behind the exit (``guide_front``), so a joint that close may bend.
+#: The one rule for "in the guide tube": the simulator's ``free_sections`` and the envs'
+#: command (the full modes hold the sections in the tube straight) both use it.
+PORT_TOLERANCE = 1.0e-3
 
 
 def guide_exit(robot: RobotConfig) -> float:

@@ -37,16 +37,13 @@ from cdslm_gym.sim.options import (
     WaterOptions,
 )
 from cdslm_gym.sim.render import add_path
+from cdslm_gym.sim.robot_spec import PORT_TOLERANCE
 from cdslm_gym.sim.scene import Scene
 from cdslm_gym.sim.tensioned import LIMIT_NAMES, TensionedCommand
 
 __all__ = ["CDSLMSim", "SimulationDiverged", "Contact", "Clearance", "substeps_for",
            "PAPER_CONTROL_PERIOD"]
 
-#: How far behind the guide exit (m) a joint centre may be and still count as free: the feed
-#: servo settles a fraction of a millimetre short of its target, and the guide tube ends
-#: more than a disc spacing behind the exit (``guide_front``), so a joint that close may bend.
-PORT_TOLERANCE = 1.0e-3
 
 #: MuJoCo warnings that fail a step: bad (NaN, inf or huge) acceleration, position,
 #: velocity, and controls written to ``data.ctrl`` by hand (the setters raise before that).
