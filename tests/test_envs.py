@@ -285,9 +285,12 @@ def _reference_command(env, a, feed0, q_prev, record):
         record.write(feed, moved)
         q = record.replay(feed, guide_tolerance=1e-12)
     else:
+        from cdslm_gym.sim.robot_spec import PORT_TOLERANCE
+
         q = moved.copy()
-        for k in range(r.n_sections):  # joint centre K_k at x = feed - (n - k) L
-            if feed - (r.n_sections - 1 - k) * r.link_length <= 1e-12:
+        for k in range(r.n_sections):  # joint centre K_k at x = feed - (n - k) L, free
+            # once within PORT_TOLERANCE of the guide exit x = -L
+            if feed - (r.n_sections - 1 - k) * r.link_length <= -PORT_TOLERANCE:
                 q[2 * k:2 * k + 2] = 0.0
     return feed, q, clipped, hits
 

@@ -122,7 +122,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     ``residual_base="aimed"`` the aimed peer's (:class:`~cdslm_gym.envs.peers.AimedPeer`:
     the integral peer with the free sections re-aimed from the measured sections in the
     guide tube), likewise, and with ``residual_base="tube"`` the tube peer's
-    (:class:`~cdslm_gym.envs.peers.TubePeer`, which needs ``command_tube=True``: the
+    (:class:`~cdslm_gym.envs.peers.TubePeer`, which needs ``command_tube`` on: the
     full modes then command the sections still in the guide tube too, which bend within
     its clearance; physics only).
 
