@@ -22,7 +22,8 @@ first episode's arm and tip trajectory against the path, one panel per method) a
 ``tip_error_vs_feed.png``.
 
 On the command line, beside the baseline, the closed-loop scripted peers of
-:mod:`cdslm_gym.envs.peers` (``peer (integral)``, ``peer (compensated)``; ``--no-peers``
+:mod:`cdslm_gym.envs.peers` (:data:`~agents.methods.DEFAULT_PEERS`: ``peer (integral)``,
+``peer (compensated)``, ``peer (retimed)``, ``peer (aimed)``, ``peer (tube)``; ``--no-peers``
 skips them; ``peers=`` in Python, none by default; ``--model peer:<name>`` evaluates one
 alone) run on the same scenes in ``action_mode="full"``; the
 table gives every method's tip RMSE over the baseline's and over each peer's
@@ -412,8 +413,8 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
                     help="torch device for the policy: cpu, auto, cuda[:<index>]")
     ap.add_argument("--no-plots", action="store_true", help="tables and CSVs only")
     ap.add_argument("--no-peers", action="store_true",
-                    help="skip the closed-loop scripted peers (peer:integral, "
-                    "peer:compensated) run beside the baseline by default")
+                    help="skip the closed-loop scripted peers run beside the baseline by "
+                    f"default ({', '.join('peer:' + p for p in DEFAULT_PEERS)})")
     ap.add_argument("--suite", help="evaluate on a named suite of cases instead of seeds: "
                     "heldout (paths, courses and targets that training never draws)")
     ap.add_argument("--path", help="evaluate on your own path (TipFollow): module:function "
@@ -462,12 +463,14 @@ EPILOG = """examples:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from cdslm_gym.envs.peers import PEERS
+
     ap = argparse.ArgumentParser(prog="python -m agents.evaluate",
                                  description=plain(__doc__.split("\n\n")[0]),
                                  formatter_class=HelpFormatter, epilog=EPILOG)
     ap.add_argument("--model", default="baseline",
                     help="run folder of agents.train, a model .zip, 'baseline', or "
-                    "'peer:<name>' (integral, compensated, retimed, aimed), or 'pretrained:<name>' "
+                    f"'peer:<name>' ({', '.join(PEERS)}), or 'pretrained:<name>' "
                     "(a policy shipped in cdslm_gym.pretrained: python -m cdslm_gym.pretrained "
                     "list)")
     add_common_args(ap)

@@ -127,6 +127,12 @@ def test_help_texts_have_no_markup_and_show_examples():
         assert "examples:" in text, module
         if module != "agents.demo":
             assert "pickle" in text, module  # a model.zip is code: said in --help
+        if module == "agents.evaluate":  # every peer --model peer:<name> takes is named
+            from cdslm_gym.envs.peers import PEERS
+
+            flat = " ".join(text.split())
+            assert all(f"peer:{name}" in flat or f" {name}," in flat or f" {name})" in flat
+                       for name in PEERS), flat
     text = subprocess.run([sys.executable, "-m", "agents.train", "--help"], cwd=REPO_ROOT,
                           capture_output=True, text=True, timeout=120).stdout
     for flag in ("--seed", "--device", "--n-envs", "--eval-episodes", "--backend"):
