@@ -200,3 +200,16 @@ def test_command_line_add_list_verify(run, tmp_path, capsys):
     shipped = capsys.readouterr().out  # the package's own
     assert all(f"{p.name}: {p.figure}" in shipped for p in pretrained.list_policies())
     assert pretrained_cli.main(["--root", str(tmp_path / "empty"), "list"]) != 0  # no manifest
+
+
+def test_the_docs_name_only_shipped_policies():
+    """Every ``pretrained:<name>`` the README and docs/results.md show is in the manifest
+    (a renamed or dropped policy would leave a command that fails)."""
+    import re
+
+    shipped = {info.name for info in pretrained.list_policies()}
+    for doc in ("README.md", "docs/results.md"):
+        named = set(re.findall(r"pretrained:([a-z0-9][a-z0-9_.-]*[a-z0-9])",
+                               (REPO_ROOT / doc).read_text(encoding="utf-8")))
+        assert named, doc
+        assert named <= shipped, (doc, sorted(named - shipped))
