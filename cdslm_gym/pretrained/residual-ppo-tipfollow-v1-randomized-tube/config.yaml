@@ -18,10 +18,10 @@ hyperparams:
   normalize: true
   n_steps: 64
   batch_size: 256
-  n_epochs: 10
+  n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: 0.0003
+  learning_rate: 3.0e-05
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
@@ -31,7 +31,7 @@ hyperparams:
 normalize:
   gamma: 0.99
 n_envs: 64
-seed: 2
+seed: 0
 timesteps: 300000
 device: cpu
 vec_env: batched
@@ -49,11 +49,11 @@ versions:
   numpy: 2.4.6
 command: /root/.pyenv/versions/3.11.7/bin/python -m agents.train --algo ppo --config
   configs/tipfollow_residual_tube_dr.yaml --vec-env batched --n-envs 64 --params n_steps:64
-  batch_size:256 zero_init_action:true 'policy_kwargs:dict(log_std_init=-3.0, net_arch=dict(pi=[64,
-  64], vf=[64, 64]))' --timesteps 300000 --seed 2 --eval-freq 0 --save-freq 100000
-  --no-progress --out /work/scratch/runs/tube_s2
-created: '2026-12-17T11:45:50'
+  batch_size:256 zero_init_action:true learning_rate:3e-5 n_epochs:5 'policy_kwargs:dict(log_std_init=-3.0,
+  net_arch=dict(pi=[64, 64], vf=[64, 64]))' --timesteps 300000 --seed 0 --eval-freq
+  0 --save-freq 100000 --no-progress --out /work/scratch/runs/tubelr_s0
+created: '2026-12-17T13:33:10'
 status: complete
 trained_timesteps: 303104
-wall_time_s: 1602.35
+wall_time_s: 521.803
 episodes: 2368
