@@ -293,3 +293,22 @@ def test_a_short_fixed_path_without_max_feed_resets():
     env.reset(seed=0)
     assert 0.0 < env.max_feed <= env.path.length
     assert env.reference.feeds[-1] <= env.max_feed + 1e-12
+
+
+@pytest.mark.parametrize("kwargs", [
+    {},
+    {"action_mode": "full", "command_tube": True, "feed_step": 0.004},
+    {"action_mode": "residual_terminal", "residual_scale": 0.1, "allow_retraction": True},
+    {"action_mode": "residual_full", "residual_base": "tube", "command_tube": True,
+     "max_joint_step": 0.1},
+])
+def test_the_plain_action_keeps_the_steps_and_drops_the_rest(kwargs):
+    act = ActionConfig(**kwargs)
+    plain = act.plain()
+    assert plain.action_mode == act.plain_mode == plain.plain_mode
+    assert (plain.feed_step, plain.max_joint_step, plain.allow_retraction) == (
+        act.feed_step, act.max_joint_step, act.allow_retraction)
+    assert not plain.residual and plain.residual_base == "exact" and not plain.command_tube
+    assert plain.plain() == plain
+    if not act.residual and not act.command_tube:
+        assert plain == act  # a plain config is its own plain form

@@ -378,6 +378,14 @@ class ActionConfig:
         """The mode the command is applied in: ``"terminal"`` or ``"full"``."""
         return self.action_mode.removeprefix("residual_")
 
+    def plain(self) -> ActionConfig:
+        """These settings as a scripted baseline commands them: the same steps and
+        retraction in :attr:`plain_mode`, everything else at its default (no correction,
+        the sections in the guide tube held straight)."""
+        return ActionConfig(feed_step=self.feed_step, max_joint_step=self.max_joint_step,
+                            allow_retraction=self.allow_retraction,
+                            action_mode=self.plain_mode)
+
     @property
     def residual(self) -> bool:
         """The action is a correction to the exact baseline's (a residual mode)."""

@@ -86,11 +86,9 @@ class CourseBuilder:
                  physics: PhysicsConfig | None, action: ActionConfig | None):
         self.robot, self.kind, self.clearance = robot, kind, clearance
         self.physics = None if physics is None else replace(physics, backend="mujoco")
-        # the baseline commands as the plain mode does: the same courses (and cache keys)
-        # whatever the env's residual settings or command_tube
-        self.action = None if action is None else replace(
-            action, action_mode=action.plain_mode, residual_scale=0.25, residual_base="exact",
-            command_tube=False)
+        # the baseline commands plainly: the same courses (and cache keys) whatever the
+        # env's residual settings or command_tube
+        self.action = None if action is None else action.plain()
         self._baseline: Physics | None = None
 
     def key_args(self) -> dict:
