@@ -217,9 +217,11 @@ def _method_env(setup: EnvSetup, method: Method, overrides: dict):
     import cdslm_gym  # noqa: F401 - registers the ids
 
     kwargs = {**setup.kwargs(), **overrides}
-    # a training-only option: its episodes' worlds come from a seed stream of its own, so
-    # the methods would not meet the same episodes (and a plain mode refuses it)
+    # training-only options: relative_reward's episodes' worlds come from a seed stream of
+    # its own, so the methods would not meet the same episodes (and a plain mode refuses
+    # it); course_reuse replays courses, and an evaluation counts distinct ones
     kwargs.pop("relative_reward", None)
+    kwargs.pop("course_reuse", None)
     if method.info.get("kind") in ("baseline", "peer"):
         mode = kwargs.get("action_mode")
         if isinstance(mode, str) and mode.startswith("residual_"):

@@ -421,14 +421,22 @@ def test_bench_env_prints_the_cached_set_rows(tmp_path, capsys):
     capsys.readouterr()
     assert cli.main(["bench", "env", "--steps", "10", "--rounds", "1", "--no-subproc",
                      "--num-envs", "0", "--course-cache", str(tmp_path),
-                     "--cached-courses", "2"]) == 0
+                     "--cached-courses", "2", "--course-reuse", "4"]) == 0
     out = capsys.readouterr().out
     assert out.count("num_courses=2 cached") == 2
     assert "cached set beside the pool" in out and "failed" not in out
-    assert "reset ms cached" in out
+    assert "mean reset ms" in out
+    rows = [line.split() for line in out.splitlines()
+            if line.startswith("cdslm_gym/ObstacleCourse-v0") and len(line.split()) == 9]
+    assert [tuple(r[1:4]) for r in rows] == [
+        (backend, actions, reuse) for backend in ("kinematic", "mujoco")
+        for actions in ("random", "baseline") for reuse in ("1", "4")]
     assert "0 built" not in out  # nothing was built during the bench: the set was ready
     with pytest.raises(SystemExit):
         cli.main(["bench", "env", "--cached-courses", "0"])
+    with pytest.raises(SystemExit):
+        cli.main(["bench", "env", "--course-reuse", "0.5"])
+    assert "--course-reuse must be a finite number >= 1" in capsys.readouterr().err
 
 
 def test_background_build_plays_the_same_episodes_and_fills_the_set(tmp_path):
@@ -497,3 +505,87 @@ def test_a_compressed_entry_is_refused_not_misread(tmp_path):
     np.savez_compressed(p, a=np.arange(9.0), header=np.array("{}"))
     with pytest.raises(cc.StaleEntry, match="not a stored .npy"):
         cc._stored_arrays(bytearray(p.read_bytes()))
+
+
+def _course_indices(env, resets, seed=0):
+    env.reset(seed=seed)
+    out = [env.unwrapped.course_index]
+    for _ in range(resets):
+        env.reset()
+        out.append(env.unwrapped.course_index)
+    return out
+
+
+def test_course_reuse_one_is_the_plain_pool_and_more_replays_what_is_in_memory(tmp_path,
+                                                                             monkeypatch):
+    """course_reuse=1 draws the same courses as the default; R > 1 replays a course in
+    memory (never one outside it) with probability 1 - 1/R, so the distinct courses met
+    are about 1/R of the resets and a reset reads the disk about 1/R of the time; with a
+    cache the episodes are those of the in-memory pool with the same R."""
+    from cdslm_gym.envs.tasks import obstacle_course as oc
+
+    kw = dict(backend="kinematic", course_kind="pipe", course_physics=False)
+    # the pool's courses built quickly (pipes, not checked in MuJoCo)
+    monkeypatch.setattr(oc.CourseBuilder, "__call__", lambda self, k: make_obstacle_course(
+        np.random.default_rng(k), robot=R, kind="pipe", verify=False))
+    monkeypatch.setattr(oc.CourseBuilder, "make", lambda self, rng: make_obstacle_course(
+        rng, robot=R, kind="pipe", verify=False))
+    plain = _course_indices(gym.make("cdslm_gym/ObstacleCourse-v1", num_courses=10_000, **kw),
+                            30)
+    one = _course_indices(gym.make("cdslm_gym/ObstacleCourse-v1", num_courses=10_000,
+                                   course_reuse=1, **kw), 30)
+    assert one == plain and len(set(plain)) == 31  # (no repeat among 31 of 10,000)
+
+    resets, reuse = 400, 8.0
+    env = gym.make("cdslm_gym/ObstacleCourse-v1", num_courses=10_000, course_reuse=reuse, **kw)
+    env.reset(seed=0)
+    seen, replays, fresh = set(), 0, 0
+    for _ in range(resets):
+        before = set(env.unwrapped.courses)
+        env.reset()
+        k = env.unwrapped.course_index
+        replays += k in before
+        fresh += k not in before
+        seen.add(k)
+    assert fresh == len(seen) - 1 or fresh == len(seen)  # (the first course came before)
+    # binomial(400, 1/8): mean 50, sd 6.6
+    assert 30 <= fresh <= 70 and replays == resets - fresh
+    assert env.unwrapped.course_reuse == reuse
+    want = _course_indices(env, 60, seed=3)
+    env.close()
+
+    calls = []
+    cached = gym.make("cdslm_gym/ObstacleCourse-v1", num_courses=10_000, course_reuse=reuse,
+                      course_cache=tmp_path, course_memory=1000, course_workers=1,
+                      course_build="background", course_progress=False, **kw)
+    cache = cached.unwrapped.disk_cache
+    real_get = cache.get
+    monkeypatch.setattr(cache, "get", lambda k: calls.append(k) or real_get(k))
+    assert _course_indices(cached, 60, seed=3) == want
+    assert len(calls) == len(set(want)) < 20  # each distinct course read from disk once
+    cached.close()
+
+
+def test_course_reuse_is_checked_before_any_work(tmp_path):
+    make = ObstacleCourseEnv
+    with pytest.raises(ValueError, match="course_reuse=4.0 needs a pool of courses"):
+        make(backend="kinematic", course_reuse=4.0)
+    with pytest.raises(ValueError, match="course_reuse must be >= 1.0, got 0.5"):
+        make(backend="kinematic", num_courses=2, course_reuse=0.5)
+    with pytest.raises(ValueError, match="course_reuse must be finite"):
+        make(backend="kinematic", num_courses=2, course_reuse=float("inf"))
+    with pytest.raises(TypeError, match="course_reuse must be a real number"):
+        make(backend="kinematic", num_courses=2, course_reuse="8")
+
+
+def test_vector_arms_share_the_default_course_memory(tmp_path):
+    """The arms of a vector env on a cached set keep 64 // num_envs courses each (a
+    course in memory with its model is about 3 MB), or the course_memory given."""
+    kw = dict(backend="mujoco", num_courses=100, course_cache=tmp_path, course_progress=False)
+    for n, memory, want in ((8, None, 8), (100, None, 1), (4, 3, 3)):
+        extra = {} if memory is None else {"course_memory": memory}
+        envs = gym.make_vec("cdslm_gym/ObstacleCourse-v1", n,
+                            vectorization_mode="vector_entry_point", **kw, **extra)
+        assert [e.unwrapped.course_memory for e in envs.envs] == [want] * n
+        envs.close()
+    assert not any(tmp_path.iterdir())  # nothing built before a reset

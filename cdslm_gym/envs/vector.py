@@ -182,10 +182,18 @@ def make_obstacle_course_vector_env(num_envs: int = 1, *, max_episode_steps: int
     cache shared by the arms through the disk); with ``asynchronous=True`` a
     :class:`CheckedAsyncVectorEnv`. The kinematic backend and rendering are not batched
     (no numpy batch of the clearance): a :class:`CheckedSyncVectorEnv` of single envs,
-    with a warning naming the option."""
+    with a warning naming the option.
+
+    With an on-disk course cache each arm keeps its own courses in memory (about 3 MB
+    each with its model): unless ``course_memory`` is given, the arms share the single
+    env's default of 64 courses, ``max(1, 64 // num_envs)`` each."""
     num_envs = check_int("num_envs", num_envs, low=1)
     asynchronous = check_bool("asynchronous", asynchronous)
     kwargs.setdefault("backend", "mujoco")
+    if kwargs.get("course_cache") and kwargs.get("course_memory") is None:
+        from cdslm_gym.envs.tasks.obstacle_course import DEFAULT_COURSE_MEMORY
+
+        kwargs["course_memory"] = max(1, DEFAULT_COURSE_MEMORY // num_envs)
     unbatched = [f"{k}={kwargs[k]!r}" for k, v in (("backend", "mujoco"), ("render_mode", None))
                  if kwargs.get(k, v) != v]
     return _vector_env("ObstacleCourse", num_envs, max_episode_steps, asynchronous, nthread,

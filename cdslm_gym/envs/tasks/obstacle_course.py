@@ -150,7 +150,7 @@ class ObstacleCourse(PathTask):
                  course_physics: bool = True, num_courses: int | None = None,
                  start_course: int = 0, course_cache=False, course_workers: int | None = None,
                  course_memory: int | None = None, course_progress: bool = True,
-                 course_build: str = "first_reset", **kwargs):
+                 course_build: str = "first_reset", course_reuse: float = 1.0, **kwargs):
         super().__init__(env, **kwargs)
         self.course_physics = check_bool("course_physics", course_physics)
         from cdslm_gym.courses import COURSE_KINDS
@@ -179,6 +179,11 @@ class ObstacleCourse(PathTask):
                                      f"None")
                 check_int(name, value, low=1, high=high)
         self.course_workers = course_workers
+        self.course_reuse = check_real("course_reuse", course_reuse, low=1.0,
+                                       high=1_000_000.0)
+        if self.course_reuse != 1.0 and self.num_courses is None:
+            raise ValueError(f"course_reuse={course_reuse!r} needs a pool of courses: pass "
+                             f"num_courses= (a new course at every reset is never replayed)")
         if course_build not in COURSE_BUILDS:
             raise ValueError(f"course_build must be one of {COURSE_BUILDS}, got "
                              f"{course_build!r}")
@@ -191,6 +196,9 @@ class ObstacleCourse(PathTask):
             min(self.num_courses, DEFAULT_COURSE_MEMORY if course_memory is None
                 else course_memory))
         self.courses: OrderedDict[int, object] = OrderedDict()
+        # course_reuse: the courses a reset may replay, and the generator they were drawn by
+        self._window: OrderedDict[int, None] = OrderedDict()
+        self._window_rng = None
         self.course = None
         self.course_index: int | None = None
         self._builder = CourseBuilder(env.robot, course_kind, self.course_clearance,
@@ -303,10 +311,36 @@ class ObstacleCourse(PathTask):
             self.course = self._builder.make(rng)
             self.course_index = None
         else:
-            k = self.start_course + int(rng.integers(self.num_courses))
+            k = self._draw_index(rng)
             self.course, self.course_index = self._pool_course(k), k
         c = self.course
         return c.path, c.scene, c.max_feed, self._course_reference(c.path, c.max_feed)
+
+    def _draw_index(self, rng: np.random.Generator) -> int:
+        """The next episode's pool index: uniform over the pool; with ``course_reuse`` R > 1
+        one of the courses in memory drawn since the env was last seeded (uniform among
+        them) with probability 1 - 1/R, so that each course is played R episodes on
+        average and a reset reads a course from the disk cache 1/R of the time. A reset
+        with a seed forgets the courses drawn before (``rng`` is then a new generator), so
+        that it plays the same episodes in any env. R = 1 draws nothing more from
+        ``rng``."""
+        if self.course_reuse == 1.0:
+            return self.start_course + int(rng.integers(self.num_courses))
+        window = self._window
+        if rng is not self._window_rng:  # a reset with a seed: the episodes start afresh
+            window.clear()
+            self._window_rng = rng
+        if window and rng.random() >= 1.0 / self.course_reuse:
+            keys = list(window)
+            k = keys[int(rng.integers(len(keys)))]
+        else:
+            k = self.start_course + int(rng.integers(self.num_courses))
+        # the courses drawn since the seeding, last used last: those in memory
+        window[k] = None
+        window.move_to_end(k)
+        while len(window) > self.cache_size:
+            window.popitem(last=False)
+        return k
 
     def _pool_course(self, k: int):
         """Course ``k`` of the pool: in memory, else read from the disk cache (built there
@@ -406,6 +440,7 @@ class ObstacleCourseEnv(CDSLMEnv):
     | course_memory | None | courses kept in memory with their models (64) |
     | course_progress | True | a progress bar while cached courses are built |
     | course_build | "first_reset" | ``"background"``: missing cached courses built as it runs |
+    | course_reuse | 1.0 | episodes each pool course is played on average, [1, 1e6] (below) |
 
     ``num_courses=None`` draws a new course at every reset; an int N trains on a fixed set
     instead, as Procgen's ``num_levels``: each reset picks course ``k = start_course + j``,
@@ -441,6 +476,23 @@ class ObstacleCourseEnv(CDSLMEnv):
     worker is building is waited for). The episodes are the same as with
     ``"first_reset"``; the workers share the machine with the env until the set is
     complete.
+
+    ## Course Reuse
+    A course read from the disk costs about 10 ms (its entry, its model, its simulator),
+    against 0.2 ms for one in memory: with 10,000 courses nearly every reset reads one,
+    and short episodes then run at a third (kinematic) to two thirds (mujoco) of a small
+    pool's rate. ``course_reuse=R`` (R > 1) makes a reset replay one of the courses in
+    memory (uniform among the last ``course_memory`` used; every course built so far
+    without a cache) with probability 1 - 1/R, else draw from the whole pool as above.
+    Each course is then played R episodes on average, a shuffle buffer of
+    ``course_memory`` courses over the set, and a reset reads from the disk 1/R of the
+    time; with R = 8-16 a 10,000-course set runs at nearly a small pool's rate
+    (docs/results.md). Consecutive episodes of one env are less independent (a course
+    stays in memory for about ``course_memory`` x R resets); across a batch of arms
+    each arm keeps its own memory. A reset with a seed forgets the courses drawn before,
+    so that it plays the same episodes in a new env and in a used one. The default, 1,
+    draws every episode's course from the whole pool (the same episodes as before this
+    option).
     """
 
     task_class = ObstacleCourse
@@ -449,13 +501,14 @@ class ObstacleCourseEnv(CDSLMEnv):
                  course_physics: bool = True, num_courses: int | None = None,
                  start_course: int = 0, course_cache=False, course_workers: int | None = None,
                  course_memory: int | None = None, course_progress: bool = True,
-                 course_build: str = "first_reset", **kwargs):
+                 course_build: str = "first_reset", course_reuse: float = 1.0, **kwargs):
         _refuse_path_options(kwargs)
         task_kwargs = dict(course_kind=course_kind, course_clearance=course_clearance,
                            course_physics=course_physics, num_courses=num_courses,
                            start_course=start_course, course_cache=course_cache,
                            course_workers=course_workers, course_memory=course_memory,
-                           course_progress=course_progress, course_build=course_build)
+                           course_progress=course_progress, course_build=course_build,
+                           course_reuse=course_reuse)
         super().__init__(task_kwargs=task_kwargs, **kwargs)
         EzPickle.__init__(self, **task_kwargs, **kwargs)
 
@@ -496,7 +549,8 @@ def _task_setting(name: str) -> property:
 
 
 for _name in ("course_kind", "course_clearance", "course_physics", "num_courses",
-              "start_course", "courses", "course_cache", "course_memory", "disk_cache"):
+              "start_course", "courses", "course_cache", "course_memory", "course_reuse",
+              "disk_cache"):
     setattr(ObstacleCourseEnv, _name, _task_setting(_name))
 
 for _version, _physics in PHYSICS_VERSIONS.items():  # v0, v1: cdslm_gym.envs.config

@@ -4,7 +4,10 @@ the batched kinematic TipFollow (``gymnasium.make_vec``, one process) beside Rea
 Gymnasium's ``SyncVectorEnv`` of the same size. With ``--course-cache DIR`` also
 ObstacleCourse on a set of ``--cached-courses`` courses read from the on-disk cache
 (prebuilt with ``cdslm-gym courses build --env-id cdslm_gym/ObstacleCourse-v0``), beside the
-peers and beside the 4-course pool in the same run."""
+peers and beside the 4-course pool in the same run, once drawing every episode's course
+from the whole set and once with ``course_reuse`` (``--course-reuse``). The ids are the
+-v0 ones, so that the rows compare with earlier rounds' (their deprecation warning is
+not shown)."""
 
 from __future__ import annotations
 
@@ -12,6 +15,7 @@ import argparse
 import statistics
 import tempfile
 import time
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -67,11 +71,35 @@ def single(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> float:
     return steps / dt
 
 
-def reset_ms(env_id: str, kwargs: dict, resets: int = 40, seed: int = 0) -> float:
-    """The median time (ms) of one ``env.reset()`` of ``env_id``, over ``resets`` resets
+def followed(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> float:
+    """Steps per second of one env driven by the exact baseline (each episode's own
+    :class:`~cdslm_gym.envs.baseline.YardstickPolicy` action, episodes of a trained
+    agent's length), timing the env's ``step`` and ``reset`` only (resets included)."""
+    import cdslm_gym  # noqa: F401
+    from cdslm_gym.envs.baseline import YardstickPolicy
+
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=seed)
+    _fill_pool(env, kwargs)
+    pol = YardstickPolicy(env)
+    spent = 0.0
+    for _ in range(steps):
+        a = pol.action(env.unwrapped)
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+        spent += time.perf_counter() - t0
+    env.close()
+    return steps / spent
+
+
+def reset_ms(env_id: str, kwargs: dict, resets: int = 160, seed: int = 0) -> float:
+    """The mean time (ms) of one ``env.reset()`` of ``env_id``, over ``resets`` resets
     after the first (a set's first reset checks the set): with a cached set nearly every
-    reset reads a course from the disk cache, with a pool of 4 every one finds its course
-    in memory."""
+    reset reads a course from the disk cache (with ``course_reuse`` R about 1/R of
+    them: the mean is what a reset costs in training), with a pool of 4 every one finds
+    its course in memory."""
     import cdslm_gym  # noqa: F401
 
     env = gym.make(env_id, **kwargs)
@@ -83,7 +111,7 @@ def reset_ms(env_id: str, kwargs: dict, resets: int = 40, seed: int = 0) -> floa
         env.reset()
         times.append(time.perf_counter() - t0)
     env.close()
-    return 1e3 * statistics.median(times)
+    return 1e3 * statistics.fmean(times)
 
 
 def baseline_actions(env_id: str = "cdslm_gym/TipFollow-v0") -> np.ndarray:
@@ -280,7 +308,18 @@ def main(argv: list[str] | None = None) -> int:
                          "--cached-courses - 1 (cdslm-gym courses build): adds its rows")
     ap.add_argument("--cached-courses", type=int, default=10_000,
                     help="the cached set's size")
+    ap.add_argument("--course-reuse", type=float, default=16.0,
+                    help="the cached set's course_reuse in its second row (episodes per "
+                         "course read, on average)")
     args = ap.parse_args(argv)
+    with warnings.catch_warnings():  # the -v0 ids, on purpose
+        warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
+        return _run(ap, args)
+
+
+def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    if not args.course_reuse >= 1.0 or args.course_reuse == float("inf"):
+        ap.error(f"--course-reuse must be a finite number >= 1, got {args.course_reuse}")
     if args.cached_courses < 1:
         ap.error(f"--cached-courses must be >= 1, got {args.cached_courses}")
     if args.steps < 10:
@@ -319,19 +358,25 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label:<30}{kw['backend']:<11}{s1:>11.0f}{(f'{s2:.0f}' if s2 else '-'):>14}"
               f"{peer:>12}{p1:>12.0f}{ratio:>10.2f}")
     if args.course_cache:
-        print(f"\n{'cached set beside the pool':<30}{'backend':<11}{'cached /s':>11}"
-              f"{'4-course pool /s':>18}{'ratio':>8}{'reset ms cached':>17}{'pool':>7}")
+        print(f"\n{'cached set beside the pool':<30}{'backend':<11}{'actions':<10}"
+              f"{'reuse':>6}{'cached /s':>11}{'4-course pool /s':>18}{'ratio':>8}"
+              f"{'mean reset ms':>15}{'pool':>7}")
+        oc = "cdslm_gym/ObstacleCourse-v0"
         for backend in ("kinematic", "mujoco"):
             pool = {"backend": backend, "num_courses": 4}
-            cached = {**pool, "num_courses": args.cached_courses,
-                      "course_cache": args.course_cache, "course_progress": False}
-            c1, p1, ratio = paired(
-                lambda cached=cached: single("cdslm_gym/ObstacleCourse-v0", cached, n),
-                lambda pool=pool: single("cdslm_gym/ObstacleCourse-v0", pool, n), R)
-            rc = reset_ms("cdslm_gym/ObstacleCourse-v0", cached)
-            rp = reset_ms("cdslm_gym/ObstacleCourse-v0", pool)
-            print(f"{'cdslm_gym/ObstacleCourse-v0':<30}{backend:<11}{c1:>11.0f}{p1:>18.0f}"
-                  f"{ratio:>8.2f}{rc:>17.2f}{rp:>7.2f}")
+            rp = reset_ms(oc, pool)
+            # random commands (short episodes: a reset every ~50 steps), and the exact
+            # baseline's (an episode of the whole path, as a trained agent's)
+            for actions, rate in (("random", single), ("baseline", followed)):
+                for reuse in (1.0, args.course_reuse):
+                    cached = {**pool, "num_courses": args.cached_courses,
+                              "course_cache": args.course_cache, "course_progress": False,
+                              "course_reuse": reuse}
+                    c1, p1, ratio = paired(lambda cached=cached, rate=rate: rate(oc, cached, n),
+                                           lambda pool=pool, rate=rate: rate(oc, pool, n), R)
+                    rc = reset_ms(oc, cached)
+                    print(f"{oc:<30}{backend:<11}{actions:<10}{reuse:>6g}{c1:>11.0f}"
+                          f"{p1:>18.0f}{ratio:>8.2f}{rc:>15.2f}{rp:>7.2f}")
     actions = baseline_actions()
     print(f"\n{'baseline actions, one process':<30}{'backend':<11}{'1 proc /s':>11}"
           f"{'peer':>14}{'peer 1p /s':>12}{'ratio 1p':>10}")
