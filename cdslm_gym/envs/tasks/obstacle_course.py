@@ -486,10 +486,13 @@ class ObstacleCourseEnv(CDSLMEnv):
     without a cache) with probability 1 - 1/R, else draw from the whole pool as above.
     Each course is then played R episodes on average, a shuffle buffer of
     ``course_memory`` courses over the set, and a reset reads from the disk 1/R of the
-    time; with R = 8-16 a 10,000-course set runs at nearly a small pool's rate
-    (docs/results.md). Consecutive episodes of one env are less independent (a course
-    stays in memory for about ``course_memory`` x R resets); across a batch of arms
-    each arm keeps its own memory. A reset with a seed forgets the courses drawn before,
+    time; with R = 64 a 10,000-course set runs at 0.91-1.01x a 4-course pool's rate
+    (0.76-0.91x with R = 16; docs/results.md). What R costs: consecutive episodes of one
+    env are less independent (a course stays in memory for about ``course_memory`` x R
+    resets), and a run of E episodes reads about E / R distinct courses (R = 64 and
+    125-step episodes: about 125 courses a million steps), so a short run sees a few
+    hundred of the set's courses, not all; across a batch of arms each arm keeps its own
+    memory. A reset with a seed forgets the courses drawn before,
     so that it plays the same episodes in a new env and in a used one. The default, 1,
     draws every episode's course from the whole pool (the same episodes as before this
     option).

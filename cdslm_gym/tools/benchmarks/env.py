@@ -308,7 +308,7 @@ def main(argv: list[str] | None = None) -> int:
                          "--cached-courses - 1 (cdslm-gym courses build): adds its rows")
     ap.add_argument("--cached-courses", type=int, default=10_000,
                     help="the cached set's size")
-    ap.add_argument("--course-reuse", type=float, default=16.0,
+    ap.add_argument("--course-reuse", type=float, default=64.0,
                     help="the cached set's course_reuse in its second row (episodes per "
                          "course read, on average)")
     args = ap.parse_args(argv)
