@@ -490,8 +490,8 @@ class ObstacleCourseEnv(CDSLMEnv):
     (0.76-0.91x with R = 16; docs/results.md). What R costs: consecutive episodes of one
     env are less independent (a course stays in memory for about ``course_memory`` x R
     resets), and a run of E episodes reads about E / R distinct courses (R = 64 and
-    125-step episodes: about 125 courses a million steps), so a short run sees a few
-    hundred of the set's courses, not all; across a batch of arms each arm keeps its own
+    125-step episodes: about 125 courses a million steps), so a short run sees a small
+    part of the set, not all of it; across a batch of arms each arm keeps its own
     memory. A reset with a seed forgets the courses drawn before,
     so that it plays the same episodes in a new env and in a used one. The default, 1,
     draws every episode's course from the whole pool (the same episodes as before this
