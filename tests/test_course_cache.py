@@ -579,13 +579,61 @@ def test_course_reuse_is_checked_before_any_work(tmp_path):
 
 
 def test_vector_arms_share_the_default_course_memory(tmp_path):
-    """The arms of a vector env on a cached set keep 64 // num_envs courses each (a
-    course in memory with its model is about 3 MB), or the course_memory given."""
-    kw = dict(backend="mujoco", num_courses=100, course_cache=tmp_path, course_progress=False)
-    for n, memory, want in ((8, None, 8), (100, None, 1), (4, 3, 3)):
+    """The arms of a vector env on a cached set of more than 64 courses keep
+    64 // num_envs courses each; on a pool of at most 64 the whole pool while the arms'
+    simulators number at most 256 (256 // num_envs each); or the course_memory given."""
+    from cdslm_gym.envs.vector import vector_course_memory
+
+    for courses, n, memory, want in ((100, 8, None, 8), (100, 100, None, 1), (100, 4, 3, 3),
+                                     (4, 64, None, 4), (4, 100, None, 2), (64, 8, None, 32),
+                                     (2, 3, None, 2), (65, 8, None, 8)):
+        kw = dict(backend="mujoco", num_courses=courses, course_cache=tmp_path,
+                  course_progress=False)
         extra = {} if memory is None else {"course_memory": memory}
+        if memory is None:
+            assert vector_course_memory(n, courses) == want
+        if n > 8:
+            continue  # the rule, without making the many arms
         envs = gym.make_vec("cdslm_gym/ObstacleCourse-v1", n,
                             vectorization_mode="vector_entry_point", **kw, **extra)
         assert [e.unwrapped.course_memory for e in envs.envs] == [want] * n
         envs.close()
     assert not any(tmp_path.iterdir())  # nothing built before a reset
+    with pytest.raises(ValueError, match="num_courses must be"):
+        vector_course_memory(8, 0)
+    with pytest.raises(TypeError, match="num_courses must be an int"):
+        gym.make_vec("cdslm_gym/ObstacleCourse-v1", 2, vectorization_mode="vector_entry_point",
+                     backend="mujoco", num_courses="4", course_cache=tmp_path)
+
+
+def test_readers_of_one_entry_share_its_course_until_it_is_rewritten(tmp_path):
+    """CourseCache.get returns one object per entry to every reader in the process while
+    one holds it (the arms of a vector env share a pool's courses), freed with the last
+    holder; an entry rewritten since is read again, and one modified within the last
+    second is not shared (its time stamp may not have ticked)."""
+    import gc
+    import os
+    import time
+
+    cache = _cache(tmp_path)
+    cache.ensure([0], workers=1, quiet=True)
+    entry = cache.entry_path(0)
+    fresh_a, fresh_b = cache.get(0), _cache(tmp_path).get(0)
+    assert fresh_a is not fresh_b  # just written: each reader its own
+    old = time.time_ns() - 10**10
+    os.utime(entry, ns=(old, old))
+    a = cache.get(0)
+    b = _cache(tmp_path).get(0)  # another env's cache of the same set
+    assert a is b
+    _same_course(a, fresh_a)
+    cache.store(0, a)  # rewritten (a new file moved into place)
+    os.utime(entry, ns=(old + 1, old + 1))
+    c = cache.get(0)
+    assert c is not a
+    _same_course(a, c)
+    assert cache.get(0) is c
+    held = [k for k in cc._READ_COURSES.keys() if k[0] == os.path.realpath(entry)]
+    assert len(held) == 2  # a's entry and c's, while they are held
+    del a, b, c, fresh_a, fresh_b
+    gc.collect()
+    assert not [k for k in cc._READ_COURSES.keys() if k[0] == os.path.realpath(entry)]

@@ -41,6 +41,7 @@ import re
 import tempfile
 import time
 import warnings
+import weakref
 import zipfile
 import zlib
 from collections.abc import Callable, Iterable, Mapping
@@ -58,6 +59,14 @@ from cdslm_gym.tipfollow import ReferenceTable
 
 __all__ = ["FORMAT_VERSION", "CourseCache", "BuildReport", "BackgroundBuild", "default_cache_dir",
            "set_key", "model_key", "course_to_arrays", "course_from_arrays"]
+
+#: The courses read from entries by :meth:`CourseCache.get` and still held somewhere in
+#: this process (weakly: a course is freed when no env keeps it), keyed by the entry
+#: file's real path, size, modification time (ns) and inode, and the robot's repr.
+_READ_COURSES: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+#: How long before it is read an entry must have been last modified for its course to be
+#: shared (ns).
+_SETTLED_NS = 1_000_000_000
 
 #: Version of the entry format (and of what an entry means). Bump it whenever an entry
 #: written before would be read differently, or the courses a set's arguments make change:
@@ -424,7 +433,31 @@ class CourseCache:
 
     def get(self, index: int) -> Course:
         """Course ``index``: read from its entry, or built here and stored where it is
-        missing, stale or corrupted (a ``UserWarning`` names the entry and why)."""
+        missing, stale or corrupted (a ``UserWarning`` names the entry and why).
+
+        Courses are values (frozen, never changed after they are made), so every env of
+        the process that gets the same entry gets one object while any of them holds it
+        (:data:`_READ_COURSES`, keyed by the entry file's path, size, modification time
+        and inode and by the robot): the arms of a vector env that play one pool share
+        its courses' arrays and derived tables instead of reading and keeping a copy
+        each. An entry rewritten since is a new key, read and checked again; one
+        modified less than :data:`_SETTLED_NS` (1 s) before it was read is not shared
+        (as git's "racy" index entries: a file's time stamp ticks coarsely, so a rewrite
+        of the same size in place within the tick would keep its key)."""
+        entry = self.entry_path(index)
+        shared_key = None
+        try:
+            st = os.stat(entry)
+        except OSError:
+            pass
+        else:
+            key = (os.path.realpath(entry), st.st_size, st.st_mtime_ns, st.st_ino,
+                   repr(self.robot))
+            course = _READ_COURSES.get(key)
+            if course is not None:
+                return course
+            if time.time_ns() - st.st_mtime_ns > _SETTLED_NS:
+                shared_key = key
         try:
             course, upgrade = self._read(index)
         except FileNotFoundError:
@@ -436,6 +469,8 @@ class CourseCache:
             if upgrade:  # the same course, its path's grid now stored (a read-only cache
                 with contextlib.suppress(OSError):  # stays as it is)
                     self.store(index, course)
+            elif shared_key is not None:
+                _READ_COURSES[shared_key] = course
             return course
         course = self.builder(index)
         self.store(index, course)

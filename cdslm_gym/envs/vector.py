@@ -173,6 +173,27 @@ def _single_id(name: str, kwargs: dict) -> str:
     return f"cdslm_gym/{name}-v0"
 
 
+#: The simulators (one course's MuJoCo model and data each, about 0.8 MB) that the arms of
+#: an ObstacleCourse vector env on a small pool keep in all, by default
+#: (:func:`vector_course_memory`).
+VECTOR_COURSE_SIMULATORS = 256
+
+
+def vector_course_memory(num_envs: int, num_courses: int | None) -> int:
+    """Each arm's default ``course_memory`` in a vector env of ``num_envs`` arms over a set
+    of ``num_courses`` cached courses: the whole pool where it has at most
+    ``DEFAULT_COURSE_MEMORY`` (64) courses, so long as the arms' simulators number at most
+    :data:`VECTOR_COURSE_SIMULATORS` (``min(num_courses, max(1, 256 // num_envs))``; the
+    arms share the course objects); else ``max(1, 64 // num_envs)``."""
+    from cdslm_gym.envs.tasks.obstacle_course import DEFAULT_COURSE_MEMORY
+
+    if num_courses is not None:  # checked as the env checks it, before it is compared
+        num_courses = check_int("num_courses", num_courses, low=1, high=1_000_000)
+    if num_courses is not None and num_courses <= DEFAULT_COURSE_MEMORY:
+        return max(1, min(num_courses, VECTOR_COURSE_SIMULATORS // num_envs))
+    return max(1, DEFAULT_COURSE_MEMORY // num_envs)
+
+
 def make_obstacle_course_vector_env(num_envs: int = 1, *, max_episode_steps: int | None = None,
                                     asynchronous: bool = False, nthread: int | None = None,
                                     **kwargs) -> VectorEnv:
@@ -184,16 +205,21 @@ def make_obstacle_course_vector_env(num_envs: int = 1, *, max_episode_steps: int
     (no numpy batch of the clearance): a :class:`CheckedSyncVectorEnv` of single envs,
     with a warning naming the option.
 
-    With an on-disk course cache each arm keeps its own courses in memory (about 3 MB
-    each with its model): unless ``course_memory`` is given, the arms share the single
-    env's default of 64 courses, ``max(1, 64 // num_envs)`` each."""
+    With an on-disk course cache each arm keeps its own simulators of the courses in
+    memory (a MuJoCo model and data, about 0.8 MB each), and the arms share the courses
+    themselves (one object per course read, about 1.7 MB,
+    :meth:`CourseCache.get <cdslm_gym.courses.CourseCache.get>`). Unless ``course_memory``
+    is given: a pool of at most 64 courses (``num_courses``) is kept whole by every arm
+    while the arms' simulators number at most :data:`VECTOR_COURSE_SIMULATORS` (256,
+    about 200 MB), ``min(num_courses, max(1, 256 // num_envs))`` each, so that 64 arms
+    on a 4-course pool never read from the disk after their first episodes; a larger
+    set gives each arm ``max(1, 64 // num_envs)`` (the single env's default of 64
+    courses split among the arms, each arm's courses its own)."""
     num_envs = check_int("num_envs", num_envs, low=1)
     asynchronous = check_bool("asynchronous", asynchronous)
     kwargs.setdefault("backend", "mujoco")
     if kwargs.get("course_cache") and kwargs.get("course_memory") is None:
-        from cdslm_gym.envs.tasks.obstacle_course import DEFAULT_COURSE_MEMORY
-
-        kwargs["course_memory"] = max(1, DEFAULT_COURSE_MEMORY // num_envs)
+        kwargs["course_memory"] = vector_course_memory(num_envs, kwargs.get("num_courses"))
     unbatched = [f"{k}={kwargs[k]!r}" for k, v in (("backend", "mujoco"), ("render_mode", None))
                  if kwargs.get(k, v) != v]
     return _vector_env("ObstacleCourse", num_envs, max_episode_steps, asynchronous, nthread,
