@@ -276,7 +276,7 @@ def eval_setup(agents: Sequence[Agent], env_id: str | None = None, *, config=Non
 
 def build_methods(models: Sequence, *, baseline_methods: Sequence[str] = ("exact",),
                   which: str = "final", device: str = "cpu", trust_pickle: bool = False,
-                  peers: Sequence[str] = (), pretrained_root=None
+                  peers: Sequence[str] = (), pretrained_root=None, unfinished: bool = False
                   ) -> tuple[list[Agent], list[Method]]:
     """Load the models (run folders or ``.zip``; the word ``"baseline"`` is skipped,
     ``"peer:<name>"`` is that scripted peer, ``"pretrained:<name>"`` a shipped policy of
@@ -286,7 +286,8 @@ def build_methods(models: Sequence, *, baseline_methods: Sequence[str] = ("exact
     def loaded(m):
         if str(m).startswith("pretrained:"):
             return pretrained_method(str(m)[11:], root=pretrained_root, device=device)
-        agent = load_agent(m, which=which, device=device, trust_pickle=trust_pickle)
+        agent = load_agent(m, which=which, device=device, trust_pickle=trust_pickle,
+                           unfinished=unfinished)
         return agent, agent_method(agent)
 
     pairs = [loaded(m) for m in models if str(m) != "baseline" and
@@ -303,14 +304,16 @@ def compare(models: Sequence, env_id: str | None = None, *, config=None, episode
             backend: str | None = None, env_kwargs=None, which: str = "final",
             device: str = "cpu", plots: bool = True, trust_pickle: bool = False,
             peers: Sequence[str] = (), suite: str | None = None,
-            path: str | None = None, pretrained_root=None) -> list[dict]:
+            path: str | None = None, pretrained_root=None,
+            unfinished: bool = False) -> list[dict]:
     """Evaluate every model (run folders or ``.zip``; ``"baseline"`` entries are skipped,
     ``"peer:<name>"`` is a scripted peer, ``"pretrained:<name>"`` a policy shipped in
     :mod:`cdslm_gym.pretrained`, from ``pretrained_root`` if given), one baseline per solver in
     ``baseline_methods`` and the scripted ``peers`` on the same seeds (the env:
     :func:`eval_setup`); write the report into ``out`` if given; return the table rows
     (models first, in order, then the baselines and peers; keys of :func:`summarize` and
-    the ``vs_*`` ratios of :func:`add_ratios`). ``trust_pickle``: see :func:`load_agent`.
+    the ``vs_*`` ratios of :func:`add_ratios`). ``trust_pickle``, ``unfinished``: see
+    :func:`load_agent`.
     ``peers``: none by default here (the rows callers count stay as they were); the
     command lines run :data:`DEFAULT_PEERS` unless ``--no-peers``.
 
@@ -327,7 +330,7 @@ def compare(models: Sequence, env_id: str | None = None, *, config=None, episode
         check_writable(out, what="out")
     agents, methods = build_methods(models, baseline_methods=baseline_methods, which=which,
                                     device=device, trust_pickle=trust_pickle, peers=peers,
-                                    pretrained_root=pretrained_root)
+                                    pretrained_root=pretrained_root, unfinished=unfinished)
     if suite is not None or path is not None:
         return _compare_cases(agents, methods, env_id, config, env_kwargs, backend, seed,
                               out, suite, path)
@@ -371,7 +374,8 @@ def evaluate(model=None, env_id: str | None = None, *, config=None, episodes: in
              backend: str | None = None, env_kwargs=None, which: str = "final",
              device: str = "cpu", plots: bool = True, trust_pickle: bool = False,
              peers: Sequence[str] = (), suite: str | None = None,
-             path: str | None = None, pretrained_root=None) -> list[dict]:
+             path: str | None = None, pretrained_root=None,
+             unfinished: bool = False) -> list[dict]:
     """Evaluate a saved policy (run folder, ``.zip``, ``"peer:<name>"``,
     ``"pretrained:<name>"``, or None /
     ``"baseline"`` for the scripted methods alone), the baseline (``baseline_method``;
@@ -382,7 +386,7 @@ def evaluate(model=None, env_id: str | None = None, *, config=None, episodes: in
                    baseline_methods=() if baseline_method is None else (baseline_method,),
                    backend=backend, env_kwargs=env_kwargs, which=which, device=device,
                    plots=plots, trust_pickle=trust_pickle, peers=peers, suite=suite,
-                   path=path, pretrained_root=pretrained_root)
+                   path=path, pretrained_root=pretrained_root, unfinished=unfinished)
 
 
 #: What ``--help`` of evaluate and compare says about loading files.
@@ -425,6 +429,9 @@ def add_common_args(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--trust-pickle", action="store_true",
                     help="load statistics that exist only as SB3's vecnormalize.pkl "
                     "(unpickling runs the file's code) and write vecnormalize.npz beside it")
+    ap.add_argument("--unfinished", action="store_true",
+                    help="evaluate a checkpoint (RUN.incomplete/checkpoints/<algo>_<N>_steps"
+                    ".zip) of a run still training or killed (refused without it)")
     ap.add_argument("--pretrained-root", metavar="DIR",
                     help="folder of manifest.json and the policies that pretrained:<name> "
                     "loads (default the package's own, cdslm_gym/pretrained)")
@@ -444,7 +451,8 @@ def run_cli(args, models: Sequence, default_out: str, prog: str) -> int:
                        which=args.which, device=args.device, plots=not args.no_plots,
                        trust_pickle=args.trust_pickle,
                        peers=() if args.no_peers else DEFAULT_PEERS, suite=args.suite,
-                       path=args.path, pretrained_root=args.pretrained_root)
+                       path=args.path, pretrained_root=args.pretrained_root,
+                       unfinished=args.unfinished)
         cases = args.suite or args.path
         print(format_table(rows, SUITE_COLUMNS if cases else TABLE_COLUMNS))
         print(f"\nreport: {out / 'report.md'}")

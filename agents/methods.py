@@ -7,6 +7,7 @@ each as a :class:`Method` whose ``bind(env)`` gives ``predict(obs) -> action`` f
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +17,7 @@ if not __package__:  # run as a file: make the package importable
 
 from agents.common import algo_class, resolve_env
 from agents.runfolder import (
-    INCOMPLETE,
+    is_unfinished,
     load_run_config,
     load_vecnormalize,
     read_vecnormalize,
@@ -132,7 +133,7 @@ def _statistics(model_path: Path, pkl: Path, cfg: dict, trust_pickle: bool) -> P
 
 
 def load_agent(source, *, which: str = "final", device: str = "cpu",
-               trust_pickle: bool = False) -> Agent:
+               trust_pickle: bool = False, unfinished: bool = False) -> Agent:
     """Load a run folder of :func:`agents.train.train` (or a ``.zip`` inside one: the
     final or best model, or a checkpoint, each with its own statistics).
 
@@ -141,13 +142,29 @@ def load_agent(source, *, which: str = "final", device: str = "cpu",
     The statistics are read as plain arrays (:func:`agents.runfolder.load_vecnormalize`);
     a run folder that has them only as SB3's pickle is refused unless ``trust_pickle``.
     Note that an SB3 ``model.zip`` holds pickled objects too: load only models you trust.
-    An incomplete run folder (training killed) is refused."""
-    run_dir, model_path, pkl = _stats_files(Path(source), which)
-    if (run_dir / INCOMPLETE).exists():
-        load_run_config(run_dir)  # refuses it, saying why
+    An unfinished run (still training, or killed: its staging folder
+    ``<out>.incomplete``) is refused, except a checkpoint of it
+    (``checkpoints/<algo>_<N>_steps.zip``, with its own statistics) with ``unfinished``:
+    a checkpoint is whole once written, and the run's config already says what it was
+    trained on; a ``UserWarning`` says that the run has not finished."""
+    src = Path(source)
+    run_dir, model_path, pkl = _stats_files(src, which)
+    checkpoint = src.is_file() and src.parent.name == "checkpoints"
+    if is_unfinished(run_dir):
+        if not (unfinished and checkpoint):
+            hint = ("; to evaluate this checkpoint anyway pass --unfinished "
+                    "(unfinished=True)") if checkpoint else (
+                    "; its checkpoints can be evaluated with --unfinished "
+                    f"({run_dir / 'checkpoints'})")
+            try:
+                load_run_config(run_dir)  # refuses it, saying why
+            except ValueError as exc:
+                raise ValueError(f"{exc}{hint}") from None
+        warnings.warn(f"{model_path} is a checkpoint of a run that has not finished "
+                      f"({run_dir}: still training, or killed)", UserWarning, stacklevel=2)
     if not model_path.is_file():
         raise ValueError(f"no model file {model_path} (train one with python -m agents.train)")
-    cfg = load_run_config(run_dir)
+    cfg = load_run_config(run_dir, unfinished=unfinished and checkpoint)
     vn = _statistics(model_path, pkl, cfg, trust_pickle)
     check_device(device, what="device")
     try:
@@ -156,7 +173,6 @@ def load_agent(source, *, which: str = "final", device: str = "cpu",
         raise ValueError(f"model file {model_path} cannot be loaded as a {cfg['algo']} model "
                          f"(truncated or not an SB3 zip: {type(exc).__name__}: {exc})") \
             from None
-    src = Path(source)
     suffix = f" [{src.stem}]" if src.is_file() else "" if which == "final" else f" [{which}]"
     return Agent(f"{cfg['algo']} ({run_dir.name}){suffix}", model, vn, cfg, run_dir,
                  model_path)

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-__all__ = ["INCOMPLETE", "VECNORMALIZE_FORMAT", "RunStage", "load_run_config",
+__all__ = ["INCOMPLETE", "VECNORMALIZE_FORMAT", "RunStage", "load_run_config", "is_unfinished",
            "save_vecnormalize", "read_vecnormalize", "load_vecnormalize", "vecnormalize_file"]
 
 #: Marker file of a run folder that training has not finished.
@@ -93,12 +93,29 @@ class RunStage:
         shutil.rmtree(self.staging, ignore_errors=True)
 
 
-def load_run_config(run_dir) -> dict:
+def is_unfinished(run_dir) -> bool:
+    """Whether ``run_dir`` is a run that has not finished: a staging folder (its marker
+    :data:`INCOMPLETE`: still training, or killed), or a ``config.yaml`` whose status is
+    not ``complete`` / ``interrupted``."""
+    run_dir = Path(run_dir)
+    if (run_dir / INCOMPLETE).exists():
+        return True
+    try:
+        cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        return False
+    return isinstance(cfg, dict) and cfg.get("status", "complete") not in _DONE
+
+
+def load_run_config(run_dir, *, unfinished: bool = False) -> dict:
     """The ``config.yaml`` of a finished run folder; a ValueError for anything else (no
-    config, an unfinished run, an unreadable file)."""
+    config, an unfinished run, an unreadable file). ``unfinished``: also of a run still
+    training or killed (its config is written whole before the first step, and what
+    describes the env and the algorithm never changes after; the caller reads only its
+    checkpoints)."""
     run_dir = Path(run_dir)
     p = run_dir / "config.yaml"
-    if (run_dir / INCOMPLETE).exists():
+    if (run_dir / INCOMPLETE).exists() and not unfinished:
         raise ValueError(f"{run_dir} is an incomplete run: agents.train was killed or failed "
                          "before it finished; train it again")
     if not p.is_file():
@@ -111,7 +128,7 @@ def load_run_config(run_dir) -> dict:
     if not isinstance(cfg, dict) or "algo" not in cfg or "env" not in cfg:
         raise ValueError(f"{p} is not the config of an agents.train run (no algo / env)")
     status = cfg.get("status", "complete")  # runs of earlier versions carry no status
-    if status not in _DONE:
+    if status not in _DONE and not unfinished:
         raise ValueError(f"{run_dir} is an incomplete run (status {status!r}); train it again")
     return cfg
 

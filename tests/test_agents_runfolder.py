@@ -89,8 +89,18 @@ def test_a_killed_run_leaves_the_previous_run_untouched(old_run, tmp_path, sig):
             ev.load_agent(staging)
         ckpts = sorted((staging / "checkpoints").glob("ppo_*_steps.zip"))
         if ckpts:  # a checkpoint of the killed run names its run: incomplete
-            with pytest.raises(ValueError, match="incomplete"):
+            with pytest.raises(ValueError, match="incomplete.*pass --unfinished"):
                 ev.load_agent(ckpts[-1])
+            # ... unless asked: whole once written, with its own statistics
+            with pytest.warns(UserWarning, match="checkpoint of a run that has not finished"):
+                agent = ev.load_agent(ckpts[-1], unfinished=True)
+            assert agent.config["algo"] == "ppo" and agent.model_path == ckpts[-1]
+            assert agent.vecnormalize is not None and agent.vecnormalize.parent == ckpts[-1].parent
+            with pytest.warns(UserWarning, match="has not finished"):
+                assert ev.main(["--model", str(ckpts[-1]), "--unfinished", "--episodes", "1",
+                                "--no-peers", "--no-plots", "--out", str(tmp_path / "c")]) == 0
+            with pytest.raises(ValueError, match="incomplete"):
+                ev.load_agent(staging, unfinished=True)  # the folder: no final model
         assert ev.main(["--model", str(staging), "--episodes", "1", "--out",
                         str(tmp_path / "r")]) == 2
     # a finished run replaces the old one and the stale staging folder
