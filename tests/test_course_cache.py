@@ -563,7 +563,10 @@ def test_course_reuse_one_is_the_plain_pool_and_more_replays_what_is_in_memory(t
     monkeypatch.setattr(cache, "get", lambda k: calls.append(k) or real_get(k))
     assert _course_indices(cached, 60, seed=3) == want
     assert len(calls) == len(set(want)) < 20  # each distinct course read from disk once
+    workers = list(cached.unwrapped.task.background._pool._processes.values())
+    assert workers
     cached.close()
+    assert not any(w.is_alive() for w in workers)  # no build worker left behind
 
 
 def test_course_reuse_is_checked_before_any_work(tmp_path):

@@ -667,9 +667,13 @@ class BackgroundBuild:
         return any(not f.done() for f in self._futures.values())
 
     def close(self) -> None:
-        """Stop: queued builds dropped, the builds under way finished by their workers."""
+        """Stop: queued builds dropped, the builds under way finished by their workers,
+        which have exited when this returns (at most one course's build each). Not
+        waiting had left a worker behind, idle for ever, where its parent then left by
+        ``os._exit`` (as pytest-xdist's workers do) before the pool's manager thread told
+        it to stop."""
         if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
 
