@@ -116,22 +116,29 @@ _LEAVES = (st.integers(-5, 5), st.floats(-1e3, 1e3), st.booleans(),
            st.builds(np.float32, st.floats(-1.0, 1.0, width=32)),
            st.builds(np.int64, st.integers(-9, 9)), st.text(max_size=2), st.none(),
            st.builds(lambda x: np.full(3, x), st.floats(-1.0, 1.0)),
-           st.builds(lambda x: np.full(2, x, dtype=np.float32), st.floats(-1.0, 1.0, width=32)))
+           st.builds(lambda x: np.full(2, x, dtype=np.float32), st.floats(-1.0, 1.0, width=32)),
+           # one key, values of two types or dtypes across envs (cast as _add_info casts)
+           st.one_of(st.integers(-5, 5), st.floats(-1e3, 1e3)),
+           st.one_of(st.builds(np.float64, st.floats(-1, 1)), st.floats(-1, 1)),
+           st.one_of(st.builds(lambda x: np.full(2, x), st.floats(-1, 1)),
+                     st.builds(lambda x: np.full(2, x, dtype=np.float32),
+                               st.floats(-1, 1, width=32))))
 
 
 @st.composite
 def _env_infos(draw):
     """A few envs' infos as an env makes them: each key of one kind in every env that has
-    it (a number of one type, an array of one shape, an object, or a nested dict), some
-    keys missing in some envs."""
+    it (a number of one type, an array of one shape, an object, or a nested dict; or, to
+    check the casts, of two types or shapes), some keys missing in some envs, or none."""
     n = draw(st.integers(1, 5))
     keys = draw(st.lists(st.sampled_from("abcdef"), unique=True, max_size=5))
     kinds = {k: draw(st.integers(0, len(_LEAVES))) for k in keys}  # the last: nested
+    every = draw(st.booleans())  # every env has every key (merge_infos' one-call path)
     infos = []
     for _ in range(n):
         info = {}
         for k in keys:
-            if draw(st.booleans()):
+            if every or draw(st.booleans()):
                 kind = kinds[k]
                 info[k] = {"x": draw(_LEAVES[1])} if kind == len(_LEAVES) \
                     else draw(_LEAVES[kind])

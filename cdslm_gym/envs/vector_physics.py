@@ -29,6 +29,7 @@ physics), with Gymnasium's ``SAME_STEP`` autoreset done in the main thread in en
 
 from __future__ import annotations
 
+import operator
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -65,9 +66,51 @@ def _info_array(num_envs: int, value):
     return np.full(num_envs, fill_value=None, dtype=object)
 
 
+def _stacked(values: tuple):
+    """The batch array of ``values`` (one per env, all envs) in one call where that is
+    what ``_info_array`` and element-wise assignment would build to the bit: numbers all
+    of one type (``numpy.array`` of that dtype), or arrays all of one dtype and shape;
+    else None (nested dicts, objects, or mixed types, which the cast of element-wise
+    assignment decides)."""
+    first = values[0]
+    kind = type(first)
+    if len(set(map(type, values))) != 1:
+        return None
+    if kind in (int, float, bool) or issubclass(kind, np.number):
+        return np.array(values, dtype=kind)
+    if kind is np.ndarray and len({(v.dtype, v.shape) for v in values}) == 1:
+        return np.array(values, dtype=first.dtype)
+    return None
+
+
 def _merge_level(num_envs: int, infos: list, rows: list, out: dict) -> dict:
     """Key by key, what ``_add_info`` builds env by env: for each key (in order of first
-    appearance) its array filled at the envs that have it, and its ``_key`` mask."""
+    appearance) its array filled at the envs that have it, and its ``_key`` mask. Where
+    every env has the same keys (the usual step) the values are read key by key in C
+    (``operator.itemgetter``, ``zip``) and each key's array made in one call
+    (:func:`_stacked`), in about a third of the time."""
+    keys = list(infos[0]) if infos else []
+    n_keys = len(keys)
+    columns = None
+    if len(rows) == num_envs and keys and not any(k in out for k in keys) and all(
+            len(info) == n_keys for info in infos):
+        try:  # every env has the first env's keys, and as many: the same keys
+            get = operator.itemgetter(*keys)  # a tuple of n_keys values per env
+            columns = list(zip(*map(get, infos), strict=True)) if n_keys > 1 \
+                else [tuple(info[keys[0]] for info in infos)]
+        except KeyError:
+            columns = None
+    if columns is not None:
+        fast = {}
+        for key, values in zip(keys, columns, strict=True):
+            array = _stacked(values)
+            if array is None:
+                break
+            fast[key] = array
+            fast[f"_{key}"] = np.ones(num_envs, dtype=np.bool_)
+        else:
+            out.update(fast)
+            return out
     present: dict = {}
     for i, info in zip(rows, infos, strict=True):
         for key in info:
