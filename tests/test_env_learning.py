@@ -134,6 +134,43 @@ def test_zero_residual_on_a_peer_base_is_that_peer_to_the_bit(env_id, kw, base):
 
 
 
+@pytest.mark.parametrize("base, kw", [("integral", {}), ("tube", {"command_tube": True})])
+def test_a_setpoint_correction_is_held_where_a_command_correction_is_undone(base, kw):
+    """residual_setpoint: a zero correction is the peer to the bit; a correction held on a
+    joint moves its measured angle by residual_scale * a * max_joint_step and keeps it
+    there, where added to the command (the default) the peer's integral term undoes it."""
+    env_id, scale, a_j = "cdslm_gym/TipFollow-v1", 0.25, 0.2
+
+    def run(setpoint, value):
+        env = gym.make(env_id, action_mode="residual_full", residual_base=base,
+                       residual_scale=scale, residual_setpoint=setpoint, **kw)
+        env.reset(seed=3)
+        a = np.zeros(env.action_space.shape)
+        a[-2] = value  # the terminal section's first joint
+        q, infos = [], []
+        for _ in range(60):
+            _, _, term, trunc, info = env.step(a)
+            q.append(env.unwrapped.physics.sim.joint_angles()[-2])
+            infos.append(info)
+            assert not (term or trunc)
+        step = env.unwrapped.action_config.max_joint_step
+        env.close()
+        return np.array(q), infos, step
+
+    q_plain, i_plain, step = run(False, 0.0)
+    q_zero, i_zero, _ = run(True, 0.0)
+    np.testing.assert_array_equal(q_zero, q_plain)  # zero: the peer to the bit
+    for x, y in zip(i_zero, i_plain, strict=True):
+        np.testing.assert_array_equal(x["baseline_action"], y["baseline_action"])
+    held, infos, _ = run(True, a_j)
+    added, _, _ = run(False, a_j)
+    want = scale * a_j * step
+    assert abs((held - q_zero)[-10:] - want).max() < 0.05 * want  # held
+    assert abs((added - q_zero)[-10:]).max() < 0.05 * want  # undone by the integral
+    for info in infos:  # the joint entries are in the setpoint, not in the residual
+        assert np.all(info["residual"][1:] == 0.0)
+
+
 @pytest.mark.parametrize("retraction", [False, True])
 def test_a_slowing_feed_correction_still_ends_the_path(retraction):
     """The feed's correction is dropped on the step where the base's feed reaches
@@ -175,6 +212,13 @@ def test_residual_options_are_validated():
         CDSLMEnv(backend="kinematic", residual_base="integral")
     with pytest.raises(TypeError, match="observe_body must be a bool"):
         CDSLMEnv(backend="kinematic", observe_body="False")
+    for base in ("exact", "retimed", "aimed"):
+        with pytest.raises(ValueError, match="residual_setpoint=True needs residual_base"):
+            CDSLMEnv(backend="kinematic", action_mode="residual_full", residual_base=base,
+                     residual_setpoint=True)
+    with pytest.raises(TypeError, match="residual_setpoint must be a bool"):
+        CDSLMEnv(backend="kinematic", action_mode="residual_full", residual_base="integral",
+                 residual_setpoint="yes")
     env = CDSLMEnv(backend="kinematic", action_mode="residual_terminal")
     env.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):

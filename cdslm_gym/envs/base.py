@@ -264,6 +264,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
     | residual_base | ``"exact"`` | or a peer: integral, retimed, aimed, tube (residual_full) |
     | command_tube | False | the full modes command the sections in the guide tube too |
+    | residual_setpoint | False | joint corrections move the peer's setpoint (integral, tube) |
 
     Observation (``observation=``, :class:`~cdslm_gym.envs.config.ObservationConfig`):
 
@@ -321,7 +322,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
                  max_joint_step: float = math.radians(8.0), allow_retraction: bool = False,
                  action_mode: str = "terminal", residual_scale: float = 0.25,
                  residual_base: str = "exact", command_tube: bool = False,
-                 n_lookahead: int = 5,
+                 residual_setpoint: bool = False, n_lookahead: int = 5,
                  lookahead_spacing: float = 0.02, tip_weight: float = 0.2,
                  body_weight: float = 0.1, progress_weight: float = 1.0,
                  collision_weight: float = 10.0, limit_weight: float = 0.1,

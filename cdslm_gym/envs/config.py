@@ -309,6 +309,7 @@ class ActionConfig:
     | residual_scale | 0.25 | - | (0, 2], a residual mode's +-1 correction in plain units |
     | residual_base | ``"exact"`` | - | one of :data:`RESIDUAL_BASES` (below) |
     | command_tube | False | - | a bool: ``"full"`` modes command the sections in the tube |
+    | residual_setpoint | False | - | a bool: the joint corrections shift the peer's setpoint |
 
     ``action_mode``: ``"terminal"`` (the feed and the terminal pair, the body replayed),
     ``"full"`` (the feed and all 2n joints), or their residual forms
@@ -327,6 +328,14 @@ class ActionConfig:
     peer whose integral term also holds the sections in the guide tube straight; it needs
     ``command_tube``); the peers command every joint: ``"residual_full"`` only.
 
+    ``residual_setpoint`` (``residual_base`` ``"integral"`` or ``"tube"``): the joint
+    entries of the correction move the setpoint the peer's integral term tracks instead of
+    being added to the peer's command: the peer commands ``theta_ref + delta + I`` with
+    ``I += ki (theta_ref + delta - theta_measured)``, ``delta = residual_scale *
+    clip(a_joints, -1, 1) * max_joint_step`` rad, so that a correction held on a joint
+    stays (added to the command, the integral term undoes it within about ten control
+    periods: docs/results.md); the feed entry is added as in the other residual modes.
+
     ``command_tube``: in ``"full"`` and ``"residual_full"``, the joint commands of the
     sections still in the guide tube are applied instead of held at zero. The tube holds
     those sections only within its clearance (``GUIDE_CLEARANCE``), in which a load the
@@ -344,6 +353,7 @@ class ActionConfig:
     residual_scale: float = 0.25
     residual_base: str = "exact"
     command_tube: bool = False
+    residual_setpoint: bool = False
 
     def __post_init__(self):
         _choice("action_mode", self.action_mode, ACTION_MODES)
@@ -372,6 +382,12 @@ class ActionConfig:
         if self.residual_base == "tube" and not self.command_tube:
             raise ValueError("residual_base='tube' needs command_tube=True (the tube peer "
                              "commands the sections in the guide tube)")
+        object.__setattr__(self, "residual_setpoint",
+                           check_bool("residual_setpoint", self.residual_setpoint))
+        if self.residual_setpoint and self.residual_base not in ("integral", "tube"):
+            raise ValueError(f"residual_setpoint=True needs residual_base 'integral' or "
+                             f"'tube' (a peer whose integral term tracks a setpoint), got "
+                             f"residual_base={self.residual_base!r}")
 
     @property
     def plain_mode(self) -> str:

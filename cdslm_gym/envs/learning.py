@@ -30,7 +30,9 @@ class LearningFeatures:
                             if self.randomization.active else None)
         act = self.action_config
         self._residual = (ResidualCommand(act.residual_scale, act.residual_base,
-                                          n_joints=self.robot.n_joints, robot=self.robot)
+                                          n_joints=self.robot.n_joints, robot=self.robot,
+                                          setpoint=act.residual_setpoint,
+                                          max_joint_step=act.max_joint_step)
                           if act.residual else None)
         self._body_obs = None  # the last finite state's body observation (observe_body)
         self._history = None if self.observe_history == 0 else []  # newest first

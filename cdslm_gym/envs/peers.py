@@ -231,17 +231,25 @@ class IntegralTerm:
         self.integral[:] = 0.0
         self.tube_integral[:] = 0.0
 
-    def __call__(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+    def __call__(self, physics, feed: float, reference: np.ndarray,
+                 offset: np.ndarray | None = None) -> np.ndarray:
+        """The term after this step's update. ``offset`` ((2n,) rad, or None): a shift of
+        every joint's setpoint (``residual_setpoint``): the free joints integrate
+        ``theta_ref + offset - theta_measured``, the sections in the tube
+        ``offset - theta_measured``."""
         # the error at the current feed: the reference there minus the measured angles
         measured = physics.sim.joint_angles()
         error = self._follower().joint_angles(physics.feed) - measured
+        if offset is not None:
+            error = error + offset
         self.integral += self.ki * error
         free_next = np.repeat(physics.sim.free_sections(feed), 2)
         self.integral[~free_next] = 0.0
         if self.tube_ki == 0.0:
             return self.integral
         in_tube = ~np.repeat(physics.sim.free_sections(physics.feed), 2)
-        self.tube_integral -= self.tube_ki * np.where(in_tube, measured, 0.0)
+        target = measured if offset is None else measured - offset
+        self.tube_integral -= self.tube_ki * np.where(in_tube, target, 0.0)
         self.tube_integral[free_next] = 0.0
         return self.integral + self.tube_integral
 

@@ -51,12 +51,22 @@ class ResidualCommand:
             tube peer, its default gains).
         n_joints: 2n (``"integral"``).
         robot: the arm (``"aimed"``).
+        setpoint: ``residual_setpoint`` (``"integral"`` or ``"tube"``): the joint entries
+            of the correction shift the setpoint the integral term tracks, by
+            ``scale * clip(a, -1, 1) * max_joint_step`` rad, instead of being added to
+            the command (:class:`~cdslm_gym.envs.config.ActionConfig`).
+        max_joint_step: rad per plain action unit (``setpoint``).
     """
 
     def __init__(self, scale: float, base: str = "exact", *, n_joints: int = 0,
-                 ki: float = 0.2, robot=None):
+                 ki: float = 0.2, robot=None, setpoint: bool = False,
+                 max_joint_step: float = 0.0):
         self.scale = float(scale)
         self.base = base
+        if setpoint and base not in ("integral", "tube"):
+            raise ValueError(f"setpoint=True needs base 'integral' or 'tube', got {base!r}")
+        self.setpoint = bool(setpoint)
+        self.max_joint_step = float(max_joint_step)
         self.follower = None
         self._path = None
         def follower():  # the term reads the current path's follower
@@ -77,13 +87,19 @@ class ResidualCommand:
         if self._term is not None:
             self._term.reset()
 
-    def base_action(self, physics) -> np.ndarray:
-        """The base's plain action in the current state."""
+    def base_action(self, physics, offset: np.ndarray | None = None) -> np.ndarray:
+        """The base's plain action in the current state; with ``offset`` ((2n,) rad, the
+        ``setpoint`` mode's) the integral term tracks the reference plus ``offset`` and
+        the peer commands the reference plus ``offset`` plus the term."""
         if self._term is None:
             return baseline_action(physics, self.follower)
         if physics.feed == 0.0:  # as the peer: a fresh term at the tube's exit
             self._term.reset()
-        return closed_loop_action(physics, self.follower, self._term)
+        if offset is None:
+            return closed_loop_action(physics, self.follower, self._term)
+        term = self._term
+        return closed_loop_action(physics, self.follower,
+                                  lambda ph, f, ref: term(ph, f, ref, offset) + offset)
 
     def command(self, physics, action: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                              np.ndarray, float, int]:
@@ -93,7 +109,9 @@ class ResidualCommand:
         scale * clip(action, -1, 1)`` (the feed's entry 0 on the step where the base's
         feed reaches ``max_feed``, so that the episode ends with the path) and ``command
         = baseline + residual`` (float64, in
-        plain action units; the step clips it to [-1, 1] as any plain action).
+        plain action units; the step clips it to [-1, 1] as any plain action). With
+        ``setpoint`` the joint entries shift the base's setpoint: ``baseline`` is then the
+        peer's action with that setpoint, and ``residual`` holds the feed's entry only.
 
         Raises:
             ValueError: the action is not finite.
@@ -102,8 +120,14 @@ class ResidualCommand:
             raise ValueError(f"action must be finite, got {action.tolist()}")
         clipped_action = np.clip(action, -1.0, 1.0)
         clipped = int(np.count_nonzero(clipped_action != action))
-        base = self.base_action(physics)
         residual = self.scale * clipped_action
+        if self.setpoint:  # the joint entries move the peer's setpoint, not its command
+            joints = residual[1:]
+            offset = joints * self.max_joint_step if np.any(joints) else None
+            base = self.base_action(physics, offset)
+            residual = np.concatenate([residual[:1], np.zeros_like(joints)])
+        else:
+            base = self.base_action(physics)
         if _reaches_the_end(physics, base[0]):
             residual[0] = 0.0  # the path's last step: the episode ends where the base's does
         return base + residual, base, residual, float(clipped_action @ clipped_action), clipped
