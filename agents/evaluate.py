@@ -203,7 +203,7 @@ def run_methods(methods: Sequence[Method], names: Sequence[str], setup: EnvSetup
 
 # the policy's own action settings, which a scripted method's env does not take (a peer
 # that needs command_tube names it in its own env_kwargs)
-_RESIDUAL_ONLY = ("residual_scale", "residual_base", "command_tube")
+_RESIDUAL_ONLY = ("residual_scale", "residual_base", "command_tube", "residual_setpoint")
 
 
 def _method_env(setup: EnvSetup, method: Method, overrides: dict):

@@ -167,16 +167,18 @@ def test_baseline_equals_the_core_in_the_kinematic_backend():
 
 
 
-@pytest.mark.parametrize("base", ["exact", "integral"])
-def test_scripted_methods_run_plainly_in_a_residual_env(base):
+@pytest.mark.parametrize("base, extra", [("exact", {}), ("integral", {}),
+                                         ("integral", {"residual_setpoint": True})])
+def test_scripted_methods_run_plainly_in_a_residual_env(base, extra):
     """On a residual config the baseline and the peers command plainly (the baseline's
-    action added to the baseline's would be neither): the same episodes as on the plain
-    config, and the residual's zero correction is the baseline (exact base) or the
-    integral peer (integral base) to the bit."""
+    action added to the baseline's would be neither; a setpoint residual's option
+    dropped with the others): the same episodes as on the plain config, and the
+    residual's zero correction is the baseline (exact base) or the integral peer
+    (integral base) to the bit."""
     kw = {"random_path": True, "randomize": "default"}
     resid = resolve_env("cdslm_gym/TipFollow-v1", env_kwargs={
         **kw, "action_mode": "residual_full", "residual_base": base,
-        "residual_scale": 0.1})
+        "residual_scale": 0.1, **extra})
     plain = resolve_env("cdslm_gym/TipFollow-v1", env_kwargs={**kw, "action_mode": "full"})
     for method in (ev.baseline_method("exact"), ev.peer_method("integral")):
         (a,) = ev.run_episodes(resid, method, [10_000_101])
