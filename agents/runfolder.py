@@ -104,7 +104,13 @@ def is_unfinished(run_dir) -> bool:
         cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     except (OSError, yaml.YAMLError):
         return False
-    return isinstance(cfg, dict) and cfg.get("status", "complete") not in _DONE
+    return isinstance(cfg, dict) and not _finished(cfg)
+
+
+def _finished(cfg: dict) -> bool:
+    """Whether a run's config says it finished (runs of earlier versions carry no status:
+    finished)."""
+    return cfg.get("status", "complete") in _DONE
 
 
 def load_run_config(run_dir, *, unfinished: bool = False) -> dict:
@@ -127,9 +133,9 @@ def load_run_config(run_dir, *, unfinished: bool = False) -> dict:
         raise ValueError(f"{p} is not valid YAML: {_yaml_where(exc)}") from None
     if not isinstance(cfg, dict) or "algo" not in cfg or "env" not in cfg:
         raise ValueError(f"{p} is not the config of an agents.train run (no algo / env)")
-    status = cfg.get("status", "complete")  # runs of earlier versions carry no status
-    if status not in _DONE and not unfinished:
-        raise ValueError(f"{run_dir} is an incomplete run (status {status!r}); train it again")
+    if not (_finished(cfg) or unfinished):
+        raise ValueError(f"{run_dir} is an incomplete run (status {cfg['status']!r}); train "
+                         "it again")
     return cfg
 
 

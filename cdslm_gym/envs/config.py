@@ -28,6 +28,8 @@ ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
 #: What a residual mode's correction is added to: the open-loop exact baseline or the
 #: closed-loop integral peer (:mod:`cdslm_gym.envs.residual`).
 RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed", "tube")
+#: The residual bases whose integral term tracks a setpoint (``residual_setpoint``).
+SETPOINT_BASES = ("integral", "tube")
 
 
 def check_bool(name: str, value) -> bool:
@@ -384,7 +386,7 @@ class ActionConfig:
                              "commands the sections in the guide tube)")
         object.__setattr__(self, "residual_setpoint",
                            check_bool("residual_setpoint", self.residual_setpoint))
-        if self.residual_setpoint and self.residual_base not in ("integral", "tube"):
+        if self.residual_setpoint and self.residual_base not in SETPOINT_BASES:
             raise ValueError(f"residual_setpoint=True needs residual_base 'integral' or "
                              f"'tube' (a peer whose integral term tracks a setpoint), got "
                              f"residual_base={self.residual_base!r}")

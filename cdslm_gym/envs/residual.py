@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
+from cdslm_gym.envs.config import SETPOINT_BASES
 from cdslm_gym.envs.peers import (
     AIMED_BETA,
     AIMED_KI,
@@ -63,7 +64,7 @@ class ResidualCommand:
                  max_joint_step: float = 0.0):
         self.scale = float(scale)
         self.base = base
-        if setpoint and base not in ("integral", "tube"):
+        if setpoint and base not in SETPOINT_BASES:
             raise ValueError(f"setpoint=True needs base 'integral' or 'tube', got {base!r}")
         self.setpoint = bool(setpoint)
         self.max_joint_step = float(max_joint_step)

@@ -54,12 +54,18 @@ def default_threads() -> int:
         return os.cpu_count() or 1
 
 
+def _is_number(kind: type) -> bool:
+    """Whether ``_add_info`` stores values of type ``kind`` in a numeric array of that
+    type (Python's int, float and bool, numpy's number types)."""
+    return kind in (int, float, bool) or issubclass(kind, np.number)
+
+
 def _info_array(num_envs: int, value):
     """The batch array Gymnasium's ``VectorEnv._add_info`` makes for a key whose first
     value (in env order) is ``value``: zeros of its type (a number), of its dtype and
     shape (an array), else an object array of None."""
     kind = type(value)
-    if kind in (int, float, bool) or issubclass(kind, np.number):
+    if _is_number(kind):
         return np.zeros(num_envs, dtype=kind)
     if isinstance(value, np.ndarray):
         return np.zeros((num_envs, *value.shape), dtype=value.dtype)
@@ -76,41 +82,48 @@ def _stacked(values: tuple):
     kind = type(first)
     if len(set(map(type, values))) != 1:
         return None
-    if kind in (int, float, bool) or issubclass(kind, np.number):
+    if _is_number(kind):
         return np.array(values, dtype=kind)
     if kind is np.ndarray and len({(v.dtype, v.shape) for v in values}) == 1:
         return np.array(values, dtype=first.dtype)
     return None
 
 
+def _merged_uniform(num_envs: int, infos: list, rows: list, out: dict) -> dict | None:
+    """:func:`_merge_level`'s entries where every env has the same keys (the usual step),
+    none of them already in ``out``, and each key's values make one array
+    (:func:`_stacked`): the values read key by key in C (``operator.itemgetter``,
+    ``zip``), each key's array made in one call; else None."""
+    keys = list(infos[0]) if infos else []
+    n_keys = len(keys)
+    if len(rows) != num_envs or not keys or any(k in out for k in keys) or any(
+            len(info) != n_keys for info in infos):
+        return None
+    try:  # every env has the first env's keys, and as many: the same keys
+        get = operator.itemgetter(*keys)  # a tuple of n_keys values per env
+        columns = list(zip(*map(get, infos), strict=True)) if n_keys > 1 \
+            else [tuple(info[keys[0]] for info in infos)]
+    except KeyError:
+        return None
+    merged = {}
+    for key, values in zip(keys, columns, strict=True):
+        array = _stacked(values)
+        if array is None:
+            return None
+        merged[key] = array
+        merged[f"_{key}"] = np.ones(num_envs, dtype=np.bool_)
+    return merged
+
+
 def _merge_level(num_envs: int, infos: list, rows: list, out: dict) -> dict:
     """Key by key, what ``_add_info`` builds env by env: for each key (in order of first
     appearance) its array filled at the envs that have it, and its ``_key`` mask. Where
-    every env has the same keys (the usual step) the values are read key by key in C
-    (``operator.itemgetter``, ``zip``) and each key's array made in one call
-    (:func:`_stacked`), in about a third of the time."""
-    keys = list(infos[0]) if infos else []
-    n_keys = len(keys)
-    columns = None
-    if len(rows) == num_envs and keys and not any(k in out for k in keys) and all(
-            len(info) == n_keys for info in infos):
-        try:  # every env has the first env's keys, and as many: the same keys
-            get = operator.itemgetter(*keys)  # a tuple of n_keys values per env
-            columns = list(zip(*map(get, infos), strict=True)) if n_keys > 1 \
-                else [tuple(info[keys[0]] for info in infos)]
-        except KeyError:
-            columns = None
-    if columns is not None:
-        fast = {}
-        for key, values in zip(keys, columns, strict=True):
-            array = _stacked(values)
-            if array is None:
-                break
-            fast[key] = array
-            fast[f"_{key}"] = np.ones(num_envs, dtype=np.bool_)
-        else:
-            out.update(fast)
-            return out
+    every env has the same keys each key's array is made in one call
+    (:func:`_merged_uniform`), in about half the time."""
+    uniform = _merged_uniform(num_envs, infos, rows, out)
+    if uniform is not None:
+        out.update(uniform)
+        return out
     present: dict = {}
     for i, info in zip(rows, infos, strict=True):
         for key in info:
