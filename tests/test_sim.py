@@ -229,6 +229,50 @@ def test_command_checked_writes_what_set_joint_targets_writes(drive, chain):
         np.testing.assert_allclose(sim.data.ctrl, expected, rtol=0, atol=1e-15)
 
 
+@functools.cache
+def _pair_sim() -> CDSLMSim:
+    return CDSLMSim(R, physics=RobotPhysics(drive="pair"), chain="universal")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([0.0, -0.0, 1e-12, -1e-12]) | st.floats(-LIM, LIM),
+                min_size=14, max_size=14),
+       st.floats(0.0, R.total_length))
+def test_pair_controls_kernel_is_the_matrix_form_to_the_bit(theta, feed):
+    """The pair drive's per-step controls (one kernel: each cable's one motor gain) are
+    ``motor_gain @ motors + rest`` of the motor angles to the last bit, signed zeros
+    included: a row of ``motor_gain`` holds one nonzero entry, so the order of the matrix
+    product's sum cannot change it."""
+    from cdslm_gym.sim import drive_kernels
+
+    sim = _pair_sim()
+    idx = sim.index
+    theta = np.array(theta)
+    sim.data.ctrl[:] = 7.0
+    sim.command_checked(theta, feed)
+    motors = np.empty(14)
+    drive_kernels.universal_motor(theta, R.disc_spacing, R.cable_radius,
+                                  2.0 * R.reduction / R.gear_diameter, motors)
+    expected = np.full(sim.model.nu, 7.0)
+    expected[idx.feed_actuator] = feed
+    expected[np.asarray(idx.cable_actuators).ravel()] = idx.motor_gain @ motors + \
+        idx.rest_straight
+    np.testing.assert_array_equal(sim.data.ctrl.view(np.int64), expected.view(np.int64))
+
+
+def test_pair_controls_refuse_a_gain_row_of_two_motors():
+    """The kernel's one-motor-per-cable reading of ``motor_gain`` is checked."""
+    from dataclasses import replace as _replace
+
+    from cdslm_gym.sim.simulator import _universal_controls_args
+
+    idx = _pair_sim().index
+    gain = idx.motor_gain.copy()
+    gain[3, (np.flatnonzero(gain[3])[0] + 1) % gain.shape[1]] = 1e-4
+    with pytest.raises(ValueError, match="one nonzero entry per cable row"):
+        _universal_controls_args(_replace(idx, motor_gain=gain), R)
+
+
 def test_build_model_keeps_recent_models_and_hands_out_copies():
     """The same inputs twice: an equal model (compiled once), each caller its own copy;
     other inputs: another model."""

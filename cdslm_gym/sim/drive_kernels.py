@@ -18,6 +18,7 @@ __all__ = [
     "geometric_slack",
     "universal_motor",
     "universal_motor_many",
+    "universal_controls",
     "cable_jacobian4",
     "TensionedConsts",
     "LIMIT_NAMES",
@@ -69,6 +70,22 @@ def universal_motor(theta, h, r, scale, out):
         d2 = h - (l1 if t2 >= 0.0 else l3)
         out[2 * k] = 0.0 if t1 == 0.0 else scale * (d1 if t1 > 0.0 else -d1)
         out[2 * k + 1] = 0.0 if t2 == 0.0 else scale * (d2 if t2 > 0.0 else -d2)
+
+
+@njit(cache=True)
+def universal_controls(theta, h, r, scale, motor, gain, rest, cables, feed_actuator, feed,
+                       motors, ctrl):
+    """The pair drive's controls of the universal-joint chain, in one call: the motor angles
+    of :func:`universal_motor` into ``motors`` (2n,); each cable actuator ``cables[c]``'s
+    rest length ``gain[c] motors[motor[c]] + rest`` (Eq. 1, Eq. 5: the row c of
+    ``ModelIndex.motor_gain``, whose one nonzero entry is ``gain[c]`` at column
+    ``motor[c]``) and the feed actuator's ``feed`` into ``ctrl``. A row of one nonzero
+    entry makes ``motor_gain @ motors`` exactly ``gain[c] * motors[motor[c]]`` whatever
+    the order of the sum, so these are the controls of the matrix form to the bit."""
+    universal_motor(theta, h, r, scale, motors)
+    ctrl[feed_actuator] = feed
+    for c in range(cables.size):
+        ctrl[cables[c]] = gain[c] * motors[motor[c]] + rest
 
 
 @njit(cache=True)

@@ -133,6 +133,26 @@ class Clearance:
     obstacle_point: np.ndarray | None
 
 
+def _universal_controls_args(idx: ModelIndex, robot: RobotConfig) -> tuple:
+    """The constant arguments of :func:`drive_kernels.universal_controls` for a model's
+    ``idx`` (``(h, r, 2 I / D, motor, gain, rest, cables, feed actuator)``, then the motor
+    angles' buffer): each cable actuator's one motor and gain, read off the rows of
+    ``idx.motor_gain`` (Eq. 1, Eq. 5), each of which holds one nonzero entry (a cable
+    belongs to one motor's pair)."""
+    g = np.asarray(idx.motor_gain, dtype=np.float64)
+    nonzero = g != 0.0
+    if not np.all(nonzero.sum(axis=1) == 1):
+        raise ValueError("ModelIndex.motor_gain must hold one nonzero entry per cable row, "
+                         f"got {nonzero.sum(axis=1).tolist()}")
+    motor = np.argmax(nonzero, axis=1).astype(np.int64)
+    gain = np.ascontiguousarray(g[np.arange(g.shape[0]), motor])
+    cables = np.ascontiguousarray(np.asarray(idx.cable_actuators).ravel(), dtype=np.int64)
+    consts = (float(robot.disc_spacing), float(robot.cable_radius),
+              2.0 * robot.reduction / robot.gear_diameter, motor, gain,
+              float(idx.rest_straight), cables, int(idx.feed_actuator))
+    return consts, np.empty(g.shape[1])
+
+
 class CDSLMSim:
     """The arm in MuJoCo, as :func:`~cdslm_gym.sim.build_model` makes it.
 
@@ -401,19 +421,9 @@ class CDSLMSim:
                                  self.data.ctrl)
             return
         if self._pair_map is None:
-            # what drive.write_checked_joints does, without its allocations: the motors
-            # into a buffer, the cables (Eq. 1, Eq. 5: idx.motor_gain) into a slice
-            cables = np.asarray(idx.cable_actuators).ravel()
-            contiguous = bool(np.all(np.diff(cables) == 1))
-            r = self.robot
-            self._pair_map = (slice(int(cables[0]), int(cables[-1]) + 1) if contiguous
-                              else cables, np.empty(idx.motor_gain.shape[1]),
-                              (r.disc_spacing, r.cable_radius, 2.0 * r.reduction / r.gear_diameter))
-        cables, motors, consts = self._pair_map
-        drive_kernels.universal_motor(joint_angles, *consts, motors)
-        ctrl = self.data.ctrl
-        ctrl[idx.feed_actuator] = feed
-        ctrl[cables] = idx.motor_gain @ motors + idx.rest_straight
+            self._pair_map = _universal_controls_args(idx, self.robot)
+        drive_kernels.universal_controls(joint_angles, *self._pair_map[0], feed,
+                                         self._pair_map[1], self.data.ctrl)
 
     # ------------------------------------------------------------------ stepping
     def _warning_counts(self) -> np.ndarray:
