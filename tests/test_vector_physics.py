@@ -80,6 +80,39 @@ def _lockstep(batched, serial, seed, steps, rng, feed) -> int:
     return ends
 
 
+class _FailingStep(gym.Wrapper):
+    """Counts its steps; raises on a step while ``fail`` is set."""
+
+    def __init__(self, env, name):
+        super().__init__(env)
+        self.name, self.fail, self.steps = name, False, 0
+
+    def step(self, action):
+        if self.fail:
+            raise RuntimeError(f"env {self.name} failed")
+        self.steps += 1
+        return super().step(action)
+
+
+@pytest.mark.parametrize("nthread", [1, 2])
+def test_an_env_error_is_raised_after_every_other_env_stepped(nthread):
+    """An error inside two envs' steps: every other env has stepped when the first
+    failing env's error (in env order) is raised; the vector env goes on after a reset."""
+    fns = [lambda i=i: _FailingStep(gym.make("cdslm_gym/TipFollow-v0", max_feed=0.05), i)
+           for i in range(5)]
+    v = PhysicsVectorEnv(fns, nthread=nthread)
+    v.reset(seed=0)
+    v.envs[3].fail = v.envs[1].fail = True
+    with pytest.raises(RuntimeError, match="env 1 failed"):
+        v.step(np.full((5, 3), 0.5))
+    assert [e.steps for e in v.envs] == [1, 0, 1, 0, 1]
+    v.envs[3].fail = v.envs[1].fail = False
+    v.reset(seed=0)
+    v.step(np.full((5, 3), 0.5))
+    assert [e.steps for e in v.envs] == [2, 1, 2, 1, 2]
+    v.close()
+
+
 def test_make_vec_mujoco_is_the_batched_env_and_trains_with_sb3():
     from stable_baselines3 import PPO
 

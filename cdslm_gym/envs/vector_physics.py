@@ -211,8 +211,8 @@ class PhysicsVectorEnv(CheckedSyncVectorEnv):
 
     ``step`` checks the whole batch first (:func:`~cdslm_gym.envs.vector.check_batch`).
     An error raised inside an env's step (a physics divergence with
-    ``terminate_on_divergence=False``) is raised after every block has finished; the
-    envs of the other blocks have stepped: reset the vector env.
+    ``terminate_on_divergence=False``) is raised after every other env has stepped (the
+    first such error in env order, where several envs failed): reset the vector env.
     """
 
     def __init__(self, env_fns, *, nthread: int | None = None, copy: bool = True):
@@ -227,21 +227,30 @@ class PhysicsVectorEnv(CheckedSyncVectorEnv):
             if nthread > 1 else None
         self._baton = threading.Lock() if nthread > 1 else None
 
-    def _step_block(self, block: range, actions: list) -> list:
-        """Step the envs of one block (in a pool thread): ``[(obs, reward, terminated,
-        truncated, info)]`` in env order. The worker holds the pool's baton while it runs
-        Python; :meth:`CDSLMSim.step <cdslm_gym.sim.CDSLMSim.step>` lets it go around
-        ``mj_step`` only (:data:`~cdslm_gym.sim.simulator.STEP_BATON`)."""
+    def _step_block(self, block: range, actions: list, results: list, errors: dict) -> None:
+        """Step the envs of one block (in a pool thread), each env's
+        ``(obs, reward, terminated, truncated, info)`` into ``results[i]`` and an error of
+        its step into ``errors[i]`` (the block goes on with its next env). The worker
+        holds the pool's baton while it runs Python; :meth:`CDSLMSim.step
+        <cdslm_gym.sim.CDSLMSim.step>` lets it go around ``mj_step`` only
+        (:data:`~cdslm_gym.sim.simulator.STEP_BATON`). (Threads taking the envs one at a
+        time from a shared queue instead of a block each, which evens out the blocks'
+        finishing times, ran no faster: 64 TipFollow-v0 arms, three alternating process
+        pairs, 6448-6574 against 6508-6791 steps/s.)"""
         baton = self._baton
-        if baton is None:
-            return [self.envs[i].step(actions[i]) for i in block]
-        STEP_BATON.lock = baton
-        baton.acquire()
+        if baton is not None:
+            STEP_BATON.lock = baton
+            baton.acquire()
         try:
-            return [self.envs[i].step(actions[i]) for i in block]
+            for i in block:
+                try:
+                    results[i] = self.envs[i].step(actions[i])
+                except Exception as exc:  # noqa: BLE001 - raised by _step_all after every env
+                    errors[i] = exc
         finally:
-            baton.release()
-            STEP_BATON.lock = None
+            if baton is not None:
+                baton.release()
+                STEP_BATON.lock = None
 
     def _step_all(self, actions) -> tuple[list, list]:
         """Every env stepped (on the pool) and the ended ones reset (Gymnasium's
@@ -249,19 +258,17 @@ class PhysicsVectorEnv(CheckedSyncVectorEnv):
         for an env that ended) and, per env, ``(final_obs, final_info)`` or None."""
         check_batch(actions, self.num_envs, self.single_action_space.shape)
         acts = list(iterate(self.action_space, actions))
+        results: list = [None] * self.num_envs
+        errors: dict = {}
         if self._pool is None:
-            results = self._step_block(range(self.num_envs), acts)
+            self._step_block(range(self.num_envs), acts, results, errors)
         else:
-            futures = [self._pool.submit(self._step_block, b, acts) for b in self._blocks]
-            results = []
-            errors = []
-            for f in futures:  # wait for every block before raising any error
-                try:
-                    results += f.result()
-                except Exception as exc:  # noqa: BLE001 - re-raised below
-                    errors.append(exc)
-            if errors:
-                raise errors[0]
+            futures = [self._pool.submit(self._step_block, b, acts, results, errors)
+                       for b in self._blocks]
+            for f in futures:  # every env has stepped (or failed) before any error is raised
+                f.result()
+        if errors:
+            raise errors[min(errors)]
         env_infos, finals = [], []
         for i, (obs, reward, terminated, truncated, env_info) in enumerate(results):
             self._env_obs[i], self._rewards[i] = obs, reward
