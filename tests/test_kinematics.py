@@ -220,3 +220,18 @@ def test_cable_lengths_and_the_compiled_closed_form_agree_to_1e_15_m():
 def test_bad_input_raises_value_error(call):
     with pytest.raises(ValueError):
         call()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-1.2, 1.2), min_size=14, max_size=14), st.floats(0.0, 1.05))
+def test_tip_jacobian_is_the_derivative_of_the_tip(theta, feed):
+    """Each column of the D-H tip Jacobian against a central difference of Eq. 6's tip."""
+    theta = np.array(theta)
+    jac = K.tip_jacobian(theta, feed=feed)
+    h = 1e-6
+    for j in range(14):
+        step = np.zeros(14)
+        step[j] = h
+        diff = (K.key_points(theta + step, feed=feed)[-1]
+                - K.key_points(theta - step, feed=feed)[-1]) / (2 * h)
+        np.testing.assert_allclose(jac[:, j], diff, rtol=0, atol=1e-8)

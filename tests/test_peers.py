@@ -35,7 +35,7 @@ def test_peer_is_the_exact_baseline_without_error(name):
     # the tube peer's gain (0.3) turns the measured angles' last bit (1e-17 rad) into an
     # integral of 1e-18: equal to 1e-12, not to the bit
     np.testing.assert_allclose(actions, base_actions, rtol=0,
-                               atol=1e-12 if name == "tube" else 0.0)
+                               atol=1e-12 if name in ("tube", "tip") else 0.0)
     terminal = gym.make(TIP, backend="kinematic")
     np.testing.assert_allclose(errors, rollout(terminal, YardstickPolicy(terminal))[1],
                                rtol=0, atol=1e-12)
@@ -219,3 +219,38 @@ def test_tube_peer_holds_the_sections_in_the_guide_tube_straight():
     with pytest.raises(ValueError, match="tube_ki"):
         TubePeer(gym.make("cdslm_gym/TipFollow-v1", action_mode="full", command_tube=True),
                  tube_ki=3.0)
+
+
+def _tip_rmse(env, peer, seed):
+    obs, _ = env.reset(seed=seed)
+    peer.reset()
+    errors, actions, done = [], [], False
+    while not done:
+        a = peer.predict(obs)[0]
+        obs, _, term, trunc, info = env.step(a)
+        errors.append(info["tip_error"])
+        actions.append(a)
+        done = term or trunc
+    return float(np.sqrt(np.mean(np.square(errors)))), np.array(actions)
+
+
+def test_tip_peer_takes_up_what_the_tube_peer_leaves_under_a_load():
+    """Randomized -v1 physics, four training episodes: the tube peer holds the joints on
+    their reference angles, and the drawn load (payload, current, buoyancy) still puts
+    the tip off the path; the tip peer's integral of that error on the setpoints brings
+    it nearer (0.82x on sixteen episodes, measured). With ``tip_ki`` 0 it is the tube
+    peer to the bit; its gains are checked."""
+    from cdslm_gym.envs import TipPeer, TubePeer
+
+    env = gym.make("cdslm_gym/TipFollow-v1", random_path=True, num_paths=1000,
+                   randomize="default", action_mode="full", command_tube=True)
+    tube, tip = TubePeer(env), TipPeer(env)
+    pairs = [(_tip_rmse(env, tube, s)[0], _tip_rmse(env, tip, s)[0]) for s in range(200, 204)]
+    tube_mean, tip_mean = np.mean(pairs, axis=0)
+    assert tip_mean < 0.9 * tube_mean
+    off = TipPeer(env, tip_ki=0.0)
+    np.testing.assert_array_equal(_tip_rmse(env, off, 201)[1], _tip_rmse(env, tube, 201)[1])
+    for bad in ({"tip_ki": 2.5}, {"tip_beta": 0.0}):
+        with pytest.raises(ValueError, match=next(iter(bad)).split("_")[1]):
+            TipPeer(env, **bad)
+    env.close()

@@ -32,6 +32,7 @@ __all__ = [
     "dh_frames",
     "link_frames",
     "key_points",
+    "tip_jacobian",
     "section_rotation",
     "section_rotation_rows",
     "section_angles",
@@ -160,6 +161,23 @@ def key_points(theta, robot: RobotConfig | None = None, *, feed=0.0) -> np.ndarr
         ``(..., n+1, 3)`` m.
     """
     return link_frames(theta, robot, feed=feed)[..., :3, 3]
+
+
+def tip_jacobian(theta, robot: RobotConfig | None = None, *, feed=0.0) -> np.ndarray:
+    """The tip's position Jacobian over the joint angles (Eq. 6): joint i turns about the
+    z axis of D-H frame i-1, so its column is ``z_(i-1) x (p_tip - o_(i-1))`` (m/rad).
+
+    Args:
+        theta: ``(2n,)`` rad.
+        robot: the arm.
+        feed: feed-in position (m).
+
+    Returns:
+        ``(3, 2n)``: ``d p_tip / d theta`` in the world frame.
+    """
+    frames = dh_frames(theta, robot, feed=feed)
+    z, origin = frames[:-1, :3, 2], frames[:-1, :3, 3]
+    return np.cross(z, frames[-1, :3, 3] - origin).T
 
 
 def section_rotation(theta_odd, theta_even) -> np.ndarray:

@@ -30,6 +30,7 @@ from cdslm_gym.envs.peers import (
     IntegralPeer,
     PeerPolicy,
     RetimedPeer,
+    TipPeer,
     TubePeer,
     make_peer,
 )
@@ -46,7 +47,7 @@ __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_
            "Reach", "ReachEnv",
            "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
            "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "RetimedPeer", "AimedPeer",
-           "TubePeer", "make_peer",
+           "TubePeer", "TipPeer", "make_peer",
            "SUITES", "EvalCase", "suite_cases", "RESERVED_SEED_START"]
 
 # one per task, the mujoco backend by default, v0 (the ids agents' configs cover)

@@ -87,24 +87,45 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   drive's play): 13.3 mm against the integral peer's 13.4 on training paths 1-4. Zero in
   the kinematic backend (its tube holds the sections straight).
 
+* :class:`TipPeer` (``"tip"``): the tube peer with its setpoints shifted by an integral
+  of the **tip's** error. The tube peer's terms hold each joint on its reference angle;
+  under a load the drive does not balance (a payload, a current, buoyancy, stiffness) the
+  measured arm still differs from the D-H chain the reference assumes (the cables
+  stretch, the tube's sections sit within its clearance), so the joints can be on their
+  references and the tip off the path. Each step the tip's error to its foot point
+  (world) is smoothed, ``e_s += beta (e - e_s)``, and the setpoint shift ``delta`` of the
+  free joints moves by the damped least-squares step that carries the tip ``ki e_s``
+  toward the path (the D-H Jacobian at the measured angles,
+  :func:`~cdslm_gym.core.kinematics.tip_jacobian`, damping 1 mm, ``delta`` within +-2
+  deg); the tube peer's integral term tracks ``theta_ref + delta`` (as
+  ``residual_setpoint`` does for a learned correction). ``ki`` = 0.1 and ``beta`` = 0.1
+  were chosen on sixteen training episodes of each -v1 physics (random paths of the
+  1,000-path training set, reset seeds 200-215; tip RMSE over the tube peer's,
+  randomized / nominal): 0.82x / 0.96x; unsmoothed (``beta`` = 1) 0.77x / 1.38x at
+  ``ki`` 0.1 and 0.79x / 1.09x at 0.05 (integrating the nominal physics' lag, which
+  changes sign along the path, overshoots it); ``beta`` 0.3: 0.78x / 0.99x. Zero in the
+  kinematic backend (its tip is the exact solution's).
+
 None reads the path ahead of the reference beyond what the baseline reads; all read the
 env's state (feed, path, commanded angles) as the baseline does.
 """
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
-from cdslm_gym.core.kinematics import aim_sections
+from cdslm_gym.core.kinematics import aim_sections, tip_jacobian
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs.baseline import baseline_follower
 from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
            "RetimedPeer", "RetimedTerm", "AimedPeer", "AimedTerm", "AIMED_KI", "AIMED_BETA",
-           "RETIMED_LEAD", "TubePeer", "TUBE_KI", "make_peer", "reference_step",
-           "closed_loop_action"]
+           "RETIMED_LEAD", "TubePeer", "TUBE_KI", "TipPeer", "TipTerm", "TIP_KI", "TIP_BETA",
+           "TIP_LIMIT", "make_peer", "reference_step", "closed_loop_action"]
 
 #: The retimed peer's default lead (swept on training paths of the -v1 physics).
 RETIMED_LEAD = -0.075
@@ -114,6 +135,10 @@ AIMED_KI, AIMED_BETA = 0.2, 0.3
 #: The tube peer's integral gain per step, on the free joints and on the sections in the
 #: guide tube alike (chosen on training paths of the -v1 physics, randomized and nominal).
 TUBE_KI = 0.3
+#: The tip peer's tip-space integral gain per step and its error smoothing per step
+#: (chosen on training episodes of the -v1 physics, randomized and nominal), and the
+#: largest setpoint shift it holds on a joint (rad).
+TIP_KI, TIP_BETA, TIP_LIMIT = 0.1, 0.1, math.radians(2.0)
 
 
 def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
@@ -294,6 +319,85 @@ class TubePeer(IntegralPeer):
         self.term = IntegralTerm(self.env.robot.n_joints, ki, self.follower, tube_ki)
 
 
+class TipTerm:
+    """The tip peer's setpoint shift, its one home (module docstring): each call the tip's
+    error to its foot point on the path (world, m) is smoothed, ``e_s += beta (e - e_s)``
+    (``e_s`` starts at the first error), and the shift moves by the damped least-squares
+    step that would carry the tip by ``ki e_s`` over the free joints,
+    ``delta += ki J^T (J J^T + damping^2 I)^-1 e_s``, ``J`` the D-H tip Jacobian
+    (:func:`~cdslm_gym.core.kinematics.tip_jacobian`) at the measured angles and feed with
+    the columns of the sections in the guide tube zeroed; then zeroed on the sections in
+    the tube and held within ``+-limit`` rad.
+
+    Args:
+        robot: the arm.
+        ki: gain per step, in [0, 2].
+        beta: the error's smoothing per step, in (0, 1] (1: none).
+        limit: the largest shift of a joint, rad, in (0, 1].
+        damping: m, in (0, 1].
+    """
+
+    def __init__(self, robot, ki: float, beta: float, limit: float = TIP_LIMIT,
+                 damping: float = 1e-3):
+        self.robot = robot
+        self.ki = check_real("ki", ki, low=0.0, high=2.0)
+        self.beta = check_real("beta", beta, low=0.0, high=1.0, low_open=True)
+        self.limit = check_real("limit", limit, low=0.0, high=1.0, low_open=True)
+        self.damping = check_real("damping", damping, low=0.0, high=1.0, low_open=True)
+        self.offset = np.zeros(robot.n_joints)
+        self.smoothed: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.offset[:] = 0.0
+        self.smoothed = None
+
+    def __call__(self, physics, feed: float) -> np.ndarray | None:
+        """The shift after this step's update ((2n,) rad), or None where it is zero (always
+        in the kinematic backend, whose tip is the exact solution's, within 1e-10 m)."""
+        if physics.backend != "mujoco":
+            return None
+        m = physics.metrics
+        error = physics.path.point_at(m.foot_arc) - m.key_points[-1]
+        if self.smoothed is None:
+            self.smoothed = error
+        else:
+            self.smoothed = self.smoothed + self.beta * (error - self.smoothed)
+        sim = physics.sim
+        free = np.repeat(sim.free_sections(physics.feed), 2)
+        jac = tip_jacobian(sim.joint_angles(), self.robot, feed=physics.feed) * free
+        step = jac.T @ np.linalg.solve(jac @ jac.T + self.damping ** 2 * np.eye(3),
+                                       self.smoothed)
+        self.offset += self.ki * step
+        self.offset[~np.repeat(sim.free_sections(feed), 2)] = 0.0
+        np.clip(self.offset, -self.limit, self.limit, out=self.offset)
+        return self.offset if np.any(self.offset) else None
+
+
+class TipPeer(TubePeer):
+    """The tube peer with its setpoints shifted by an integral of the tip's error in the
+    world (module docstring, :class:`TipTerm`): it commands ``theta_ref + delta + I``,
+    ``I`` the tube peer's integral term tracking ``theta_ref + delta``. ``ki``,
+    ``tube_ki``: the tube peer's gains; ``tip_ki``, ``tip_beta``: the tip term's gain and
+    smoothing, default :data:`TIP_KI`, :data:`TIP_BETA`."""
+
+    name = "tip"
+
+    def __init__(self, env, *, ki: float = TUBE_KI, tube_ki: float = TUBE_KI,
+                 tip_ki: float = TIP_KI, tip_beta: float = TIP_BETA):
+        super().__init__(env, ki=ki, tube_ki=tube_ki)
+        self.tip = TipTerm(self.env.robot, tip_ki, tip_beta)
+
+    def reset(self) -> None:
+        super().reset()
+        self.tip.reset()
+
+    def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        offset = self.tip(physics, feed)
+        if offset is None:
+            return self.term(physics, feed, reference)
+        return self.term(physics, feed, reference, offset) + offset
+
+
 class CompensatedPeer(PeerPolicy):
     """The exact baseline commanded ``theta_ref + K^-1 tau`` (module docstring).
     ``iterations``: refinements on the model's cable statics, 1..50 (1: the formula
@@ -455,7 +559,7 @@ class AimedPeer(PeerPolicy):
 
 #: The peers by name (``agents.evaluate --model peer:<name>``).
 PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer, "retimed": RetimedPeer,
-         "aimed": AimedPeer, "tube": TubePeer}
+         "aimed": AimedPeer, "tube": TubePeer, "tip": TipPeer}
 
 
 def make_peer(name: str, env, **kwargs) -> PeerPolicy:
