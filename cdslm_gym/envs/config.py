@@ -27,9 +27,9 @@ __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
 ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
 #: What a residual mode's correction is added to: the open-loop exact baseline or the
 #: closed-loop integral peer (:mod:`cdslm_gym.envs.residual`).
-RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed", "tube")
+RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed", "tube", "tip")
 #: The residual bases whose integral term tracks a setpoint (``residual_setpoint``).
-SETPOINT_BASES = ("integral", "tube")
+SETPOINT_BASES = ("integral", "tube", "tip")
 
 
 def check_bool(name: str, value) -> bool:
@@ -328,9 +328,11 @@ class ActionConfig:
     aimed peer's (:class:`~cdslm_gym.envs.peers.AimedPeer`, ``ki`` 0.2, ``beta`` 0.3);
     ``"tube"`` to the tube peer's (:class:`~cdslm_gym.envs.peers.TubePeer`: the integral
     peer whose integral term also holds the sections in the guide tube straight; it needs
+    ``command_tube``), ``"tip"`` to the tip peer's (:class:`~cdslm_gym.envs.peers.TipPeer`:
+    the tube peer with its setpoints shifted by an integral of the tip's error; it needs
     ``command_tube``); the peers command every joint: ``"residual_full"`` only.
 
-    ``residual_setpoint`` (``residual_base`` ``"integral"`` or ``"tube"``): the joint
+    ``residual_setpoint`` (``residual_base`` ``"integral"``, ``"tube"`` or ``"tip"``): the joint
     entries of the correction move the setpoint the peer's integral term tracks instead of
     being added to the peer's command: the peer commands ``theta_ref + delta + I`` with
     ``I += ki (theta_ref + delta - theta_measured)``, ``delta = residual_scale *
@@ -381,15 +383,16 @@ class ActionConfig:
             raise ValueError(f"command_tube=True needs action_mode 'full' or 'residual_full' "
                              f"(the terminal modes replay the body and command no section "
                              f"in the guide tube), got action_mode={self.action_mode!r}")
-        if self.residual_base == "tube" and not self.command_tube:
-            raise ValueError("residual_base='tube' needs command_tube=True (the tube peer "
-                             "commands the sections in the guide tube)")
+        if self.residual_base in ("tube", "tip") and not self.command_tube:
+            raise ValueError(f"residual_base={self.residual_base!r} needs command_tube=True "
+                             f"(the {self.residual_base} peer commands the sections in the "
+                             f"guide tube)")
         object.__setattr__(self, "residual_setpoint",
                            check_bool("residual_setpoint", self.residual_setpoint))
         if self.residual_setpoint and self.residual_base not in SETPOINT_BASES:
-            raise ValueError(f"residual_setpoint=True needs residual_base 'integral' or "
-                             f"'tube' (a peer whose integral term tracks a setpoint), got "
-                             f"residual_base={self.residual_base!r}")
+            raise ValueError(f"residual_setpoint=True needs residual_base one of "
+                             f"{SETPOINT_BASES} (a peer whose integral term tracks a "
+                             f"setpoint), got residual_base={self.residual_base!r}")
 
     @property
     def plain_mode(self) -> str:

@@ -124,8 +124,9 @@ from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
            "RetimedPeer", "RetimedTerm", "AimedPeer", "AimedTerm", "AIMED_KI", "AIMED_BETA",
-           "RETIMED_LEAD", "TubePeer", "TUBE_KI", "TipPeer", "TipTerm", "TIP_KI", "TIP_BETA",
-           "TIP_LIMIT", "make_peer", "reference_step", "closed_loop_action"]
+           "RETIMED_LEAD", "TubePeer", "TUBE_KI", "TipPeer", "TipTerm", "TipTubeTerm",
+           "TIP_KI", "TIP_BETA", "TIP_LIMIT", "make_peer", "reference_step",
+           "closed_loop_action"]
 
 #: The retimed peer's default lead (swept on training paths of the -v1 physics).
 RETIMED_LEAD = -0.075
@@ -373,9 +374,54 @@ class TipTerm:
         return self.offset if np.any(self.offset) else None
 
 
+class TipTubeTerm:
+    """The tip peer's correction, its one home (also the base of
+    ``action_mode="residual_full", residual_base="tip"``): the tube peer's
+    :class:`IntegralTerm` tracking the setpoints shifted by the :class:`TipTerm`
+    ``delta``, plus ``delta``. With ``offset`` (``residual_setpoint``) the term tracks
+    ``theta_ref + delta + offset`` and the caller adds ``offset`` to the command, as for
+    the integral and tube bases.
+
+    Args:
+        robot: the arm.
+        follower: a callable returning the exact follower of the current path.
+        ki, tube_ki: the tube peer's gains (:class:`IntegralTerm`).
+        tip_ki, tip_beta: the tip term's gain and smoothing (:class:`TipTerm`).
+    """
+
+    def __init__(self, robot, follower, *, ki: float = TUBE_KI, tube_ki: float = TUBE_KI,
+                 tip_ki: float = TIP_KI, tip_beta: float = TIP_BETA):
+        self.tube = IntegralTerm(robot.n_joints, ki, follower, tube_ki)
+        self.tip = TipTerm(robot, tip_ki, tip_beta)
+
+    @property
+    def ki(self) -> float:
+        return self.tube.ki
+
+    @property
+    def integral(self) -> np.ndarray:
+        return self.tube.integral
+
+    @property
+    def tube_integral(self) -> np.ndarray:
+        return self.tube.tube_integral
+
+    def reset(self) -> None:
+        self.tube.reset()
+        self.tip.reset()
+
+    def __call__(self, physics, feed: float, reference: np.ndarray,
+                 offset: np.ndarray | None = None) -> np.ndarray:
+        shift = self.tip(physics, feed)
+        if shift is None:
+            return self.tube(physics, feed, reference, offset)
+        total = shift if offset is None else shift + offset
+        return self.tube(physics, feed, reference, total) + shift
+
+
 class TipPeer(TubePeer):
     """The tube peer with its setpoints shifted by an integral of the tip's error in the
-    world (module docstring, :class:`TipTerm`): it commands ``theta_ref + delta + I``,
+    world (module docstring, :class:`TipTubeTerm`): it commands ``theta_ref + delta + I``,
     ``I`` the tube peer's integral term tracking ``theta_ref + delta``. ``ki``,
     ``tube_ki``: the tube peer's gains; ``tip_ki``, ``tip_beta``: the tip term's gain and
     smoothing, default :data:`TIP_KI`, :data:`TIP_BETA`."""
@@ -384,18 +430,9 @@ class TipPeer(TubePeer):
 
     def __init__(self, env, *, ki: float = TUBE_KI, tube_ki: float = TUBE_KI,
                  tip_ki: float = TIP_KI, tip_beta: float = TIP_BETA):
-        super().__init__(env, ki=ki, tube_ki=tube_ki)
-        self.tip = TipTerm(self.env.robot, tip_ki, tip_beta)
-
-    def reset(self) -> None:
-        super().reset()
-        self.tip.reset()
-
-    def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
-        offset = self.tip(physics, feed)
-        if offset is None:
-            return self.term(physics, feed, reference)
-        return self.term(physics, feed, reference, offset) + offset
+        PeerPolicy.__init__(self, env)
+        self.term = TipTubeTerm(self.env.robot, self.follower, ki=ki, tube_ki=tube_ki,
+                                tip_ki=tip_ki, tip_beta=tip_beta)
 
 
 class CompensatedPeer(PeerPolicy):

@@ -11,7 +11,9 @@ drive); with ``residual_base="aimed"`` the aimed peer's
 (:class:`~cdslm_gym.envs.peers.AimedPeer`: the integral peer with the free sections
 re-aimed from the measured sections in the guide tube); with ``residual_base="tube"`` the
 tube peer's (:class:`~cdslm_gym.envs.peers.TubePeer`: the integral peer that also holds
-the sections in the guide tube straight; ``command_tube=True``). The analytic command and the
+the sections in the guide tube straight; ``command_tube=True``); with ``residual_base="tip"``
+the tip peer's (:class:`~cdslm_gym.envs.peers.TipPeer`: the tube peer with its setpoints
+shifted by an integral of the tip's error; ``command_tube=True``). The analytic command and the
 learned correction stay two named terms, ``info["baseline_action"]`` and
 ``info["residual"]``, whose sum is the command, so that a zero correction is the baseline
 to the bit and both can be logged apart.
@@ -31,6 +33,7 @@ from cdslm_gym.envs.peers import (
     AimedTerm,
     IntegralTerm,
     RetimedTerm,
+    TipTubeTerm,
     closed_loop_action,
 )
 
@@ -48,11 +51,11 @@ class ResidualCommand:
             fraction of the plain action's range (+-1) a +-1 correction spans.
         base: ``"exact"`` (the open-loop baseline), ``"integral"`` (the integral peer,
             gain ``ki``, per step), ``"retimed"`` (the retimed peer, its default lead) or
-            ``"aimed"`` (the aimed peer, its default gain and smoothing) or ``"tube"`` (the
-            tube peer, its default gains).
+            ``"aimed"`` (the aimed peer, its default gain and smoothing), ``"tube"`` (the
+            tube peer, its default gains) or ``"tip"`` (the tip peer, its default gains).
         n_joints: 2n (``"integral"``).
-        robot: the arm (``"aimed"``).
-        setpoint: ``residual_setpoint`` (``"integral"`` or ``"tube"``): the joint entries
+        robot: the arm (``"aimed"``, ``"tip"``).
+        setpoint: ``residual_setpoint`` (``"integral"``, ``"tube"`` or ``"tip"``): the joint entries
             of the correction shift the setpoint the integral term tracks, by
             ``scale * clip(a, -1, 1) * max_joint_step`` rad, instead of being added to
             the command (:class:`~cdslm_gym.envs.config.ActionConfig`).
@@ -65,7 +68,7 @@ class ResidualCommand:
         self.scale = float(scale)
         self.base = base
         if setpoint and base not in SETPOINT_BASES:
-            raise ValueError(f"setpoint=True needs base 'integral' or 'tube', got {base!r}")
+            raise ValueError(f"setpoint=True needs a base of {SETPOINT_BASES}, got {base!r}")
         self.setpoint = bool(setpoint)
         self.max_joint_step = float(max_joint_step)
         self.follower = None
@@ -78,6 +81,7 @@ class ResidualCommand:
                       RetimedTerm(RETIMED_LEAD, follower) if base == "retimed" else
                       AimedTerm(robot, AIMED_KI, AIMED_BETA, follower) if base == "aimed"
                       else IntegralTerm(n_joints, TUBE_KI, follower, TUBE_KI) if base == "tube"
+                      else TipTubeTerm(robot, follower) if base == "tip"
                       else None)
 
     def reset(self, physics) -> None:
