@@ -374,7 +374,7 @@ class TipTerm:
         return self.offset if np.any(self.offset) else None
 
 
-class TipTubeTerm:
+class TipTubeTerm(IntegralTerm):
     """The tip peer's correction, its one home (also the base of
     ``action_mode="residual_full", residual_base="tip"``): the tube peer's
     :class:`IntegralTerm` tracking the setpoints shifted by the :class:`TipTerm`
@@ -391,32 +391,20 @@ class TipTubeTerm:
 
     def __init__(self, robot, follower, *, ki: float = TUBE_KI, tube_ki: float = TUBE_KI,
                  tip_ki: float = TIP_KI, tip_beta: float = TIP_BETA):
-        self.tube = IntegralTerm(robot.n_joints, ki, follower, tube_ki)
+        super().__init__(robot.n_joints, ki, follower, tube_ki)
         self.tip = TipTerm(robot, tip_ki, tip_beta)
 
-    @property
-    def ki(self) -> float:
-        return self.tube.ki
-
-    @property
-    def integral(self) -> np.ndarray:
-        return self.tube.integral
-
-    @property
-    def tube_integral(self) -> np.ndarray:
-        return self.tube.tube_integral
-
     def reset(self) -> None:
-        self.tube.reset()
+        super().reset()
         self.tip.reset()
 
     def __call__(self, physics, feed: float, reference: np.ndarray,
                  offset: np.ndarray | None = None) -> np.ndarray:
         shift = self.tip(physics, feed)
         if shift is None:
-            return self.tube(physics, feed, reference, offset)
+            return super().__call__(physics, feed, reference, offset)
         total = shift if offset is None else shift + offset
-        return self.tube(physics, feed, reference, total) + shift
+        return super().__call__(physics, feed, reference, total) + shift
 
 
 class TipPeer(TubePeer):
