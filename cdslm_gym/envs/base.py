@@ -262,9 +262,9 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | allow_retraction | False | the feed action spans [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | or ``"full"``, ``"residual_terminal"``, ``"residual_full"`` |
     | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
-    | residual_base | ``"exact"`` | or a peer: integral, retimed, aimed, tube (residual_full) |
+    | residual_base | ``"exact"`` | or a peer: integral, retimed, aimed, tube, tip (residual_full) |
     | command_tube | False | the full modes command the sections in the guide tube too |
-    | residual_setpoint | False | joint corrections move the peer's setpoint (integral, tube) |
+    | residual_setpoint | False | joint corrections move the peer's setpoint (integral, tube, tip) |
 
     Observation (``observation=``, :class:`~cdslm_gym.envs.config.ObservationConfig`):
 

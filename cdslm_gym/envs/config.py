@@ -25,11 +25,13 @@ __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
 
 #: The action modes: the plain ones and their residual forms on the exact baseline.
 ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
-#: What a residual mode's correction is added to: the open-loop exact baseline or the
-#: closed-loop integral peer (:mod:`cdslm_gym.envs.residual`).
+#: What a residual mode's correction is added to: the open-loop exact baseline or one of
+#: the closed-loop peers (:mod:`cdslm_gym.envs.residual`).
 RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed", "tube", "tip")
 #: The residual bases whose integral term tracks a setpoint (``residual_setpoint``).
 SETPOINT_BASES = ("integral", "tube", "tip")
+#: The residual bases that command the sections in the guide tube (``command_tube``).
+TUBE_BASES = ("tube", "tip")
 
 
 def check_bool(name: str, value) -> bool:
@@ -383,7 +385,7 @@ class ActionConfig:
             raise ValueError(f"command_tube=True needs action_mode 'full' or 'residual_full' "
                              f"(the terminal modes replay the body and command no section "
                              f"in the guide tube), got action_mode={self.action_mode!r}")
-        if self.residual_base in ("tube", "tip") and not self.command_tube:
+        if self.residual_base in TUBE_BASES and not self.command_tube:
             raise ValueError(f"residual_base={self.residual_base!r} needs command_tube=True "
                              f"(the {self.residual_base} peer commands the sections in the "
                              f"guide tube)")
