@@ -222,21 +222,29 @@ def section_inverse(dx: float, dy: float, dz: float, r_prev) -> tuple[float, flo
 
     Returns:
         ``(theta_odd, theta_even, |d|)``: rad, rad, m.
+
+    The arctangent and arcsine are numpy's (on floats), not :mod:`math`'s: the batched
+    solver (:meth:`TipFollower.solve_many <cdslm_gym.tipfollow.follower.TipFollower.
+    solve_many>`) applies the same operations to arrays, and on a CPU with AVX-512 numpy's
+    SIMD ``arctan2`` and ``arcsin`` differ from libm's in the last bit for about 1 input in
+    12 (numpy 2.4, AMD Zen 5); numpy gives a float the same result as an array element on
+    every CPU, so the two solvers stay equal to the bit.
     """
     dist = math.sqrt(dx * dx + dy * dy + dz * dz)
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r_prev
     ux = (r00 * dx + r10 * dy + r20 * dz) / dist
     uy = (r01 * dx + r11 * dy + r21 * dz) / dist
     uz = (r02 * dx + r12 * dy + r22 * dz) / dist
-    return math.atan2(uy, ux), math.asin(min(max(uz, -1.0), 1.0)), dist
+    return float(np.arctan2(uy, ux)), float(np.arcsin(min(max(uz, -1.0), 1.0))), dist
 
 
 def section_frame(r_prev, theta_odd: float, theta_even: float) -> list[list[float]]:
     """The world rotation ``R_prev Q`` of a section's link frame, in floats, with ``Q`` of
     :func:`section_rotation` (Eq. 6, Table 1): three rows of three floats; its first column
-    is the link's direction. ``r_prev`` as in :func:`section_inverse`."""
-    c1, s1 = math.cos(theta_odd), math.sin(theta_odd)
-    c2, s2 = math.cos(theta_even), math.sin(theta_even)
+    is the link's direction. ``r_prev`` as in :func:`section_inverse` (whose note on numpy's
+    functions holds for the cosines and sines here)."""
+    c1, s1 = float(np.cos(theta_odd)), float(np.sin(theta_odd))
+    c2, s2 = float(np.cos(theta_even)), float(np.sin(theta_even))
     q0, q1, q2 = section_rotation_rows(c1, s1, c2, s2)
     return [[r[0] * q0[j] + r[1] * q1[j] + r[2] * q2[j] for j in range(3)] for r in r_prev]
 
