@@ -81,21 +81,33 @@ def test_compensated_peer_adds_nothing_to_the_tensioned_drives_own_feed_forward(
 
 
 def test_retimed_peer_is_the_baseline_at_lead_zero_and_beats_it_on_v1():
-    """lead 0: the full-mode baseline's actions to the bit; the default lead (-0.075, swept
-    on training paths 1-4) below the open-loop baseline on training path 1 of the -v1
-    physics (0.281 -> 0.17 mm measured); a lead outside [-1, 1] refused."""
+    """lead 0: the full-mode baseline's actions to the bit, and a lead per section of equal
+    values those of that one lead; the default (a lead per section, tuned on training
+    episodes) and the single lead of -0.075 below the open-loop baseline on training path 1
+    of the -v1 physics; a lead outside [-1, 1], or not one per section, refused."""
     from cdslm_gym.envs import RetimedPeer
+    from cdslm_gym.envs.peers import RETIMED_LEAD
 
     path = random_smooth_path(np.random.default_rng(1))
     env = gym.make("cdslm_gym/TipFollow-v1", path=path, action_mode="full")
+    n = env.unwrapped.robot.n_sections
     base_actions, base_errors = rollout(env, YardstickPolicy(env))
     actions, _ = rollout(env, RetimedPeer(env, lead=0.0))
     np.testing.assert_array_equal(actions, base_actions)
-    _, errors = rollout(env, RetimedPeer(env))
-    rmse, base = (np.sqrt(np.mean(e ** 2)) for e in (errors, base_errors))
-    assert rmse < 0.8 * base
-    with pytest.raises(ValueError, match="lead"):
-        RetimedPeer(env, lead=1.5)
+    single, single_errors = rollout(env, RetimedPeer(env, lead=-0.075))
+    per_section, _ = rollout(env, RetimedPeer(env, lead=[-0.075] * n))
+    np.testing.assert_array_equal(per_section, single)
+    peer = RetimedPeer(env)
+    assert peer.lead == RETIMED_LEAD and len(RETIMED_LEAD) == n
+    _, errors = rollout(env, peer)
+    base = np.sqrt(np.mean(base_errors ** 2))
+    assert np.sqrt(np.mean(errors ** 2)) < 0.8 * base
+    assert np.sqrt(np.mean(single_errors ** 2)) < 0.8 * base
+    assert not np.array_equal(rollout(env, peer)[0], single)  # the sections' leads differ
+    for bad, match in ((1.5, "lead"), ([-0.05] * (n - 1), "one per"), ([0.0] * (n - 1) + [2.0],
+                       r"lead\[6\]")):
+        with pytest.raises(ValueError, match=match):
+            RetimedPeer(env, lead=bad)
 
 
 def test_aimed_peer_undoes_the_tilt_of_the_sections_in_the_guide_tube():

@@ -118,7 +118,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     IntegralPeer`: the exact baseline plus an integral term, gain 0.2 per step, on each
     joint's measured error) and a zero correction is that peer to the bit; with
     ``residual_base="retimed"`` the retimed peer's (:class:`~cdslm_gym.envs.peers.
-    RetimedPeer`: the baseline's step shortened by 7.5 % for the drive), with
+    RetimedPeer`: the baseline's step shortened for the drive, section by section), with
     ``residual_base="aimed"`` the aimed peer's (:class:`~cdslm_gym.envs.peers.AimedPeer`:
     the integral peer with the free sections re-aimed from the measured sections in the
     guide tube), likewise, and with ``residual_base="tube"`` the tube peer's

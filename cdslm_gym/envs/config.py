@@ -326,7 +326,7 @@ class ActionConfig:
     ``"exact"`` adds the correction to the open-loop exact baseline's action,
     ``"integral"`` to the closed-loop integral peer's (:class:`~cdslm_gym.envs.peers.
     IntegralPeer`, ``ki`` 0.2), ``"retimed"`` to the retimed peer's
-    (:class:`~cdslm_gym.envs.peers.RetimedPeer`, ``lead`` -0.075), ``"aimed"`` to the
+    (:class:`~cdslm_gym.envs.peers.RetimedPeer`, its default lead per section), ``"aimed"`` to the
     aimed peer's (:class:`~cdslm_gym.envs.peers.AimedPeer`, ``ki`` 0.2, ``beta`` 0.3);
     ``"tube"`` to the tube peer's (:class:`~cdslm_gym.envs.peers.TubePeer`: the integral
     peer whose integral term also holds the sections in the guide tube straight; it needs

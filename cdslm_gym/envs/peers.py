@@ -37,15 +37,22 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
 * :class:`RetimedPeer` (``"retimed"``): open-loop, the baseline's step retimed for the
   drive: every free joint commanded ``theta_ref(feed') + lead (theta_ref(feed') -
   theta_ref(feed))``, a fraction ``lead`` of the reference's own step added (a negative
-  lead: less than the step). The default ``lead`` = -0.075 was swept on four *training*
-  paths (``random_smooth_path(default_rng(k))``, k = 1..4, the -v1 defaults: tensioned
-  drive, 0.16 s): tip RMSE 0.301 / 0.219 / 0.212 / 0.234 / 0.336 mm at lead 0 / -0.05 /
-  -0.075 / -0.1 / -0.15, and 0.57 / 0.87 mm at +0.1 / +0.2. At the end of a control
-  period the tensioned drive has carried the joints past their new commands (the measured
-  minus the commanded angles, projected on the step, +1.8 % and +2.3 % of the step on
-  training paths 1 and 2 with the baseline), so a command short of the step lands nearer
-  the reference. Zero in the kinematic backend (the joints are where commanded). It reads
-  nothing the baseline does not.
+  lead: less than the step), one lead for every joint or one per section. One lead was
+  swept on four *training* paths (``random_smooth_path(default_rng(k))``, k = 1..4, the
+  -v1 defaults: tensioned drive, 0.16 s): tip RMSE 0.301 / 0.219 / 0.212 / 0.234 / 0.336
+  mm at lead 0 / -0.05 / -0.075 / -0.1 / -0.15, and 0.57 / 0.87 mm at +0.1 / +0.2. At the
+  end of a control period the tensioned drive has carried the joints past their new
+  commands (the measured minus the commanded angles, projected on the step, +1.8 % and
+  +2.3 % of the step on training paths 1 and 2 with the baseline), so a command short of
+  the step lands nearer the reference. The default (:data:`RETIMED_LEAD`, round 2, session
+  15) is a lead per section, the mean ratio to the single lead of -0.075 minimised by
+  Nelder-Mead over 8 training episodes of TipFollow-v1 (random paths, reset seeds 200-207)
+  and 8 of ObstacleCourse-v1 (seeds 300-307): 0.81x and 0.87x there, the proximal section
+  shortened most (-0.105), the second least (-0.034). On what it was not tuned on, against
+  the single lead: 0.76x on the held-out suite (0.159 against 0.208 mm, below it on 8 of
+  the 9 paths), 0.82x on 20 new courses (0.180 against 0.220 mm), 1.03x on the paper's
+  spiral (0.416 against 0.403 mm). Zero in the kinematic backend (the joints are where
+  commanded). It reads nothing the baseline does not.
 
 * :class:`AimedPeer` (``"aimed"``): the integral peer with the sections outside the
   guide tube re-aimed at the reference key points from the *measured* sections inside
@@ -128,8 +135,10 @@ __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPe
            "TIP_KI", "TIP_BETA", "TIP_LIMIT", "make_peer", "reference_step",
            "closed_loop_action"]
 
-#: The retimed peer's default lead (swept on training paths of the -v1 physics).
-RETIMED_LEAD = -0.075
+#: The retimed peer's default lead, one per section from the base to the tip (tuned on
+#: training episodes of TipFollow-v1 and ObstacleCourse-v1, nominal physics: the module
+#: docstring). Until round 2, session 15 it was one lead, -0.075, for every joint.
+RETIMED_LEAD = (-0.105, -0.034, -0.045, -0.062, -0.076, -0.078, -0.068)
 #: The aimed peer's default integral gain and smoothing (chosen on training paths of the
 #: randomized -v1 physics).
 AIMED_KI, AIMED_BETA = 0.2, 0.3
@@ -475,12 +484,24 @@ class RetimedTerm:
     theta_ref(feed))`` on the free joints; zero in the kinematic backend.
 
     Args:
-        lead: the fraction of the reference's step added, in [-1, 1].
+        lead: the fraction of the reference's step added, each in [-1, 1]: one number for
+            every joint, or one per section (``n_sections`` numbers from the base to the
+            tip; both joints of a section take its lead).
         follower: a callable returning the exact follower of the current path.
+        n_sections: the arm's sections, which a per-section ``lead`` must number.
     """
 
-    def __init__(self, lead: float, follower):
-        self.lead = check_real("lead", lead, low=-1.0, high=1.0)
+    def __init__(self, lead, follower, n_sections: int):
+        if np.ndim(lead) == 0:
+            self.lead = check_real("lead", lead, low=-1.0, high=1.0)
+            self._joint_lead = self.lead
+        else:
+            if np.ndim(lead) != 1 or len(lead) != n_sections:
+                raise ValueError(f"lead must be a number or {n_sections} numbers (one per "
+                                 f"section), got shape {np.shape(lead)}")
+            self.lead = tuple(check_real(f"lead[{k}]", v, low=-1.0, high=1.0)
+                              for k, v in enumerate(lead))
+            self._joint_lead = np.repeat(np.array(self.lead), 2)
         self._follower = follower
 
     def reset(self) -> None:
@@ -490,23 +511,25 @@ class RetimedTerm:
         if physics.backend != "mujoco":
             return np.zeros_like(reference)  # the joints are where commanded
         step = reference - self._follower().joint_angles(physics.feed)
-        return np.where(np.repeat(physics.sim.free_sections(feed), 2), self.lead * step, 0.0)
+        return np.where(np.repeat(physics.sim.free_sections(feed), 2),
+                        self._joint_lead * step, 0.0)
 
 
 class RetimedPeer(PeerPolicy):
     """The exact baseline's step retimed for the drive (module docstring,
     :class:`RetimedTerm`): each free joint commanded ``theta_ref(feed') + lead
     (theta_ref(feed') - theta_ref(feed))``. ``lead``: the fraction of the reference's
-    step added, in [-1, 1]; default -0.075 (swept on training paths of the -v1 physics)."""
+    step added, in [-1, 1], one number or one per section; default :data:`RETIMED_LEAD`
+    (tuned on training episodes of the -v1 physics)."""
 
     name = "retimed"
 
-    def __init__(self, env, *, lead: float = RETIMED_LEAD):
+    def __init__(self, env, *, lead=RETIMED_LEAD):
         super().__init__(env)
-        self.term = RetimedTerm(lead, self.follower)
+        self.term = RetimedTerm(lead, self.follower, self.env.robot.n_sections)
 
     @property
-    def lead(self) -> float:
+    def lead(self) -> float | tuple[float, ...]:
         return self.term.lead
 
     def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:

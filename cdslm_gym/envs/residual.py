@@ -77,9 +77,10 @@ class ResidualCommand:
             return self.follower
 
         # the closed-loop base's correction (None: the open-loop exact baseline)
-        self._term = (IntegralTerm(n_joints, ki, follower) if base == "integral" else
-                      RetimedTerm(RETIMED_LEAD, follower) if base == "retimed" else
-                      AimedTerm(robot, AIMED_KI, AIMED_BETA, follower) if base == "aimed"
+        self._term = (IntegralTerm(n_joints, ki, follower) if base == "integral"
+                      else RetimedTerm(RETIMED_LEAD, follower, robot.n_sections)
+                      if base == "retimed"
+                      else AimedTerm(robot, AIMED_KI, AIMED_BETA, follower) if base == "aimed"
                       else IntegralTerm(n_joints, TUBE_KI, follower, TUBE_KI) if base == "tube"
                       else TipTubeTerm(robot, follower) if base == "tip"
                       else None)
