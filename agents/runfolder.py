@@ -156,11 +156,14 @@ def save_vecnormalize(vn, path) -> Path:
     """Write the statistics of an SB3 ``VecNormalize`` (Box observations) as plain arrays:
     ``obs_mean``, ``obs_var``, ``obs_count``, ``ret_mean``, ``ret_var``, ``ret_count``,
     ``clip_obs``, ``clip_reward``, ``gamma``, ``epsilon``, ``norm_obs``, ``norm_reward`` and
-    ``format``."""
+    ``format``. Written to a hidden temporary name in the same folder and renamed, so that
+    a file of this name is always whole (a run killed mid-write leaves no truncated
+    statistics beside its checkpoint)."""
     if isinstance(vn.obs_rms, dict):
         raise TypeError("VecNormalize of Dict observations: not supported by the npz format")
     path = Path(path)
-    with open(path, "wb") as fh:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
         np.savez(fh, format=np.int64(VECNORMALIZE_FORMAT),
                  obs_mean=np.asarray(vn.obs_rms.mean, float),
                  obs_var=np.asarray(vn.obs_rms.var, float),
@@ -171,6 +174,7 @@ def save_vecnormalize(vn, path) -> Path:
                  clip_obs=np.float64(vn.clip_obs), clip_reward=np.float64(vn.clip_reward),
                  gamma=np.float64(vn.gamma), epsilon=np.float64(vn.epsilon),
                  norm_obs=np.bool_(vn.norm_obs), norm_reward=np.bool_(vn.norm_reward))
+    os.replace(tmp, path)
     return path
 
 

@@ -34,6 +34,7 @@ import csv
 import dataclasses
 import datetime as _dt
 import functools
+import os
 import shlex
 import sys
 import time
@@ -488,16 +489,37 @@ def _save_stats_callback(pkl: Path):
 
 def _checkpoint_callback(save_freq: int, folder: Path, prefix: str, normalized: bool,
                          verbose: int):
-    """SB3's checkpoints, with the statistics also as ``<prefix>_vecnormalize_<N>_steps.npz``."""
+    """SB3's checkpoints (``<prefix>_<N>_steps.zip``, its replay buffer and ``VecNormalize``
+    pickle as SB3 names them), with the statistics also as
+    ``<prefix>_vecnormalize_<N>_steps.npz``. The statistics are written first and the
+    model last, each under a hidden temporary name renamed into place, so that a model
+    file that exists is whole and has its statistics beside it, however the run is
+    killed (SB3's own callback writes the model first, in place)."""
+
+    def atomic(path: str, write) -> None:
+        final = Path(path)
+        tmp = final.with_name(f".{final.stem}.{os.getpid()}.tmp{final.suffix}")
+        write(str(tmp))
+        os.replace(tmp, final)
 
     class Checkpoint(CheckpointCallback):
         def _on_step(self) -> bool:
-            ok = super()._on_step()
+            if self.n_calls % self.save_freq != 0:
+                return True
             vn = self.model.get_vec_normalize_env()
-            if vn is not None and self.n_calls % self.save_freq == 0:
+            if vn is not None:
                 save_vecnormalize(vn, folder / f"{prefix}_vecnormalize_{self.num_timesteps}"
                                   "_steps.npz")
-            return ok
+                if self.save_vecnormalize:
+                    atomic(self._checkpoint_path("vecnormalize_", extension="pkl"), vn.save)
+            if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
+                atomic(self._checkpoint_path("replay_buffer_", extension="pkl"),
+                       self.model.save_replay_buffer)
+            model_path = self._checkpoint_path(extension="zip")
+            atomic(model_path, self.model.save)
+            if self.verbose >= 2:
+                print(f"Saving model checkpoint to {model_path}")
+            return True
 
     return Checkpoint(save_freq=save_freq, save_path=str(folder), name_prefix=prefix,
                       save_vecnormalize=normalized, verbose=verbose)
