@@ -25,7 +25,8 @@ import numpy as np
 import yaml
 
 __all__ = ["INCOMPLETE", "VECNORMALIZE_FORMAT", "RunStage", "load_run_config", "is_unfinished",
-           "save_vecnormalize", "read_vecnormalize", "load_vecnormalize", "vecnormalize_file"]
+           "save_vecnormalize", "read_vecnormalize", "load_vecnormalize", "vecnormalize_file",
+           "write_atomically"]
 
 #: Marker file of a run folder that training has not finished.
 INCOMPLETE = "INCOMPLETE"
@@ -152,30 +153,40 @@ def vecnormalize_file(pkl_path: Path) -> Path:
     return Path(pkl_path).with_suffix(".npz")
 
 
+def write_atomically(path, write) -> Path:
+    """``write(tmp)`` to a hidden temporary name beside ``path`` (``.<name>.<pid>.tmp``),
+    then renamed onto ``path``: a file of that name is always whole, however the writer is
+    killed, and only a hidden ``.tmp`` file can be left."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    write(str(tmp))
+    os.replace(tmp, path)
+    return path
+
+
 def save_vecnormalize(vn, path) -> Path:
     """Write the statistics of an SB3 ``VecNormalize`` (Box observations) as plain arrays:
     ``obs_mean``, ``obs_var``, ``obs_count``, ``ret_mean``, ``ret_var``, ``ret_count``,
     ``clip_obs``, ``clip_reward``, ``gamma``, ``epsilon``, ``norm_obs``, ``norm_reward`` and
-    ``format``. Written to a hidden temporary name in the same folder and renamed, so that
-    a file of this name is always whole (a run killed mid-write leaves no truncated
-    statistics beside its checkpoint)."""
+    ``format``, whole or not at all (:func:`write_atomically`: a run killed mid-write
+    leaves no truncated statistics beside its checkpoint)."""
     if isinstance(vn.obs_rms, dict):
         raise TypeError("VecNormalize of Dict observations: not supported by the npz format")
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        np.savez(fh, format=np.int64(VECNORMALIZE_FORMAT),
-                 obs_mean=np.asarray(vn.obs_rms.mean, float),
-                 obs_var=np.asarray(vn.obs_rms.var, float),
-                 obs_count=np.float64(vn.obs_rms.count),
-                 ret_mean=np.asarray(vn.ret_rms.mean, float),
-                 ret_var=np.asarray(vn.ret_rms.var, float),
-                 ret_count=np.float64(vn.ret_rms.count),
-                 clip_obs=np.float64(vn.clip_obs), clip_reward=np.float64(vn.clip_reward),
-                 gamma=np.float64(vn.gamma), epsilon=np.float64(vn.epsilon),
-                 norm_obs=np.bool_(vn.norm_obs), norm_reward=np.bool_(vn.norm_reward))
-    os.replace(tmp, path)
-    return path
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, format=np.int64(VECNORMALIZE_FORMAT),
+                     obs_mean=np.asarray(vn.obs_rms.mean, float),
+                     obs_var=np.asarray(vn.obs_rms.var, float),
+                     obs_count=np.float64(vn.obs_rms.count),
+                     ret_mean=np.asarray(vn.ret_rms.mean, float),
+                     ret_var=np.asarray(vn.ret_rms.var, float),
+                     ret_count=np.float64(vn.ret_rms.count),
+                     clip_obs=np.float64(vn.clip_obs), clip_reward=np.float64(vn.clip_reward),
+                     gamma=np.float64(vn.gamma), epsilon=np.float64(vn.epsilon),
+                     norm_obs=np.bool_(vn.norm_obs), norm_reward=np.bool_(vn.norm_reward))
+
+    return write_atomically(path, write)
 
 
 _KEYS = ("format", "obs_mean", "obs_var", "obs_count", "ret_mean", "ret_var", "ret_count",

@@ -34,7 +34,6 @@ import csv
 import dataclasses
 import datetime as _dt
 import functools
-import os
 import shlex
 import sys
 import time
@@ -77,6 +76,7 @@ from agents.runfolder import (
     load_run_config,
     save_vecnormalize,
     vecnormalize_file,
+    write_atomically,
 )
 from cdslm_gym.tools.cliutil import HelpFormatter, add_debug_flag, check_device, guarded_main, plain
 
@@ -492,15 +492,9 @@ def _checkpoint_callback(save_freq: int, folder: Path, prefix: str, normalized: 
     """SB3's checkpoints (``<prefix>_<N>_steps.zip``, its replay buffer and ``VecNormalize``
     pickle as SB3 names them), with the statistics also as
     ``<prefix>_vecnormalize_<N>_steps.npz``. The statistics are written first and the
-    model last, each under a hidden temporary name renamed into place, so that a model
+    model last, each through :func:`~agents.runfolder.write_atomically`, so that a model
     file that exists is whole and has its statistics beside it, however the run is
     killed (SB3's own callback writes the model first, in place)."""
-
-    def atomic(path: str, write) -> None:
-        final = Path(path)
-        tmp = final.with_name(f".{final.stem}.{os.getpid()}.tmp{final.suffix}")
-        write(str(tmp))
-        os.replace(tmp, final)
 
     class Checkpoint(CheckpointCallback):
         def _on_step(self) -> bool:
@@ -511,12 +505,13 @@ def _checkpoint_callback(save_freq: int, folder: Path, prefix: str, normalized: 
                 save_vecnormalize(vn, folder / f"{prefix}_vecnormalize_{self.num_timesteps}"
                                   "_steps.npz")
                 if self.save_vecnormalize:
-                    atomic(self._checkpoint_path("vecnormalize_", extension="pkl"), vn.save)
+                    write_atomically(self._checkpoint_path("vecnormalize_", extension="pkl"),
+                                     vn.save)
             if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
-                atomic(self._checkpoint_path("replay_buffer_", extension="pkl"),
-                       self.model.save_replay_buffer)
+                write_atomically(self._checkpoint_path("replay_buffer_", extension="pkl"),
+                                 self.model.save_replay_buffer)
             model_path = self._checkpoint_path(extension="zip")
-            atomic(model_path, self.model.save)
+            write_atomically(model_path, self.model.save)
             if self.verbose >= 2:
                 print(f"Saving model checkpoint to {model_path}")
             return True

@@ -99,11 +99,11 @@ def test_retimed_peer_is_the_baseline_at_lead_zero_and_beats_it_on_v1():
     np.testing.assert_array_equal(per_section, single)
     peer = RetimedPeer(env)
     assert peer.lead == RETIMED_LEAD and len(RETIMED_LEAD) == n
-    _, errors = rollout(env, peer)
+    default, errors = rollout(env, peer)
     base = np.sqrt(np.mean(base_errors ** 2))
     assert np.sqrt(np.mean(errors ** 2)) < 0.8 * base
     assert np.sqrt(np.mean(single_errors ** 2)) < 0.8 * base
-    assert not np.array_equal(rollout(env, peer)[0], single)  # the sections' leads differ
+    assert not np.array_equal(default, single)  # the sections' leads differ
     for bad, match in ((1.5, "lead"), ([-0.05] * (n - 1), "one per"), ([0.0] * (n - 1) + [2.0],
                        r"lead\[6\]")):
         with pytest.raises(ValueError, match=match):
