@@ -133,7 +133,7 @@ __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPe
            "RetimedPeer", "RetimedTerm", "AimedPeer", "AimedTerm", "AIMED_KI", "AIMED_BETA",
            "RETIMED_LEAD", "TubePeer", "TUBE_KI", "TipPeer", "TipTerm", "TipTubeTerm",
            "TIP_KI", "TIP_BETA", "TIP_LIMIT", "make_peer", "reference_step",
-           "closed_loop_action"]
+           "closed_loop_action", "damped_tip_step", "tip_error_vector"]
 
 #: The retimed peer's default lead, one per section from the base to the tip (tuned on
 #: training episodes of TipFollow-v1 and ObstacleCourse-v1, nominal physics: the module
@@ -329,6 +329,24 @@ class TubePeer(IntegralPeer):
         self.term = IntegralTerm(self.env.robot.n_joints, ki, self.follower, tube_ki)
 
 
+def tip_error_vector(physics) -> np.ndarray:
+    """The tip's error to its foot point on the path, ``(3,)`` m in the world frame (the
+    vector whose length is ``info["tip_error"]``), in the current state."""
+    m = physics.metrics
+    return physics.path.point_at(m.foot_arc) - m.key_points[-1]
+
+
+def damped_tip_step(physics, robot, error, damping: float) -> np.ndarray:
+    """The damped least-squares joint step ``J^T (J J^T + damping^2 I)^-1 error`` ((2n,)
+    rad) that carries the tip by ``error`` ((3,) m) to first order, ``J`` the D-H tip
+    Jacobian (:func:`~cdslm_gym.core.kinematics.tip_jacobian`) at the measured angles and
+    feed with the columns of the sections in the guide tube zeroed (``damping`` m)."""
+    sim = physics.sim
+    free = np.repeat(sim.free_sections(physics.feed), 2)
+    jac = tip_jacobian(sim.joint_angles(), robot, feed=physics.feed) * free
+    return jac.T @ np.linalg.solve(jac @ jac.T + damping ** 2 * np.eye(3), error)
+
+
 class TipTerm:
     """The tip peer's setpoint shift, its one home (module docstring): each call the tip's
     error to its foot point on the path (world, m) is smoothed, ``e_s += beta (e - e_s)``
@@ -366,19 +384,14 @@ class TipTerm:
         in the kinematic backend, whose tip is the exact solution's, within 1e-10 m)."""
         if physics.backend != "mujoco":
             return None
-        m = physics.metrics
-        error = physics.path.point_at(m.foot_arc) - m.key_points[-1]
+        error = tip_error_vector(physics)
         if self.smoothed is None:
             self.smoothed = error
         else:
             self.smoothed = self.smoothed + self.beta * (error - self.smoothed)
-        sim = physics.sim
-        free = np.repeat(sim.free_sections(physics.feed), 2)
-        jac = tip_jacobian(sim.joint_angles(), self.robot, feed=physics.feed) * free
-        step = jac.T @ np.linalg.solve(jac @ jac.T + self.damping ** 2 * np.eye(3),
-                                       self.smoothed)
-        self.offset += self.ki * step
-        self.offset[~np.repeat(sim.free_sections(feed), 2)] = 0.0
+        self.offset += self.ki * damped_tip_step(physics, self.robot, self.smoothed,
+                                                 self.damping)
+        self.offset[~np.repeat(physics.sim.free_sections(feed), 2)] = 0.0
         np.clip(self.offset, -self.limit, self.limit, out=self.offset)
         return self.offset if np.any(self.offset) else None
 
