@@ -174,7 +174,8 @@ def load_agent(source, *, which: str = "final", device: str = "cpu",
                          f"(truncated or not an SB3 zip: {type(exc).__name__}: {exc})") \
             from None
     suffix = f" [{src.stem}]" if src.is_file() else "" if which == "final" else f" [{which}]"
-    return Agent(f"{cfg['algo']} ({run_dir.name}){suffix}", model, vn, cfg, run_dir,
+    label = cfg.get("method", cfg["algo"])  # "distilled" for agents.distill's runs
+    return Agent(f"{label} ({run_dir.name}){suffix}", model, vn, cfg, run_dir,
                  model_path)
 
 
