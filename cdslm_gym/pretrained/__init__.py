@@ -338,12 +338,19 @@ def _one_line(what: str, text) -> str:
     return text.strip()
 
 
+def _kind(config: dict) -> str:
+    """What made the policy: ``agents.train``'s algorithm, or ``agents.distill``'s
+    ``"distilled (ppo policy)"`` (an SB3 PPO policy fitted to a teacher)."""
+    method = config.get("method")
+    return config["algo"] if method is None else f"{method} ({config['algo']} policy)"
+
+
 def _readme(name: str, command: str, figure: str, config: dict) -> str:
     env = config["env"].get("env_id", "?")
     return (f"# {name}\n\n"
             f"Trained with: `{command}`\n\n"
             f"Held-out figure (as stated when added): {figure}\n\n"
-            f"{config['algo']} on {env}, {config.get('trained_timesteps', '?')} timesteps, "
+            f"{_kind(config)} on {env}, {config.get('trained_timesteps', '?')} timesteps, "
             f"run status {config.get('status', 'complete')!r}, created "
             f"{config.get('created', '?')}. Checked against ../{MANIFEST} before loading "
             "(a model.zip is pickled code).\n")
