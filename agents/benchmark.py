@@ -61,6 +61,7 @@ import yaml
 if not __package__:  # run as a file: make the package importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from agents.runfolder import write_atomically
 from cdslm_gym.tools.cliutil import HelpFormatter, add_debug_flag, guarded_main, plain
 
 __all__ = ["ALGORITHMS", "TRIAL_COLUMNS", "TaskSpec", "plan_grid", "run_trial",
@@ -260,9 +261,9 @@ def plan_grid(algos: Sequence[str], tasks: Sequence[str], seeds: Sequence[int],
 
 # ----------------------------------------------------------------------------- one trial
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
-    os.replace(tmp, path)  # a killed trial never leaves half a result
+    # whole or not at all: a killed trial never leaves half a result
+    text = json.dumps(data, indent=1, sort_keys=True)
+    write_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def _log(path: Path, text: str) -> None:
@@ -466,9 +467,8 @@ def _trial_name(trial) -> str:
 
 
 def _write_plan(path: Path, plan: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(plan, sort_keys=False))
-    os.replace(tmp, path)
+    text = yaml.safe_dump(plan, sort_keys=False)
+    write_atomically(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def _machine() -> str:
