@@ -315,7 +315,7 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
                           f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
 
             demos = _demonstrate(pool, seeds, policy, min(episodes, workers * 8), progress)
-            env_steps += sum(len(d.actions) * len(d.rmse) for d in demos)
+            env_steps += sum(d.env_steps for d in demos)
             data += demos
             obs = np.concatenate([d.observations for d in data]).astype(np.float64)
             act = np.concatenate([d.actions for d in data])

@@ -57,6 +57,7 @@ def test_the_demonstration_replays_to_its_figure(env):
     assert np.all(demo.actions[:, 0] == 0.0)  # the feed is left to the base
     assert np.abs(demo.actions).max() <= 1.0
     assert replay(env, 1, demo.actions) == demo.rmse[demo.best]
+    assert demo.env_steps == 3 * t  # three runs of one path, all to its end
 
 
 def test_an_initial_policy_starts_the_table(env):

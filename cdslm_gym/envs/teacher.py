@@ -39,8 +39,9 @@ __all__ = ["Demonstration", "ILCTeacher"]
 @dataclass(frozen=True)
 class Demonstration:
     """One episode taught: ``observations`` ``(T, obs_dim)`` float32 and ``actions``
-    ``(T, action_dim)`` float32 of the best run, and the tip RMSE (m) of each run
-    (``rmse[0]``: the base alone, or the initial policy)."""
+    ``(T, action_dim)`` float32 of the best run, the tip RMSE (m) of each run
+    (``rmse[0]``: the base alone, or the initial policy) and ``env_steps``, the steps of
+    all the runs together (runs can differ in length: a collision can end one early)."""
 
     seed: int
     observations: np.ndarray
@@ -48,6 +49,7 @@ class Demonstration:
     rmse: tuple[float, ...]
     best: int
     collision: bool
+    env_steps: int
 
     @property
     def improvement(self) -> float:
@@ -116,10 +118,11 @@ class ILCTeacher:
         ``predict(obs) -> action`` run closed loop in the first run (its actions, the
         feed's set to 0, become the first table), or None (the base alone)."""
         seed = check_int("seed", seed, low=0)
-        table, rmse, best = None, [], None
+        table, rmse, best, env_steps = None, [], None, 0
         for it in range(self.iterations):
             obs, act, tips, steps, collision = self._run(seed, table,
                                                          initial if it == 0 else None)
+            env_steps += len(tips)
             rmse.append(float(np.sqrt(np.mean(tips ** 2))))
             key = (collision, rmse[-1])
             if best is None or key < best[0]:
@@ -131,4 +134,4 @@ class ILCTeacher:
             table = table[:m] + self.gain * steps[:m]
             np.clip(table, -1.0, 1.0, out=table)
         _, it, obs, act, collision = best
-        return Demonstration(seed, obs, act, tuple(rmse), it, collision)
+        return Demonstration(seed, obs, act, tuple(rmse), it, collision, env_steps)
