@@ -48,13 +48,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 if not __package__:  # run as a file: make the package importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from agents.common import EnvSetup, parse_key_values, resolve_env, versions
-from agents.runfolder import RunStage, load_run_config, save_vecnormalize
+from agents.runfolder import RunStage, load_run_config, save_vecnormalize, write_run_config
 from cdslm_gym.tools.cliutil import HelpFormatter, add_debug_flag, guarded_main, plain
 
 __all__ = ["distill", "main", "MLPMean", "SEED_STRIDE", "fit_mean"]
@@ -297,7 +296,7 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
     staging = stage.open()
     pool = None
     try:
-        _write_config(staging, record)
+        write_run_config(staging, record)
         torch.set_num_threads(1)
         seeds = range(seed * SEED_STRIDE, seed * SEED_STRIDE + episodes)
         if workers > 1:
@@ -347,7 +346,7 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
         record.update(trained_timesteps=int(env_steps), status="complete",
                       wall_time_s=round(time.perf_counter() - started, 3),
                       episodes=int(episodes * rounds))
-        _write_config(staging, record)
+        write_run_config(staging, record)
     except BaseException:
         stage.discard()
         raise
@@ -356,10 +355,6 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
             pool.shutdown(cancel_futures=True)
     return stage.commit()
 
-
-def _write_config(run_dir: Path, record: dict) -> None:
-    with open(run_dir / "config.yaml", "w") as fh:
-        yaml.safe_dump(record, fh, sort_keys=False)
 
 
 EPILOG = """examples:

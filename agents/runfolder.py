@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-__all__ = ["INCOMPLETE", "VECNORMALIZE_FORMAT", "RunStage", "load_run_config", "is_unfinished",
-           "save_vecnormalize", "read_vecnormalize", "load_vecnormalize", "vecnormalize_file",
-           "write_atomically"]
+__all__ = ["INCOMPLETE", "VECNORMALIZE_FORMAT", "RunStage", "load_run_config",
+           "write_run_config", "is_unfinished", "save_vecnormalize", "read_vecnormalize",
+           "load_vecnormalize", "vecnormalize_file", "write_atomically"]
 
 #: Marker file of a run folder that training has not finished.
 INCOMPLETE = "INCOMPLETE"
@@ -138,6 +138,14 @@ def load_run_config(run_dir, *, unfinished: bool = False) -> dict:
         raise ValueError(f"{run_dir} is an incomplete run (status {cfg['status']!r}); train "
                          "it again")
     return cfg
+
+
+def write_run_config(run_dir, record: dict) -> None:
+    """Write ``record`` as the run folder's ``config.yaml`` (keys in their order), the file
+    :func:`load_run_config` reads; ``agents.train`` and ``agents.distill`` write it at the
+    start (``status: running``) and again when the run is saved."""
+    with open(Path(run_dir) / "config.yaml", "w") as fh:
+        yaml.safe_dump(record, fh, sort_keys=False)
 
 
 def _yaml_where(exc: Exception) -> str:

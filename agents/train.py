@@ -41,7 +41,6 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 if not __package__:  # run as a file (python agents/train.py): make the package importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -77,6 +76,7 @@ from agents.runfolder import (
     save_vecnormalize,
     vecnormalize_file,
     write_atomically,
+    write_run_config,
 )
 from cdslm_gym.tools.cliutil import HelpFormatter, add_debug_flag, check_device, guarded_main, plain
 
@@ -361,7 +361,7 @@ def train(algo: str, env_id: str | None = None, *, config=None, hyperparams=None
     }
     staging = stage.open()
     try:
-        _write_config(staging, record)
+        write_run_config(staging, record)
         if n_threads > 0:
             torch.set_num_threads(int(n_threads))
         set_random_seed(plan.seed)
@@ -469,7 +469,7 @@ def _save_run(run_dir: Path, model, curve, record: dict, *, status: str, wall: f
     write_learning_curve(run_dir, curve.rows)
     record.update(trained_timesteps=int(model.num_timesteps), wall_time_s=round(wall, 3),
                   episodes=len(curve.rows), status=status)
-    _write_config(run_dir, record)
+    write_run_config(run_dir, record)
 
 
 def _save_stats_callback(pkl: Path):
@@ -535,10 +535,6 @@ def _progress_bar_callback():
 
     return ProgressBar()
 
-
-def _write_config(run_dir: Path, record: dict) -> None:
-    with open(run_dir / "config.yaml", "w") as fh:
-        yaml.safe_dump(record, fh, sort_keys=False)
 
 
 EPILOG = """examples:
