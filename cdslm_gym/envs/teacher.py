@@ -51,11 +51,6 @@ class Demonstration:
     collision: bool
     env_steps: int
 
-    @property
-    def improvement(self) -> float:
-        """The best run's tip RMSE over the first run's."""
-        return self.rmse[self.best] / self.rmse[0] if self.rmse[0] > 0 else 1.0
-
 
 class ILCTeacher:
     """The teacher of one residual env (module docstring).
@@ -85,9 +80,10 @@ class ILCTeacher:
         self.damping = check_real("damping", damping, low=0.0, high=1.0, low_open=True)
         self.unit = u.action_config.residual_scale * u.action_config.max_joint_step
 
-    def _run(self, seed: int, table: np.ndarray | None, predict):
+    def _run(self, seed: int, table: np.ndarray | None, predict, update: bool):
         """One run of the episode: (observations, actions, tip errors, the update's steps
-        in action units, collision)."""
+        in action units (empty unless ``update``: the last run's are never used),
+        collision)."""
         env, u = self.env, self.env.unwrapped
         obs, _ = env.reset(seed=seed)
         n = env.action_space.shape[0]
@@ -105,9 +101,10 @@ class ILCTeacher:
             obs, _, term, trunc, info = env.step(action)
             done = term or trunc
             k += 1
-            physics = u.physics
-            steps.append(damped_tip_step(physics, u.robot, tip_error_vector(physics),
-                                         self.damping) / self.unit)
+            if update:
+                physics = u.physics
+                steps.append(damped_tip_step(physics, u.robot, tip_error_vector(physics),
+                                             self.damping) / self.unit)
             tips.append(info["tip_error"])
             collision = collision or bool(info.get("collision", False))
         return (np.array(observations), np.array(actions), np.array(tips), np.array(steps),
@@ -120,14 +117,15 @@ class ILCTeacher:
         seed = check_int("seed", seed, low=0)
         table, rmse, best, env_steps = None, [], None, 0
         for it in range(self.iterations):
-            obs, act, tips, steps, collision = self._run(seed, table,
-                                                         initial if it == 0 else None)
+            last = it == self.iterations - 1
+            obs, act, tips, steps, collision = self._run(
+                seed, table, initial if it == 0 else None, update=not last)
             env_steps += len(tips)
             rmse.append(float(np.sqrt(np.mean(tips ** 2))))
             key = (collision, rmse[-1])
             if best is None or key < best[0]:
                 best = (key, it, obs, act, collision)
-            if it == self.iterations - 1:
+            if last:
                 break
             table = act[:, 1:].astype(np.float64) if table is None else table
             m = min(len(table), len(steps))
