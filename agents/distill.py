@@ -70,6 +70,13 @@ CSV_COLUMNS = ("round", "episodes", "env_steps", "teacher_first_rmse_mm",
                "wall_time_s")
 
 
+def _normalise(obs, mean, var, clip: float, epsilon: float) -> np.ndarray:
+    """Observations as ``VecNormalize`` gives them to the policy: centred, scaled by
+    ``sqrt(var + epsilon)``, clipped to ``+-clip``, float32."""
+    x = (np.asarray(obs, float) - mean) / np.sqrt(np.asarray(var) + epsilon)
+    return np.clip(x, -clip, clip).astype(np.float32)
+
+
 class MLPMean:
     """The fitted actor as numpy arrays: ``predict(obs)`` is the deterministic action of
     the SB3 policy it is written into (tanh layers, observations normalised and clipped
@@ -79,12 +86,11 @@ class MLPMean:
                  clip: float = 10.0, epsilon: float = 1e-8):
         self.weights = [(np.asarray(w, np.float32), np.asarray(b, np.float32))
                         for w, b in weights]
-        self.mean, self.std = np.asarray(mean), np.sqrt(np.asarray(var) + epsilon)
-        self.clip = float(clip)
+        self.mean, self.var = np.asarray(mean), np.asarray(var)
+        self.clip, self.epsilon = float(clip), float(epsilon)
 
     def __call__(self, obs) -> np.ndarray:
-        x = np.clip((np.asarray(obs, float) - self.mean) / self.std, -self.clip, self.clip)
-        x = x.astype(np.float32)
+        x = _normalise(obs, self.mean, self.var, self.clip, self.epsilon)
         for i, (w, b) in enumerate(self.weights):
             x = x @ w.T + b
             if i < len(self.weights) - 1:
@@ -140,7 +146,7 @@ def fit_mean(obs: np.ndarray, act: np.ndarray, groups: np.ndarray, *, net_arch=(
     import torch
 
     mean, var = obs.mean(0), obs.var(0)
-    x = np.clip((obs - mean) / np.sqrt(var + epsilon), -clip, clip).astype(np.float32)
+    x = _normalise(obs, mean, var, clip, epsilon)
     y = np.asarray(act, np.float32)[:, 1:]
     rng = np.random.default_rng(seed)
     ids = np.unique(groups)
