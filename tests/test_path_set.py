@@ -104,7 +104,60 @@ def test_pickles_with_its_set():
     ({"random_path": True, "num_paths": 10, "start_path": RESERVED_SEED_START - 5},
      "reserved for evaluation"),
     ({"random_path": True, "num_paths": 10, "path_memory": 0}, "path_memory"),
+    ({"path_options": {"max_heading": 1.3}}, "needs random_path=True"),
+    ({"random_path": True, "path_options": {"heading": 1.3}}, "unknown names"),
+    ({"random_path": True, "path_options": {"max_heading": 1.6}}, "max_heading"),
+    ({"random_path": True, "path_options": {"max_turn": 0.0}}, "max_turn"),
+    ({"random_path": True, "path_options": {"length": 0.5}}, "length"),
+    ({"random_path": True, "path_options": {"max_joint_angle": 1.2}}, "max_joint_angle"),
 ])
 def test_bad_path_set_arguments_raise_before_any_work(kw, match):
     with pytest.raises(ValueError, match=match):
         gym.make("cdslm_gym/TipFollow-v0", backend="kinematic", **kw)
+
+
+_WIDE = {"max_initial_angle": 1.0, "max_heading": 1.4, "max_turn": 0.7}
+
+
+def _max_heading(path) -> float:
+    d = np.diff(path.vertices, axis=0)
+    return float(np.max(np.arccos(d[:, 0] / np.linalg.norm(d, axis=1))))
+
+
+@pytest.mark.parametrize("num_paths", [None, 6])
+def test_path_options_shape_the_random_paths_fresh_or_from_a_set(num_paths):
+    """The env's paths are ``random_smooth_path(rng, **path_options)``: a fresh path the
+    draw of the reset seed's generator, a set's path k the draw of ``default_rng(k)``; the
+    wide options give paths that leave the default 70 deg envelope, which no default path
+    does, and a set of another shape is another set."""
+    kw = dict(backend="kinematic", random_path=True, num_paths=num_paths)
+    env = gym.make("cdslm_gym/TipFollow-v1", path_options=_WIDE, **kw)
+    plain = gym.make("cdslm_gym/TipFollow-v1", **kw)
+    wide_headings, plain_headings = [], []
+    for seed in range(6):
+        _, info = env.reset(seed=seed)
+        plain.reset(seed=seed)
+        k = seed if num_paths is None else info["path_index"]
+        want = random_smooth_path(np.random.default_rng(k), **_WIDE)
+        np.testing.assert_array_equal(env.unwrapped.path.vertices, want.vertices)
+        wide_headings.append(_max_heading(env.unwrapped.path))
+        plain_headings.append(_max_heading(plain.unwrapped.path))
+    seventy = np.radians(70.0)
+    assert max(wide_headings) > seventy >= max(plain_headings)
+    if num_paths is not None:
+        assert env.unwrapped.task.paths is not plain.unwrapped.task.paths
+        assert env.unwrapped.task.paths.options == _WIDE
+
+
+def test_the_suite_keeps_its_own_path_shape():
+    """A run trained with ``path_options`` evaluates the held-out random cases on the
+    default shape: the case turns the options off."""
+    from cdslm_gym.envs.suites import SUITES
+
+    (c,) = [c for c in SUITES["heldout"] if c.name == "random-10000100"]
+    trained = {"backend": "kinematic", "random_path": True, "path_options": _WIDE}
+    env = gym.make(c.env_id, **{**trained, **c.overrides()})
+    env.reset(seed=c.seed)
+    want = random_smooth_path(np.random.default_rng(c.seed))
+    np.testing.assert_array_equal(env.unwrapped.path.vertices, want.vertices)
+

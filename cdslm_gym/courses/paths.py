@@ -7,6 +7,7 @@ feed along +x). Randomness only through the ``numpy.random.Generator`` passed in
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Mapping
 
@@ -18,10 +19,46 @@ from cdslm_gym.core.validation import as_float_array, check_int, check_real
 from cdslm_gym.sim.scene import to_plain
 from cdslm_gym.tipfollow import PathTooShortError, TipFollower
 
-__all__ = ["random_smooth_path", "bend_path", "path_from_dict"]
+__all__ = ["random_smooth_path", "check_path_options", "PATH_OPTIONS", "bend_path",
+           "path_from_dict"]
 
 #: Feed step (m) of the check in :func:`random_smooth_path` (the env's usual step).
 _PATH_CHECK_STEP = 0.006
+
+
+#: The shape arguments of :func:`random_smooth_path` an env's ``path_options`` may set.
+PATH_OPTIONS = ("length", "lead_in", "segment", "max_turn", "max_initial_angle",
+                "max_heading", "max_joint_angle")
+
+
+def check_path_options(options, robot: RobotConfig | None = None,
+                       max_feed: float | None = None) -> dict[str, float]:
+    """``options`` (a mapping of :data:`PATH_OPTIONS` names to values, or None) checked
+    as :func:`random_smooth_path` checks its arguments, before any path is drawn: a
+    plain ``{name: float}`` in the order of :data:`PATH_OPTIONS` (empty for None).
+
+    Raises:
+        TypeError: ``options`` is not a mapping.
+        ValueError: a name not in :data:`PATH_OPTIONS`, or a value out of its range.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise TypeError(f"path_options must be a mapping of random_smooth_path's shape "
+                        f"arguments {PATH_OPTIONS}, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(PATH_OPTIONS))
+    if unknown:
+        raise ValueError(f"path_options has unknown names {unknown}: allowed {PATH_OPTIONS}")
+    robot = as_robot(robot)
+    max_feed = course_max_feed(max_feed, robot)
+    defaults = {name: p.default for name, p in
+                inspect.signature(random_smooth_path).parameters.items()}
+    walk = _walk_arguments(max_feed, **{name: options.get(name, defaults[name])
+                                        for name in PATH_OPTIONS if name != "max_joint_angle"})
+    if "max_joint_angle" in options:
+        walk["max_joint_angle"] = check_real("max_joint_angle", options["max_joint_angle"],
+                                             low=0.0, high=robot.joint_limit, low_open=True)
+    return {name: float(walk[name]) for name in PATH_OPTIONS if name in options}
 
 
 def check_rng(rng) -> np.random.Generator:

@@ -83,12 +83,13 @@ class EvalCase:
         """Keyword arguments for ``gymnasium.make`` on top of the env's: ``env_kwargs``,
         and with a fixed path ``path`` (built here) and ``random_path=False``. A path case
         (fixed or random) also turns off a training run's set of random paths
-        (``num_paths``): its paths are the training distribution, never the suite's."""
+        (``num_paths``) and their shape (``path_options``): those are the training
+        distribution, never the suite's."""
         out = dict(self.env_kwargs)
         if self.path is not None:
             out.update(path=self.path(), random_path=False)
         if self.path is not None or out.get("random_path"):
-            out.update(num_paths=None, start_path=0, path_memory=None)
+            out.update(num_paths=None, start_path=0, path_memory=None, path_options=None)
         return out
 
     def describe(self) -> str:

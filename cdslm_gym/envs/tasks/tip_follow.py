@@ -34,8 +34,10 @@ class PathSet:
     robot, max feed and resolution (:func:`path_set`), so that the arms of a batch build
     each path once."""
 
-    def __init__(self, robot: RobotConfig, max_feed: float, resolution: float, memory: int):
+    def __init__(self, robot: RobotConfig, max_feed: float, resolution: float, memory: int,
+                 options: dict | None = None):
         self.robot, self.max_feed, self.resolution = robot, float(max_feed), float(resolution)
+        self.options = dict(options or {})  # random_smooth_path's shape arguments
         self.memory = int(memory)
         self._worlds: OrderedDict = OrderedDict()  # k -> (path, reference), last used last
         self.built = 0  # paths drawn (again) so far
@@ -48,7 +50,7 @@ class PathSet:
             return held
         from cdslm_gym.courses import random_smooth_path
 
-        path = random_smooth_path(np.random.default_rng(k), robot=self.robot)
+        path = random_smooth_path(np.random.default_rng(k), robot=self.robot, **self.options)
         ref = build_reference(path, self.robot, self.max_feed, self.resolution)
         # the same tables without the follower's solved records (1.2 MB of the 3 a path
         # would keep): its fresh follower solves on demand what is asked of it later
@@ -69,13 +71,16 @@ class PathSet:
 _PATH_SETS: dict = {}
 
 
-def path_set(robot: RobotConfig, max_feed: float, resolution: float, memory: int) -> PathSet:
-    """The process's :class:`PathSet` for these arguments, made at the first call; a later
-    call that asks for more ``memory`` raises the set's to it."""
-    key = (robot, float(max_feed), float(resolution))
+def path_set(robot: RobotConfig, max_feed: float, resolution: float, memory: int,
+             options: dict | None = None) -> PathSet:
+    """The process's :class:`PathSet` for these arguments (``options``: the paths' shape
+    arguments, :func:`~cdslm_gym.courses.paths.check_path_options`'s), made at the first
+    call; a later call that asks for more ``memory`` raises the set's to it."""
+    options = dict(options or {})
+    key = (robot, float(max_feed), float(resolution), tuple(sorted(options.items())))
     held = _PATH_SETS.get(key)
     if held is None:
-        held = _PATH_SETS[key] = PathSet(robot, max_feed, resolution, memory)
+        held = _PATH_SETS[key] = PathSet(robot, max_feed, resolution, memory, options)
     held.memory = max(held.memory, int(memory))
     return held
 
@@ -86,11 +91,19 @@ class TipFollow(PathTask):
     drawn to serve feeds up to ``0.75 n L`` (:func:`~cdslm_gym.courses.random_smooth_path`'s
     default): that is the episode's max feed unless ``max_feed`` is given. With
     ``num_paths`` the random path is path ``start_path + j`` of a fixed set
-    (:class:`PathSet`), j uniform in [0, num_paths) from the env's generator."""
+    (:class:`PathSet`), j uniform in [0, num_paths) from the env's generator.
+    ``path_options`` sets the random paths' shape (:func:`random_smooth_path`'s walk and
+    check arguments, :data:`~cdslm_gym.courses.paths.PATH_OPTIONS`)."""
 
     def __init__(self, env, *, num_paths: int | None = None, start_path: int = 0,
-                 path_memory: int | None = None, **kwargs):
+                 path_memory: int | None = None, path_options=None, **kwargs):
         super().__init__(env, **kwargs)
+        from cdslm_gym.courses.paths import check_path_options
+
+        self.path_options = check_path_options(path_options, env.robot)
+        if self.path_options and not self.random_path:
+            raise ValueError(f"path_options={path_options!r} needs random_path=True: they "
+                             "shape the random paths, not a fixed one")
         self.num_paths = None if num_paths is None else check_int(
             "num_paths", num_paths, low=1, high=1_000_000)
         self.start_path = check_int("start_path", start_path, low=0)
@@ -117,7 +130,8 @@ class TipFollow(PathTask):
 
         self._set_max_feed = course_max_feed(self.max_feed, env.robot)
         memory = self.num_paths if self.path_memory is None else self.path_memory
-        self.paths = path_set(env.robot, self._set_max_feed, env.reference_resolution, memory)
+        self.paths = path_set(env.robot, self._set_max_feed, env.reference_resolution, memory,
+                              self.path_options)
 
     @property
     def path_indices(self) -> range:
@@ -145,7 +159,7 @@ class TipFollow(PathTask):
             from cdslm_gym.courses import random_smooth_path
             from cdslm_gym.courses.paths import course_max_feed
 
-            path = random_smooth_path(rng, robot=self.env.robot)
+            path = random_smooth_path(rng, robot=self.env.robot, **self.path_options)
             if max_feed is None:  # the feeds the path was drawn (and checked) for
                 max_feed = course_max_feed(None, self.env.robot)
         else:
@@ -172,6 +186,7 @@ class TipFollowEnv(CDSLMEnv):
     | num_paths | None | None: a new random path at every reset; N: a fixed set of N |
     | start_path | 0 | the set's first path index, >= 0 |
     | path_memory | None | paths kept in memory (None: all N, about 1.7 MB each) |
+    | path_options | None | the random paths' shape: a dict of ``random_smooth_path`` arguments |
 
     With ``random_path=True, num_paths=N`` each reset picks path ``k = start_path + j``, j
     uniform in [0, N) from the env's generator, path k being
@@ -181,14 +196,25 @@ class TipFollowEnv(CDSLMEnv):
     costs no tip-following (about 30 ms a fresh random path costs). Procgen's
     ``num_levels`` in short. ``info["path_index"]`` is k. The set stays below the seeds
     reserved for evaluation (``start_path + num_paths <= 10_000_000``, else ValueError).
+
+    ``path_options`` (with ``random_path=True``, a set or not) widens or narrows the
+    random paths: any of ``length``, ``lead_in``, ``segment``, ``max_turn``,
+    ``max_initial_angle``, ``max_heading``, ``max_joint_angle`` of
+    :func:`~cdslm_gym.courses.random_smooth_path` (m and rad; its defaults otherwise),
+    checked at construction. The default paths start within 35 deg of +x and keep within
+    70 deg of it, turning at most 30 deg per 0.1 m; the paper's spiral leaves at 51 deg,
+    turns 39 deg in its first 0.1 m and reaches 75 deg: ``{"max_initial_angle": 1.0,
+    "max_heading": 1.4, "max_turn": 0.7}`` (57, 80, 40 deg) covers it
+    (``configs/tipfollow_residual_v1_wide.yaml``). The held-out suite's random paths keep
+    the defaults whatever a training run set.
     """
 
     task_class = TipFollow
 
     def __init__(self, path=None, *, num_paths: int | None = None, start_path: int = 0,
-                 path_memory: int | None = None, **kwargs):
+                 path_memory: int | None = None, path_options=None, **kwargs):
         task_kwargs = dict(num_paths=num_paths, start_path=start_path,
-                           path_memory=path_memory)
+                           path_memory=path_memory, path_options=path_options)
         super().__init__(path, task_kwargs=task_kwargs, **kwargs)
         EzPickle.__init__(self, path, **task_kwargs, **kwargs)
 
