@@ -13,6 +13,7 @@ from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.courses import random_smooth_path
 from cdslm_gym.envs.suites import RESERVED_SEED_START
 from cdslm_gym.envs.tasks.tip_follow import path_set
+from cdslm_gym.tipfollow import TipFollower
 
 
 def _rollout(env, seed, steps=25):
@@ -161,3 +162,18 @@ def test_the_suite_keeps_its_own_path_shape():
     want = random_smooth_path(np.random.default_rng(c.seed))
     np.testing.assert_array_equal(env.unwrapped.path.vertices, want.vertices)
 
+
+def test_a_path_whose_far_end_breaks_the_joint_limits_serves_its_episode():
+    """Path 348 of the wide shape is followable within 50 deg up to the episode's max
+    feed (its check) but would bend joint 13 past 60 deg at feed 0.91 m, beyond it: its
+    reference is built to the max feed, the far end never asked."""
+    from cdslm_gym.envs.baseline import feed_limit
+
+    robot = RobotConfig()
+    path = random_smooth_path(np.random.default_rng(348), robot=robot, **_WIDE)
+    assert feed_limit(path, robot, 0.7875) == 0.7875
+    with pytest.raises(ValueError, match="joint limits"):
+        TipFollower(path, robot).solve(0.9105)
+    ps = path_set(robot, 0.7875, 2.5e-4, 4, _WIDE)
+    _, reference = ps.world(348)
+    assert reference.max_feed == 0.7875

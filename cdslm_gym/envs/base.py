@@ -606,9 +606,6 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         <cdslm_gym.envs.physics.Physics.geometric_slack_many>`."""
         return self.physics.geometric_slack_many(t1, t2)
 
-    def _feed_limit(self, path) -> float:
-        return _baseline.feed_limit(path, self.robot)
-
     def baseline_follower(self, method: str = "exact", *, spacing: float = 1e-3) -> TipFollower:
         """:func:`cdslm_gym.envs.baseline.baseline_follower` of this env's physics."""
         return _baseline.baseline_follower(self.physics, method, spacing=spacing)

@@ -16,12 +16,15 @@ from cdslm_gym.core.robot import RobotConfig
 from cdslm_gym.tipfollow import METHODS, PathTooShortError, TipFollower
 
 
-def feed_limit(path: Path, robot: RobotConfig) -> float:
-    """Largest feed (m) at which the exact tip-following of ``robot`` stays on ``path``:
-    ``robot.total_length`` where the path serves the whole arm, else the feed at which
-    the path runs out, by bisection (30 halvings of ``total_length``)."""
-    tf = TipFollower(path, robot)
-    hi = robot.total_length
+def feed_limit(path: Path, robot: RobotConfig, upto: float | None = None) -> float:
+    """Largest feed (m), up to ``upto`` (default the arm's whole length), at which the
+    exact tip-following of ``robot`` stays on ``path``: ``upto`` where the path serves it,
+    else the feed at which the path runs out, by bisection (30 halvings of ``upto``).
+    Where the joints would go is not asked (``check_limits=False``): a path whose far
+    end would bend a joint past its limit still has its length, and the feeds an episode
+    uses are checked by its reference."""
+    tf = TipFollower(path, robot, check_limits=False)
+    hi = robot.total_length if upto is None else float(upto)
     try:
         tf.solve(hi)
         return hi

@@ -159,7 +159,7 @@ def build_reference(path: Path, robot: RobotConfig, max_feed: float | None,
         ValueError: the path ends before the first reference feed.
     """
     limit = robot.total_length if max_feed is None else max_feed
-    reach = feed_limit(path, robot)
+    reach = feed_limit(path, robot, limit)  # no further than the episode goes
     if reach < limit:  # the path ends first: the grid (spacing L / m) stops short
         link = robot.link_length
         spacing = link / max(1, int(round(link / resolution)))
