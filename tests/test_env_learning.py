@@ -446,6 +446,7 @@ def test_yaml_config_maps_to_the_new_options():
     {"action_mode": "residual_full", "backend": "kinematic", "observe_body": True},
     {"action_mode": "residual_full", "backend": "kinematic", "observe_body": True,
      "observe_history": 2},
+    {"backend": "kinematic", "observe_feed_remaining": True, "observe_history": 1},
 ])
 def test_env_checker_passes_for_the_new_modes(kw):
     from gymnasium.utils.env_checker import check_env
@@ -493,6 +494,49 @@ def test_observe_history_appends_the_earlier_frames_newest_first(backend, body):
         gym.make("cdslm_gym/TipFollow-v1", backend="kinematic", observe_history=17)
 
 
+@pytest.mark.parametrize("env_id, kw", [
+    ("cdslm_gym/TipFollow-v1", {"backend": "kinematic", "max_feed": 0.0375}),
+    ("cdslm_gym/TipFollow-v1", {"backend": "mujoco", "observe_body": True,
+                                "max_feed": 0.0375, "action_mode": "residual_full"}),
+    ("cdslm_gym/ObstacleCourse-v1", {"backend": "kinematic", "num_courses": 1}),
+])
+def test_observe_feed_remaining_is_the_feed_left_capped_at_two_steps(env_id, kw):
+    """``observe_feed_remaining``: the observation is the plain one (to the bit) and then
+    ``min(max_feed - feed, 2 feed_step)``, here measured from the env's own feed and max
+    feed; 2 steps until the last two, then the partial last step's remainder, then 0."""
+    env = gym.make(env_id, observe_feed_remaining=True, **kw)
+    plain = gym.make(env_id, **kw)
+    s = env.unwrapped.observation_structure
+    d = plain.observation_space.shape[0]
+    step = env.unwrapped.action_config.feed_step
+    assert s["feed_remaining"] == slice(d, d + 1) and env.observation_space.shape == (d + 1,)
+    assert env.observation_space.low[-1] == 0.0
+    assert env.observation_space.high[-1] == np.float32(2 * step)
+    obs, _ = env.reset(seed=5)
+    o, _ = plain.reset(seed=5)
+    policy = YardstickPolicy(env)
+    seen = []
+    while True:
+        np.testing.assert_array_equal(obs[:d], o)
+        u = env.unwrapped
+        want = min(u.max_feed - u.physics.feed, 2 * step)
+        assert obs[-1] == np.float32(want) and env.observation_space.contains(obs)
+        seen.append(float(obs[-1]))
+        # the baseline's action (a zero correction in the residual mode) to the end
+        a = (np.zeros(env.action_space.shape) if "residual" in kw.get("action_mode", "")
+             else policy.action(u))
+        obs, _, term, trunc, _ = env.step(a)
+        o, _, pterm, ptrunc, _ = plain.step(a)
+        assert (term, trunc) == (pterm, ptrunc)
+        if term or trunc:
+            break
+    np.testing.assert_array_equal(obs[:d], o)
+    assert obs[-1] == 0.0 and term
+    assert seen[0] == pytest.approx(2 * step)
+    # the last two steps before the end are the only ones that see less than two
+    assert sum(v < 2 * step - 1e-9 for v in seen) <= 2
+
+
 def test_vector_env_falls_back_for_the_new_options():
     with pytest.warns(UserWarning, match="observe_history=2 is not batched"):
         venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
@@ -502,6 +546,10 @@ def test_vector_env_falls_back_for_the_new_options():
         venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
                             observe_body=True)
     assert isinstance(venv, gym.vector.SyncVectorEnv)
+    venv.close()
+    with pytest.warns(UserWarning, match="observe_feed_remaining=True is not batched"):
+        venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
+                            observe_feed_remaining=True)
     venv.close()
     assert mujoco.mjtDisableBit  # mujoco imported for the model's fields
 

@@ -19,7 +19,12 @@ from cdslm_gym.envs import baseline as _baseline
 from cdslm_gym.envs.config import check_bool, document_versions, split_groups
 from cdslm_gym.envs.learning import LearningFeatures
 from cdslm_gym.envs.physics import Physics, StepMetrics
-from cdslm_gym.envs.task import REWARD_NAMES, body_observation_entries, total_reward
+from cdslm_gym.envs.task import (
+    REWARD_NAMES,
+    ObservationEntry,
+    body_observation_entries,
+    total_reward,
+)
 from cdslm_gym.tipfollow import TipFollower
 
 # TipFollowEnv and ObstacleCourseEnv are also importable from here (module __getattr__)
@@ -165,6 +170,19 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     ``max(ctrl - ten_length, 0)`` (rest length less length), in the kinematic backend the
     geometric slack of the commanded angles.
 
+    With ``observe_feed_remaining`` set, one entry follows (after the body's, if any):
+
+    | slice | size | unit | bounds |
+    |-------|------|------|--------|
+    | feed_remaining | 1 | m, ``min(max_feed - feed, 2 * feed_step)`` | [0, 2 feed_step] |
+
+    the feed left to the episode's end, capped at two steps: constant until the last two
+    steps, then a sharp sign of them (an episode of ObstacleCourse ends with a partial
+    step, 1.5 mm of 6, on which the arm stops within one control period: a transient
+    that a memoryless policy can only meet if it sees the step coming; the feed and
+    progress entries change too little there for a network to tell it apart). It is what
+    Pardo et al. (2018, "Time Limits in Reinforcement Learning") add for a time limit.
+
     With ``observe_history=k`` (0 to 16) the observation above (one frame) is followed by
     the frames of the k steps before, the most recent first (at reset, k copies of the
     reset frame, as Gymnasium's ``FrameStackObservation(padding_type="reset")``), their
@@ -275,6 +293,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | clearance_radius | 0.05 | m, clearances are capped there |
     | observe_body | False | append the body observation |
     | observe_history | 0 | append the last k steps' observations, most recent first |
+    | observe_feed_remaining | False | append the feed left to the end, capped at two steps |
 
     Reward (``reward=``, :class:`~cdslm_gym.envs.config.RewardConfig`): tip_weight=0.2,
     body_weight=0.1, progress_weight=1.0, collision_weight=10.0, limit_weight=0.1,
@@ -330,7 +349,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
                  progress_tolerance: float = 0.02,
                  terminate_on_collision: bool = True, terminate_on_divergence: bool = True,
                  clearance_radius: float = 0.05, observe_body: bool = False,
-                 observe_history: int = 0,
+                 observe_history: int = 0, observe_feed_remaining: bool = False,
                  water: bool = True, current=(0.0, 0.0, 0.0),
                  drive: str = "pair", command_chain: str = "universal",
                  drive_options: dict | None = None, timestep: float = 0.004,
@@ -407,6 +426,9 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         entries = self.task.observation_entries()
         if self.observe_body:
             entries = entries + body_observation_entries(self)
+        if self.observe_feed_remaining:
+            entries = entries + (ObservationEntry(
+                "feed_remaining", 1, "m", 0.0, 2.0 * self.action_config.feed_step),)
         for entry in entries:
             self.observation_structure[entry.name] = slice(start, start + entry.size)
             start += entry.size
@@ -527,7 +549,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
                                             action_sq, limit_hits)
             terminated, success = task.get_termination(physics)
             self._terminated = self._terminated or terminated
-            obs = self._observation() if self.observe_body else task.get_observation(physics)
+            obs = self._observation() if self._extended_obs else task.get_observation(physics)
             if self._history is not None:
                 obs = self._stacked(obs)
             info = self._info(m, terms, clipped, limit_hits)
@@ -554,6 +576,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         obs = self.task.get_observation(physics).copy()
         if self.observe_body:  # the last finite state's (the data may hold NaN)
             obs = np.concatenate([obs, self._body_obs])
+        if self.observe_feed_remaining:
+            obs = np.concatenate([obs, self._feed_remaining()])
         if self._history is not None:
             obs = self._stacked(obs)
         return obs, reward, True, False, info

@@ -280,6 +280,7 @@ class ObservationConfig:
     | clearance_radius | 0.05 | m | (0, 10], clearances are capped there |
     | observe_body | False | - | append the whole body's entries (the env's Body Observation) |
     | observe_history | 0 | - | [0, 16], earlier steps' observations appended (most recent first) |
+    | observe_feed_remaining | False | - | append the feed left to the end (two steps at most) |
     """
 
     n_lookahead: int = 5
@@ -287,6 +288,7 @@ class ObservationConfig:
     clearance_radius: float = 0.05
     observe_body: bool = False
     observe_history: int = 0
+    observe_feed_remaining: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "n_lookahead",
@@ -298,6 +300,8 @@ class ObservationConfig:
         object.__setattr__(self, "observe_body", check_bool("observe_body", self.observe_body))
         object.__setattr__(self, "observe_history", check_int(
             "observe_history", self.observe_history, low=0, high=16))
+        object.__setattr__(self, "observe_feed_remaining", check_bool(
+            "observe_feed_remaining", self.observe_feed_remaining))
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,8 @@ class LearningFeatures:
                                           max_joint_step=act.max_joint_step)
                           if act.residual else None)
         self._body_obs = None  # the last finite state's body observation (observe_body)
+        # the task's observation alone, or with entries appended (_observation)
+        self._extended_obs = self.observe_body or self.observe_feed_remaining
         self._history = None if self.observe_history == 0 else []  # newest first
         self.relative_reward = check_bool("relative_reward", relative_reward)
         if self.relative_reward and self._residual is None:
@@ -106,12 +108,26 @@ class LearningFeatures:
         return (base, residual), action_sq, clipped + res_clipped, limit_hits
 
     def _observation(self) -> np.ndarray:
-        """The task's observation, with ``observe_body`` the body's entries after it."""
+        """The task's observation, with ``observe_body`` the body's entries after it and
+        with ``observe_feed_remaining`` the feed left to the episode's end last."""
         obs = self.task.get_observation(self.physics)
-        if not self.observe_body:
+        if not self._extended_obs:
             return obs
-        self._body_obs = self.physics.body_observation()
-        return np.concatenate([obs, self._body_obs])
+        parts = [obs]
+        if self.observe_body:
+            self._body_obs = self.physics.body_observation()
+            parts.append(self._body_obs)
+        if self.observe_feed_remaining:
+            parts.append(self._feed_remaining())
+        return np.concatenate(parts)
+
+    def _feed_remaining(self) -> np.ndarray:
+        """``observe_feed_remaining``'s entry: ``min(max_feed - feed, 2 feed_step)`` (m),
+        (1,) float32."""
+        physics = self.physics
+        cap = 2.0 * self.action_config.feed_step
+        left = min(max(physics.max_feed - physics.feed, 0.0), cap)
+        return np.array([left], dtype=np.float32)
 
     def _randomize(self, options: dict | None) -> dict | None:
         """The episode's physics draw (``randomize``), applied to its model; None where
