@@ -447,6 +447,7 @@ def test_yaml_config_maps_to_the_new_options():
     {"action_mode": "residual_full", "backend": "kinematic", "observe_body": True,
      "observe_history": 2},
     {"backend": "kinematic", "observe_feed_remaining": True, "observe_history": 1},
+    {"backend": "kinematic", "observe_section_exits": True, "observe_body": True},
 ])
 def test_env_checker_passes_for_the_new_modes(kw):
     from gymnasium.utils.env_checker import check_env
@@ -537,6 +538,48 @@ def test_observe_feed_remaining_is_the_feed_left_capped_at_two_steps(env_id, kw)
     assert sum(v < 2 * step - 1e-9 for v in seen) <= 2
 
 
+def test_observe_section_exits_marks_where_the_reference_starts_to_bend_a_section():
+    """``observe_section_exits``: the plain observation (to the bit), then the feed to the
+    next multiple of L and since the last one, capped at two steps; the feeds where both
+    are 0 are exactly those where a section still straight in the exact reference bends
+    one step later (the record replayed into it), and the entries count the steps
+    between."""
+    kw = {"backend": "kinematic", "random_path": True}
+    env = gym.make("cdslm_gym/TipFollow-v1", observe_section_exits=True, **kw)
+    plain = gym.make("cdslm_gym/TipFollow-v1", **kw)
+    u = env.unwrapped
+    step, link = u.action_config.feed_step, u.robot.link_length
+    s = u.observation_structure
+    assert list(s)[-2:] == ["feed_to_section_exit", "feed_since_section_exit"]
+    obs, _ = env.reset(seed=3)
+    o, _ = plain.reset(seed=3)
+    policy, follower = YardstickPolicy(env), u.baseline_follower()
+    d = o.shape[0]
+    at_exit, bends = [], []
+    while True:
+        np.testing.assert_array_equal(obs[:d], o)
+        assert env.observation_space.contains(obs)
+        f = u.physics.feed
+        to_exit, since = obs[s["feed_to_section_exit"]][0], obs[s["feed_since_section_exit"]][0]
+        if to_exit == 0.0 and since == 0.0:
+            at_exit.append(round(f / link, 9))
+        # a section straight now and bent one step on: the reference starts to bend it
+        now = follower.joint_angles(f).reshape(-1, 2)
+        nxt = follower.joint_angles(min(f + step, u.max_feed)).reshape(-1, 2)
+        if np.any(np.all(now == 0.0, axis=1) & np.any(nxt != 0.0, axis=1)) and f > 0:
+            bends.append(round(f / link, 9))
+        if 0.0 < to_exit < 2 * step:
+            assert to_exit == np.float32(np.ceil(f / link - 1e-9) * link - f)
+        if 0.0 < since < 2 * step:
+            assert since == np.float32(f - np.floor(f / link + 1e-9) * link)
+        a = policy.action(u)
+        obs, _, term, trunc, _ = env.step(a)
+        o, *_ = plain.step(a)
+        if term or trunc:
+            break
+    assert at_exit == [1.0, 2.0, 3.0, 4.0] and bends == at_exit
+
+
 def test_vector_env_falls_back_for_the_new_options():
     with pytest.warns(UserWarning, match="observe_history=2 is not batched"):
         venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
@@ -546,6 +589,10 @@ def test_vector_env_falls_back_for_the_new_options():
         venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
                             observe_body=True)
     assert isinstance(venv, gym.vector.SyncVectorEnv)
+    venv.close()
+    with pytest.warns(UserWarning, match="observe_section_exits=True is not batched"):
+        venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",
+                            observe_section_exits=True)
     venv.close()
     with pytest.warns(UserWarning, match="observe_feed_remaining=True is not batched"):
         venv = gym.make_vec("cdslm_gym/TipFollow-v0", num_envs=2, backend="kinematic",

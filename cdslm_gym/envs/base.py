@@ -183,6 +183,20 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     progress entries change too little there for a network to tell it apart). It is what
     Pardo et al. (2018, "Time Limits in Reinforcement Learning") add for a time limit.
 
+    With ``observe_section_exits`` set, two entries follow (after those above):
+
+    | slice | size | unit | bounds |
+    |-------|------|------|--------|
+    | feed_to_section_exit | 1 | m, to the next j L (j = 1..n-1), capped | [0, 2 feed_step] |
+    | feed_since_section_exit | 1 | m, since the last j L, capped | [0, 2 feed_step] |
+
+    At a feed of j L the next section's joint leaves the guide tube and the exact
+    tip-following starts to bend it (the record replayed into it, Sect. 3): the reference's
+    joint rates change at once there, and the two steps that follow hold about 40 % of a
+    good controller's squared tip error (``python -m agents.anatomy``). Before the first
+    such feed, ``feed_since_section_exit`` is at its cap; after the last, so is
+    ``feed_to_section_exit``.
+
     With ``observe_history=k`` (0 to 16) the observation above (one frame) is followed by
     the frames of the k steps before, the most recent first (at reset, k copies of the
     reset frame, as Gymnasium's ``FrameStackObservation(padding_type="reset")``), their
@@ -294,6 +308,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | observe_body | False | append the body observation |
     | observe_history | 0 | append the last k steps' observations, most recent first |
     | observe_feed_remaining | False | append the feed left to the end, capped at two steps |
+    | observe_section_exits | False | append the feed to and since a section's exit, capped |
 
     Reward (``reward=``, :class:`~cdslm_gym.envs.config.RewardConfig`): tip_weight=0.2,
     body_weight=0.1, progress_weight=1.0, collision_weight=10.0, limit_weight=0.1,
@@ -350,6 +365,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
                  terminate_on_collision: bool = True, terminate_on_divergence: bool = True,
                  clearance_radius: float = 0.05, observe_body: bool = False,
                  observe_history: int = 0, observe_feed_remaining: bool = False,
+                 observe_section_exits: bool = False,
                  water: bool = True, current=(0.0, 0.0, 0.0),
                  drive: str = "pair", command_chain: str = "universal",
                  drive_options: dict | None = None, timestep: float = 0.004,
@@ -426,9 +442,13 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         entries = self.task.observation_entries()
         if self.observe_body:
             entries = entries + body_observation_entries(self)
+        cap = 2.0 * self.action_config.feed_step
         if self.observe_feed_remaining:
-            entries = entries + (ObservationEntry(
-                "feed_remaining", 1, "m", 0.0, 2.0 * self.action_config.feed_step),)
+            entries = entries + (ObservationEntry("feed_remaining", 1, "m", 0.0, cap),)
+        if self.observe_section_exits:
+            entries = entries + (ObservationEntry("feed_to_section_exit", 1, "m", 0.0, cap),
+                                 ObservationEntry("feed_since_section_exit", 1, "m", 0.0,
+                                                  cap))
         for entry in entries:
             self.observation_structure[entry.name] = slice(start, start + entry.size)
             start += entry.size
@@ -578,6 +598,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
             obs = np.concatenate([obs, self._body_obs])
         if self.observe_feed_remaining:
             obs = np.concatenate([obs, self._feed_remaining()])
+        if self.observe_section_exits:
+            obs = np.concatenate([obs, self._section_exits()])
         if self._history is not None:
             obs = self._stacked(obs)
         return obs, reward, True, False, info

@@ -281,6 +281,7 @@ class ObservationConfig:
     | observe_body | False | - | append the whole body's entries (the env's Body Observation) |
     | observe_history | 0 | - | [0, 16], earlier steps' observations appended (most recent first) |
     | observe_feed_remaining | False | - | append the feed left to the end (two steps at most) |
+    | observe_section_exits | False | - | append the feed to and since a section's exit (capped) |
     """
 
     n_lookahead: int = 5
@@ -289,6 +290,7 @@ class ObservationConfig:
     observe_body: bool = False
     observe_history: int = 0
     observe_feed_remaining: bool = False
+    observe_section_exits: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "n_lookahead",
@@ -302,6 +304,8 @@ class ObservationConfig:
             "observe_history", self.observe_history, low=0, high=16))
         object.__setattr__(self, "observe_feed_remaining", check_bool(
             "observe_feed_remaining", self.observe_feed_remaining))
+        object.__setattr__(self, "observe_section_exits", check_bool(
+            "observe_section_exits", self.observe_section_exits))
 
 
 @dataclass(frozen=True)

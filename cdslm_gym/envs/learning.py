@@ -36,7 +36,8 @@ class LearningFeatures:
                           if act.residual else None)
         self._body_obs = None  # the last finite state's body observation (observe_body)
         # the task's observation alone, or with entries appended (_observation)
-        self._extended_obs = self.observe_body or self.observe_feed_remaining
+        self._extended_obs = (self.observe_body or self.observe_feed_remaining
+                              or self.observe_section_exits)
         self._history = None if self.observe_history == 0 else []  # newest first
         self.relative_reward = check_bool("relative_reward", relative_reward)
         if self.relative_reward and self._residual is None:
@@ -119,6 +120,8 @@ class LearningFeatures:
             parts.append(self._body_obs)
         if self.observe_feed_remaining:
             parts.append(self._feed_remaining())
+        if self.observe_section_exits:
+            parts.append(self._section_exits())
         return np.concatenate(parts)
 
     def _feed_remaining(self) -> np.ndarray:
@@ -128,6 +131,24 @@ class LearningFeatures:
         cap = 2.0 * self.action_config.feed_step
         left = min(max(physics.max_feed - physics.feed, 0.0), cap)
         return np.array([left], dtype=np.float32)
+
+    def _section_exits(self) -> np.ndarray:
+        """``observe_section_exits``' entries: the feed (m) to the next multiple of the
+        link length ``j L`` (j = 1..n-1) and since the last one, each capped at two feed
+        steps, (2,) float32 (a feed within 1e-9 m of a multiple is at it)."""
+        cap = 2.0 * self.action_config.feed_step
+        link, n = self.robot.link_length, self.robot.n_sections
+        f = self.physics.feed
+        to_next = since = cap
+        for j in range(1, n):  # the multiples j L in order: the last passed, the next
+            m = j * link
+            if m >= f - 1e-9:
+                to_next = min(max(m - f, 0.0), cap)
+                if m <= f + 1e-9:  # at the exit itself
+                    since = 0.0
+                break
+            since = min(f - m, cap)
+        return np.array([to_next, since], dtype=np.float32)
 
     def _randomize(self, options: dict | None) -> dict | None:
         """The episode's physics draw (``randomize``), applied to its model; None where

@@ -60,8 +60,8 @@ _INFO_KEYS = ("tip_error", "reference_tip_error", "progress", "collision", "clea
 # keyword arguments of CDSLMEnv the batched env cannot take (other values than these)
 _UNBATCHED = {"backend": "kinematic", "action_mode": "terminal",
               "allow_retraction": False, "render_mode": None, "observe_body": False,
-              "observe_history": 0, "observe_feed_remaining": False, "randomize": None,
-              "relative_reward": False}
+              "observe_history": 0, "observe_feed_remaining": False,
+              "observe_section_exits": False, "randomize": None, "relative_reward": False}
 
 
 def check_batch(actions, num_envs: int, single_shape: tuple) -> np.ndarray:
