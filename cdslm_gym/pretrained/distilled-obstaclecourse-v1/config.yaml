@@ -12,6 +12,7 @@ env:
     command_tube: false
     residual_scale: 0.01
     observe_body: true
+    observe_feed_remaining: true
 hyperparams:
   policy: MlpPolicy
   policy_kwargs: dict(log_std_init=-3.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))
@@ -31,9 +32,9 @@ distill:
   batch_size: 512
   workers: 2
   reset_seeds:
-  - 100000
-  - 100399
-seed: 1
+  - 200000
+  - 200399
+seed: 2
 device: cpu
 n_threads: 1
 versions:
@@ -46,9 +47,10 @@ versions:
   numpy: 2.4.6
 command: /root/.pyenv/versions/3.11.7/bin/python -m agents.distill --config configs/obstacle_course_residual_tube_dr.yaml
   --env-kwargs randomize:off residual_base:retimed command_tube:false residual_scale:0.01
-  --episodes 400 --rounds 2 --seed 1 --workers 2 --out wip-runs/s16/dist-oc-s1 --overwrite
-created: '2026-12-24T06:53:01'
+  observe_feed_remaining:true --episodes 400 --rounds 2 --seed 2 --workers 2 --out
+  wip-runs/s17/ocfr-s2
+created: '2026-12-24T09:38:17'
 status: complete
 trained_timesteps: 1056000
-wall_time_s: 799.903
+wall_time_s: 982.459
 episodes: 800
