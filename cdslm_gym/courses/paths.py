@@ -53,12 +53,9 @@ def check_path_options(options, robot: RobotConfig | None = None,
     max_feed = course_max_feed(max_feed, robot)
     defaults = {name: p.default for name, p in
                 inspect.signature(random_smooth_path).parameters.items()}
-    walk = _walk_arguments(max_feed, **{name: options.get(name, defaults[name])
-                                        for name in PATH_OPTIONS if name != "max_joint_angle"})
-    if "max_joint_angle" in options:
-        walk["max_joint_angle"] = check_real("max_joint_angle", options["max_joint_angle"],
-                                             low=0.0, high=robot.joint_limit, low_open=True)
-    return {name: float(walk[name]) for name in PATH_OPTIONS if name in options}
+    shape = _shape_arguments(max_feed, robot, **{name: options.get(name, defaults[name])
+                                                 for name in PATH_OPTIONS})
+    return {name: float(shape[name]) for name in PATH_OPTIONS if name in options}
 
 
 def check_rng(rng) -> np.random.Generator:
@@ -166,11 +163,10 @@ def random_smooth_path(rng: np.random.Generator, *, robot: RobotConfig | None = 
     rng = check_rng(rng)
     robot = as_robot(robot)
     max_feed = course_max_feed(max_feed, robot)
-    walk = _walk_arguments(max_feed, length=length, lead_in=lead_in, segment=segment,
-                           max_turn=max_turn, max_initial_angle=max_initial_angle,
-                           max_heading=max_heading)
-    max_joint_angle = check_real("max_joint_angle", max_joint_angle, low=0.0,
-                                 high=robot.joint_limit, low_open=True)
+    walk = _shape_arguments(max_feed, robot, length=length, lead_in=lead_in, segment=segment,
+                            max_turn=max_turn, max_initial_angle=max_initial_angle,
+                            max_heading=max_heading, max_joint_angle=max_joint_angle)
+    max_joint_angle = walk.pop("max_joint_angle")
     resolution = check_real("resolution", resolution, low=0.0, high=0.05, low_open=True)
     max_tries = check_int("max_tries", max_tries, low=1, high=10000)
 
@@ -188,6 +184,16 @@ def random_smooth_path(rng: np.random.Generator, *, robot: RobotConfig | None = 
     raise RuntimeError(
         f"random_smooth_path found no followable path in max_tries={max_tries} draws "
         f"(rejections: {reasons}); raise max_joint_angle or max_tries, or lower max_turn")
+
+
+def _shape_arguments(max_feed: float, robot: RobotConfig, *, max_joint_angle,
+                     **walk) -> dict[str, float]:
+    """:func:`random_smooth_path`'s shape arguments (:data:`PATH_OPTIONS`) checked: the
+    walk's (:func:`_walk_arguments`) and ``max_joint_angle``, in (0, joint_limit]."""
+    out = _walk_arguments(max_feed, **walk)
+    out["max_joint_angle"] = check_real("max_joint_angle", max_joint_angle, low=0.0,
+                                        high=robot.joint_limit, low_open=True)
+    return out
 
 
 def _walk_arguments(max_feed: float, *, length, lead_in, segment, max_turn, max_initial_angle,

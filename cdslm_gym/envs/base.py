@@ -442,7 +442,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         entries = self.task.observation_entries()
         if self.observe_body:
             entries = entries + body_observation_entries(self)
-        cap = 2.0 * self.action_config.feed_step
+        cap = self._feed_entry_cap
         if self.observe_feed_remaining:
             entries = entries + (ObservationEntry("feed_remaining", 1, "m", 0.0, cap),)
         if self.observe_section_exits:
@@ -594,12 +594,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
         info = self._info(physics.metrics, terms, clipped, limit_hits)
         self._terminated = True
         obs = self.task.get_observation(physics).copy()
-        if self.observe_body:  # the last finite state's (the data may hold NaN)
-            obs = np.concatenate([obs, self._body_obs])
-        if self.observe_feed_remaining:
-            obs = np.concatenate([obs, self._feed_remaining()])
-        if self.observe_section_exits:
-            obs = np.concatenate([obs, self._section_exits()])
+        if self._extended_obs:  # the body's: the last finite state's (the data may hold NaN)
+            obs = self._appended(obs)
         if self._history is not None:
             obs = self._stacked(obs)
         return obs, reward, True, False, info

@@ -38,6 +38,8 @@ class LearningFeatures:
         # the task's observation alone, or with entries appended (_observation)
         self._extended_obs = (self.observe_body or self.observe_feed_remaining
                               or self.observe_section_exits)
+        # the cap (m) of the feed entries (observe_feed_remaining, observe_section_exits)
+        self._feed_entry_cap = 2.0 * act.feed_step
         self._history = None if self.observe_history == 0 else []  # newest first
         self.relative_reward = check_bool("relative_reward", relative_reward)
         if self.relative_reward and self._residual is None:
@@ -114,9 +116,16 @@ class LearningFeatures:
         obs = self.task.get_observation(self.physics)
         if not self._extended_obs:
             return obs
-        parts = [obs]
         if self.observe_body:
             self._body_obs = self.physics.body_observation()
+        return self._appended(obs)
+
+    def _appended(self, obs: np.ndarray) -> np.ndarray:
+        """``obs`` (the task's observation) with the optional entries after it, in the
+        order of the observation's structure: the body's (``_body_obs``, the last one
+        measured), the feed left, the section exits'."""
+        parts = [obs]
+        if self.observe_body:
             parts.append(self._body_obs)
         if self.observe_feed_remaining:
             parts.append(self._feed_remaining())
@@ -128,15 +137,14 @@ class LearningFeatures:
         """``observe_feed_remaining``'s entry: ``min(max_feed - feed, 2 feed_step)`` (m),
         (1,) float32."""
         physics = self.physics
-        cap = 2.0 * self.action_config.feed_step
-        left = min(max(physics.max_feed - physics.feed, 0.0), cap)
+        left = min(max(physics.max_feed - physics.feed, 0.0), self._feed_entry_cap)
         return np.array([left], dtype=np.float32)
 
     def _section_exits(self) -> np.ndarray:
         """``observe_section_exits``' entries: the feed (m) to the next multiple of the
         link length ``j L`` (j = 1..n-1) and since the last one, each capped at two feed
         steps, (2,) float32 (a feed within 1e-9 m of a multiple is at it)."""
-        cap = 2.0 * self.action_config.feed_step
+        cap = self._feed_entry_cap
         link, n = self.robot.link_length, self.robot.n_sections
         f = self.physics.feed
         to_next = since = cap
