@@ -41,7 +41,7 @@ class Method:
 
 #: The scripted peers every evaluation runs beside the baseline by default
 #: (:data:`cdslm_gym.envs.peers.PEERS`; ``--no-peers`` skips them).
-DEFAULT_PEERS = ("integral", "compensated", "retimed", "aimed", "tube", "tip")
+DEFAULT_PEERS = ("integral", "compensated", "retimed", "aimed", "tube", "tip", "retimed_tip")
 
 
 def peer_method(name: str) -> Method:

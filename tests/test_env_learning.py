@@ -93,6 +93,7 @@ def test_residual_scale_maps_as_documented():
     ("cdslm_gym/TipFollow-v0", {"random_path": True}, "integral"),
     ("cdslm_gym/TipFollow-v1", {"random_path": True, "randomize": "default"}, "integral"),
     ("cdslm_gym/TipFollow-v1", {"random_path": True}, "retimed"),
+    ("cdslm_gym/TipFollow-v1", {"random_path": True}, "retimed_tip"),
     ("cdslm_gym/TipFollow-v1", {"random_path": True, "randomize": "default"}, "aimed"),
     ("cdslm_gym/TipFollow-v1", {"random_path": True, "randomize": "default",
                                 "command_tube": True}, "tube"),
@@ -124,7 +125,7 @@ def test_zero_residual_on_a_peer_base_is_that_peer_to_the_bit(env_id, kw, base):
             assert np.any(peer.integral != 0.0)
         if base in ("tube", "tip"):  # the sections in the tube were commanded
             assert np.any(peer.term.tube_integral != 0.0)
-        if base == "tip":  # the tip term moved the setpoints
+        if base in ("tip", "retimed_tip"):  # the tip term moved the setpoints
             assert np.any(peer.term.tip.offset != 0.0)
     # and the base matters: the peer's tip error differs from the open-loop baseline's
     exact = gym.make(env_id, action_mode="residual_full", **kw)

@@ -116,7 +116,8 @@ def test_path_option_runs_npy_csv_and_module_function(tmp_path, monkeypatch):
             rows = list(csv.DictReader(fh))
         assert [r["method"] for r in rows] == ["baseline (exact)", "peer (integral)",
                                                "peer (compensated)", "peer (retimed)",
-                                               "peer (aimed)", "peer (tube)", "peer (tip)"]
+                                               "peer (aimed)", "peer (tube)", "peer (tip)",
+                                               "peer (retimed_tip)"]
         assert all(r["case"] == f"path {spec}" and float(r["progress"]) > 0.99 for r in rows)
         assert "RMSE / baseline" in (out / "report.md").read_text()
 
@@ -152,14 +153,15 @@ def test_report_ratios_are_rmse_over_the_references(tmp_path):
                        peers=ev.DEFAULT_PEERS)
     assert [r["method"] for r in rows] == ["peer (integral)", "baseline (exact)",
                                            "peer (compensated)", "peer (retimed)",
-                                           "peer (aimed)", "peer (tube)", "peer (tip)"]
+                                           "peer (aimed)", "peer (tube)", "peer (tip)",
+                                           "peer (retimed_tip)"]
     with open(out / "steps.csv") as fh:
         steps = [r for r in csv.DictReader(fh) if r["step"] != "0"]
     rmse = {m: np.sqrt(np.mean([float(r["tip_error_mm"]) ** 2 for r in steps
                                 if r["method"] == m])) for m in {r["method"] for r in steps}}
-    base, integ, comp, ret, aim, tube, tip = (rmse[f] for f in (
+    base, integ, comp, ret, aim, tube, tip, rtip = (rmse[f] for f in (
         "baseline (exact)", "peer (integral)", "peer (compensated)", "peer (retimed)",
-        "peer (aimed)", "peer (tube)", "peer (tip)"))
+        "peer (aimed)", "peer (tube)", "peer (tip)", "peer (retimed_tip)"))
     assert base > 0
     for r in rows:
         assert r["vs_baseline"] == pytest.approx(rmse[r["method"]] / base, rel=1e-9)
@@ -169,6 +171,7 @@ def test_report_ratios_are_rmse_over_the_references(tmp_path):
         assert r["vs_aimed"] == pytest.approx(rmse[r["method"]] / aim, rel=1e-9)
         assert r["vs_tube"] == pytest.approx(rmse[r["method"]] / tube, rel=1e-9)
         assert r["vs_tip"] == pytest.approx(rmse[r["method"]] / tip, rel=1e-9)
+        assert r["vs_retimed_tip"] == pytest.approx(rmse[r["method"]] / rtip, rel=1e-9)
         assert 0 <= r["collision_free"] <= 1
     report = (out / "report.md").read_text()
     for header in ("RMSE / baseline", "RMSE / integral", "RMSE / compensated",

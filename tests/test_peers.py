@@ -266,3 +266,57 @@ def test_tip_peer_takes_up_what_the_tube_peer_leaves_under_a_load():
         with pytest.raises(ValueError, match=next(iter(bad)).split("_")[1]):
             TipPeer(env, **bad)
     env.close()
+
+
+def test_retimed_tip_peer_is_the_retimed_peer_plus_the_tip_terms_shift():
+    """Nominal -v1 physics, a training path: with ``tip_ki`` 0 the retimed peer to the bit;
+    with its default gain each correction is the retimed term's plus a :class:`TipTerm`
+    of the same gains fed the same states (an independent copy), the shift held within
+    its limit and off the sections in the guide tube; it ends below the retimed peer on
+    the paper's spiral, where the drive leaves a lasting error at large bends (0.35
+    against 0.42 mm, measured); its gains are checked."""
+    from cdslm_gym.core.paths import spiral_path
+    from cdslm_gym.envs import RetimedPeer, RetimedTipPeer
+    from cdslm_gym.envs.peers import (
+        RETIMED_TIP_BETA,
+        RETIMED_TIP_KI,
+        TipTerm,
+        closed_loop_action,
+    )
+
+    path = random_smooth_path(np.random.default_rng(1))
+    env = gym.make("cdslm_gym/TipFollow-v1", path=path, action_mode="full")
+    retimed_actions, _ = rollout(env, RetimedPeer(env))
+    off_actions, _ = rollout(env, RetimedTipPeer(env, tip_ki=0.0))
+    np.testing.assert_array_equal(off_actions, retimed_actions)
+
+    peer = RetimedTipPeer(env)
+    u = env.unwrapped
+    copy = TipTerm(u.robot, RETIMED_TIP_KI, RETIMED_TIP_BETA)
+    lead = RetimedPeer(env).term
+    env.reset(seed=0)
+    peer.reset()
+    moved = 0
+
+    def correction(physics, feed, ref):
+        c = peer.correction(physics, feed, ref)
+        shift = copy(physics, feed)
+        np.testing.assert_allclose(
+            c, lead(physics, feed, ref) + (0.0 if shift is None else shift), rtol=0, atol=1e-15)
+        free = np.repeat(physics.sim.free_sections(feed), 2)
+        assert np.all(peer.term.tip.offset[~free] == 0.0)
+        assert np.abs(peer.term.tip.offset).max() <= peer.term.tip.limit
+        return c
+
+    for _ in range(60):
+        env.step(closed_loop_action(u.physics, peer.follower(), correction))
+        moved += bool(np.any(peer.term.tip.offset != 0.0))
+    assert moved > 40
+
+    spiral = gym.make("cdslm_gym/TipFollow-v1", path=spiral_path(), action_mode="full")
+    rmse = [np.sqrt(np.mean(rollout(spiral, p(spiral), seed=10000200)[1] ** 2))
+            for p in (RetimedPeer, RetimedTipPeer)]
+    assert rmse[1] < 0.9 * rmse[0]
+    for bad in ({"tip_ki": 2.5}, {"tip_beta": 0.0}):
+        with pytest.raises(ValueError, match=next(iter(bad)).split("_")[1]):
+            RetimedTipPeer(env, **bad)

@@ -30,6 +30,7 @@ from cdslm_gym.envs.peers import (
     IntegralPeer,
     PeerPolicy,
     RetimedPeer,
+    RetimedTipPeer,
     TipPeer,
     TubePeer,
     make_peer,
@@ -47,7 +48,7 @@ __all__ = ["CDSLMEnv", "TipFollowEnv", "ObstacleCourseEnv", "StepMetrics", "ENV_
            "Reach", "ReachEnv",
            "RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
            "PEERS", "PeerPolicy", "IntegralPeer", "CompensatedPeer", "RetimedPeer", "AimedPeer",
-           "TubePeer", "TipPeer", "make_peer",
+           "TubePeer", "TipPeer", "RetimedTipPeer", "make_peer",
            "SUITES", "EvalCase", "suite_cases", "RESERVED_SEED_START"]
 
 # one per task, the mujoco backend by default, v0 (the ids agents' configs cover)

@@ -129,7 +129,8 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     guide tube), likewise, and with ``residual_base="tube"`` the tube peer's
     (:class:`~cdslm_gym.envs.peers.TubePeer`, which needs ``command_tube`` on: the
     full modes then command the sections still in the guide tube too, which bend within
-    its clearance; physics only).
+    its clearance; physics only); the tip and retimed-tip peers' likewise
+    (:data:`~cdslm_gym.envs.config.RESIDUAL_BASES`).
 
     A zero correction is the baseline to the bit (:class:`~cdslm_gym.envs.baseline.
     YardstickPolicy` in the plain mode). ``info["baseline_action"]`` and
@@ -294,7 +295,7 @@ class CDSLMEnv(LearningFeatures, gym.Env, EzPickle):
     | allow_retraction | False | the feed action spans [-feed_step, feed_step] |
     | action_mode | ``"terminal"`` | or ``"full"``, ``"residual_terminal"``, ``"residual_full"`` |
     | residual_scale | 0.25 | the residual modes' correction scale, (0, 2] |
-    | residual_base | ``"exact"`` | or a peer: integral, retimed, aimed, tube, tip (residual_full) |
+    | residual_base | ``"exact"`` | or a peer of RESIDUAL_BASES (residual_full) |
     | command_tube | False | the full modes command the sections in the guide tube too |
     | residual_setpoint | False | joint corrections move the peer's setpoint (integral, tube, tip) |
 

@@ -27,7 +27,7 @@ __all__ = ["RewardConfig", "PhysicsConfig", "ObservationConfig", "ActionConfig",
 ACTION_MODES = ("terminal", "full", "residual_terminal", "residual_full")
 #: What a residual mode's correction is added to: the open-loop exact baseline or one of
 #: the closed-loop peers (:mod:`cdslm_gym.envs.residual`).
-RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed", "tube", "tip")
+RESIDUAL_BASES = ("exact", "integral", "retimed", "aimed", "tube", "tip", "retimed_tip")
 #: The residual bases whose integral term tracks a setpoint (``residual_setpoint``).
 SETPOINT_BASES = ("integral", "tube", "tip")
 #: The residual bases that command the sections in the guide tube (``command_tube``).
@@ -340,7 +340,9 @@ class ActionConfig:
     peer whose integral term also holds the sections in the guide tube straight; it needs
     ``command_tube``), ``"tip"`` to the tip peer's (:class:`~cdslm_gym.envs.peers.TipPeer`:
     the tube peer with its setpoints shifted by an integral of the tip's error; it needs
-    ``command_tube``); the peers command every joint: ``"residual_full"`` only.
+    ``command_tube``), ``"retimed_tip"`` to the retimed-tip peer's
+    (:class:`~cdslm_gym.envs.peers.RetimedTipPeer`: the retimed peer's commands shifted by
+    an integral of the tip's error); the peers command every joint: ``"residual_full"`` only.
 
     ``residual_setpoint`` (``residual_base`` ``"integral"``, ``"tube"`` or ``"tip"``): the joint
     entries of the correction move the setpoint the peer's integral term tracks instead of

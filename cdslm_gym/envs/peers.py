@@ -113,6 +113,20 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   changes sign along the path, overshoots it); ``beta`` 0.3: 0.78x / 0.99x. Zero in the
   kinematic backend (its tip is the exact solution's).
 
+* :class:`RetimedTipPeer` (``"retimed_tip"``): the retimed peer with its commands
+  shifted by the tip peer's integral of the tip's error (:class:`TipTerm`, the D-H
+  Jacobian's damped least-squares step), added to the command directly: the retimed peer
+  has no joint-space integral to track a setpoint, and one added (an integral on the
+  joints' error, ``ki`` 0.05-0.2) made the nominal -v1 physics worse on training paths
+  (0.29-0.37 mm against 0.19 on 8 episodes), the reference angles not being where the tip
+  should be there. ``tip_ki`` = 0.03 and ``tip_beta`` = 1 (unsmoothed) were chosen on the
+  retimed peer's own tuning episodes of the nominal -v1 physics (TipFollow-v1 random
+  paths, reset seeds 200-215, and ObstacleCourse-v1, 300-307; mean tip RMSE over the
+  retimed peer's, TipFollow / ObstacleCourse): 0.976 / 0.978; ``tip_ki`` 0.01 / 0.02 /
+  0.04 / 0.05 / 0.1 / 0.15: 0.982 / 0.977 / 0.977 / 0.979 / 0.994 / 1.015 on TipFollow;
+  ``tip_beta`` 0.5 / 0.3 (at 0.03 / 0.05): 0.980 / 0.988. Little on those episodes; on
+  strongly bent paths, where the drive leaves a lasting error at large joint angles, more
+  (docs/results.md). Zero in the kinematic backend (it is the retimed peer's there).
 None reads the path ahead of the reference beyond what the baseline reads; all read the
 env's state (feed, path, commanded angles) as the baseline does.
 """
@@ -131,7 +145,8 @@ from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
            "RetimedPeer", "RetimedTerm", "AimedPeer", "AimedTerm", "AIMED_KI", "AIMED_BETA",
-           "RETIMED_LEAD", "TubePeer", "TUBE_KI", "TipPeer", "TipTerm", "TipTubeTerm",
+           "RETIMED_LEAD", "RetimedTipPeer", "RetimedTipTerm", "RETIMED_TIP_KI",
+           "RETIMED_TIP_BETA", "TubePeer", "TUBE_KI", "TipPeer", "TipTerm", "TipTubeTerm",
            "TIP_KI", "TIP_BETA", "TIP_LIMIT", "make_peer", "reference_step",
            "closed_loop_action", "damped_tip_step", "tip_error_vector"]
 
@@ -149,6 +164,9 @@ TUBE_KI = 0.3
 #: (chosen on training episodes of the -v1 physics, randomized and nominal), and the
 #: largest setpoint shift it holds on a joint (rad).
 TIP_KI, TIP_BETA, TIP_LIMIT = 0.1, 0.1, math.radians(2.0)
+#: The retimed-tip peer's tip-space gain per step and its error smoothing (1: none),
+#: chosen on training episodes of the nominal -v1 physics (module docstring).
+RETIMED_TIP_KI, RETIMED_TIP_BETA = 0.03, 1.0
 
 
 def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
@@ -549,6 +567,55 @@ class RetimedPeer(PeerPolicy):
         return self.term(physics, feed, reference)
 
 
+class RetimedTipTerm:
+    """The retimed-tip peer's correction, its one home (also the base of
+    ``action_mode="residual_full", residual_base="retimed_tip"``): the retimed peer's
+    lead (:class:`RetimedTerm`) plus the :class:`TipTerm`'s setpoint shift, added to the
+    command directly (no joint-space integral term tracks it, as the retimed peer has
+    none); zero in the kinematic backend.
+
+    Args:
+        robot: the arm.
+        follower: a callable returning the exact follower of the current path.
+        lead: the retimed term's lead (:class:`RetimedTerm`).
+        tip_ki, tip_beta: the tip term's gain and smoothing (:class:`TipTerm`).
+    """
+
+    def __init__(self, robot, follower, *, lead=RETIMED_LEAD, tip_ki: float = RETIMED_TIP_KI,
+                 tip_beta: float = RETIMED_TIP_BETA):
+        self.retimed = RetimedTerm(lead, follower, robot.n_sections)
+        self.tip = TipTerm(robot, tip_ki, tip_beta)
+
+    def reset(self) -> None:
+        self.tip.reset()
+
+    def __call__(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        lead = self.retimed(physics, feed, reference)
+        shift = self.tip(physics, feed)
+        return lead if shift is None else lead + shift
+
+
+class RetimedTipPeer(PeerPolicy):
+    """The retimed peer with its commands shifted by an integral of the tip's error in
+    the world (module docstring, :class:`RetimedTipTerm`). ``lead``: the retimed term's
+    (default :data:`RETIMED_LEAD`); ``tip_ki``, ``tip_beta``: the tip term's gain and
+    smoothing, default :data:`RETIMED_TIP_KI`, :data:`RETIMED_TIP_BETA`."""
+
+    name = "retimed_tip"
+
+    def __init__(self, env, *, lead=RETIMED_LEAD, tip_ki: float = RETIMED_TIP_KI,
+                 tip_beta: float = RETIMED_TIP_BETA):
+        super().__init__(env)
+        self.term = RetimedTipTerm(self.env.robot, self.follower, lead=lead, tip_ki=tip_ki,
+                                   tip_beta=tip_beta)
+
+    def reset(self) -> None:
+        self.term.reset()
+
+    def correction(self, physics, feed: float, reference: np.ndarray) -> np.ndarray:
+        return self.term(physics, feed, reference)
+
+
 class AimedTerm:
     """The aimed peer's correction, its one home (also the base of
     ``action_mode="residual_full", residual_base="aimed"``; module docstring): the free
@@ -620,7 +687,7 @@ class AimedPeer(PeerPolicy):
 
 #: The peers by name (``agents.evaluate --model peer:<name>``).
 PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer, "retimed": RetimedPeer,
-         "aimed": AimedPeer, "tube": TubePeer, "tip": TipPeer}
+         "aimed": AimedPeer, "tube": TubePeer, "tip": TipPeer, "retimed_tip": RetimedTipPeer}
 
 
 def make_peer(name: str, env, **kwargs) -> PeerPolicy:

@@ -13,7 +13,10 @@ re-aimed from the measured sections in the guide tube); with ``residual_base="tu
 tube peer's (:class:`~cdslm_gym.envs.peers.TubePeer`: the integral peer that also holds
 the sections in the guide tube straight; ``command_tube=True``); with ``residual_base="tip"``
 the tip peer's (:class:`~cdslm_gym.envs.peers.TipPeer`: the tube peer with its setpoints
-shifted by an integral of the tip's error; ``command_tube=True``). The analytic command and the
+shifted by an integral of the tip's error; ``command_tube=True``); with
+``residual_base="retimed_tip"`` the retimed-tip peer's
+(:class:`~cdslm_gym.envs.peers.RetimedTipPeer`: the retimed peer's commands shifted by an
+integral of the tip's error). The analytic command and the
 learned correction stay two named terms, ``info["baseline_action"]`` and
 ``info["residual"]``, whose sum is the command, so that a zero correction is the baseline
 to the bit and both can be logged apart.
@@ -33,6 +36,7 @@ from cdslm_gym.envs.peers import (
     AimedTerm,
     IntegralTerm,
     RetimedTerm,
+    RetimedTipTerm,
     TipTubeTerm,
     closed_loop_action,
 )
@@ -52,9 +56,10 @@ class ResidualCommand:
         base: ``"exact"`` (the open-loop baseline), ``"integral"`` (the integral peer,
             gain ``ki``, per step), ``"retimed"`` (the retimed peer, its default lead) or
             ``"aimed"`` (the aimed peer, its default gain and smoothing), ``"tube"`` (the
-            tube peer, its default gains) or ``"tip"`` (the tip peer, its default gains).
+            tube peer, its default gains), ``"tip"`` (the tip peer, its default gains) or
+            ``"retimed_tip"`` (the retimed-tip peer, its defaults).
         n_joints: 2n (``"integral"``).
-        robot: the arm (``"aimed"``, ``"tip"``).
+        robot: the arm (``"retimed"``, ``"aimed"``, ``"tip"``, ``"retimed_tip"``).
         setpoint: ``residual_setpoint`` (``"integral"``, ``"tube"`` or ``"tip"``): the joint entries
             of the correction shift the setpoint the integral term tracks, by
             ``scale * clip(a, -1, 1) * max_joint_step`` rad, instead of being added to
@@ -83,6 +88,7 @@ class ResidualCommand:
                       else AimedTerm(robot, AIMED_KI, AIMED_BETA, follower) if base == "aimed"
                       else IntegralTerm(n_joints, TUBE_KI, follower, TUBE_KI) if base == "tube"
                       else TipTubeTerm(robot, follower) if base == "tip"
+                      else RetimedTipTerm(robot, follower) if base == "retimed_tip"
                       else None)
 
     def reset(self, physics) -> None:
