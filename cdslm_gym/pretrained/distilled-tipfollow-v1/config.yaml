@@ -9,7 +9,7 @@ env:
     action_mode: residual_full
     residual_scale: 0.01
     observe_body: true
-    residual_base: retimed
+    residual_base: retimed_tip
 hyperparams:
   policy: MlpPolicy
   policy_kwargs: dict(log_std_init=-3.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))
@@ -27,11 +27,11 @@ distill:
   epochs: 200
   lr: 0.001
   batch_size: 512
-  workers: 2
+  workers: 1
   reset_seeds:
-  - 200000
-  - 200599
-seed: 2
+  - 0
+  - 599
+seed: 0
 device: cpu
 n_threads: 1
 versions:
@@ -43,10 +43,10 @@ versions:
   mujoco: 4.1.0
   numpy: 2.4.6
 command: /root/.pyenv/versions/3.11.7/bin/python -m agents.distill --config configs/tipfollow_residual_v1.yaml
-  --env-kwargs residual_base:retimed --episodes 600 --rounds 2 --seed 2 --workers
-  2 --out wip-runs/s16/dist-v1-s2 --overwrite
-created: '2026-12-24T06:15:56'
+  --env-kwargs residual_base:retimed_tip --episodes 600 --rounds 2 --seed 0 --workers
+  1 --out wip-runs/s18/rt-s0
+created: '2026-12-24T10:51:56'
 status: complete
 trained_timesteps: 1500000
-wall_time_s: 416.378
+wall_time_s: 1551.107
 episodes: 1200
