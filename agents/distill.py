@@ -4,7 +4,7 @@ env, into a run folder that ``agents.evaluate`` and ``cdslm_gym.pretrained`` loa
 ::
 
     python -m agents.distill --config configs/tipfollow_residual_v1.yaml \\
-        --env-kwargs residual_base:retimed --episodes 600 --rounds 2 --seed 0 \\
+        --env-kwargs residual_base:retimed_tip --episodes 600 --rounds 2 --seed 0 \\
         --out runs/distill-v1
 
 Why not PPO alone: in the nominal physics what is left of the best scripted peer's error
@@ -365,7 +365,7 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
 
 EPILOG = """examples:
   python -m agents.distill --config configs/tipfollow_residual_v1.yaml \\
-      --env-kwargs residual_base:retimed --episodes 600 --rounds 2 --seed 0 \\
+      --env-kwargs residual_base:retimed_tip --episodes 600 --rounds 2 --seed 0 \\
       --out runs/distill-v1
   python -m agents.evaluate --model runs/distill-v1 --suite heldout
 

@@ -24,7 +24,8 @@ first episode's arm and tip trajectory against the path, one panel per method) a
 On the command line, beside the baseline, the closed-loop scripted peers of
 :mod:`cdslm_gym.envs.peers` (:data:`~agents.methods.DEFAULT_PEERS`: ``peer (integral)``,
 ``peer (compensated)``, ``peer (retimed)``, ``peer (aimed)``, ``peer (tube)``,
-``peer (tip)``; ``--no-peers`` skips them; ``peers=`` in Python, none by default;
+``peer (tip)``, ``peer (retimed_tip)``; ``--no-peers`` skips them; ``peers=`` in Python,
+none by default;
 ``--model peer:<name>`` evaluates one alone) run on the same scenes in ``action_mode="full"``; the
 table gives every method's tip RMSE over the baseline's and over each peer's
 (``RMSE / baseline``, ...). ``--suite heldout`` runs named cases that training never draws
