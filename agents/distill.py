@@ -114,6 +114,47 @@ def _teach(seeds: Sequence[int], policy: MLPMean | None):
     return [teacher.teach(int(s), initial=policy) for s in seeds]
 
 
+def _validate(seeds: Sequence[int], policies):
+    """Each policy's closed-loop runs of ``seeds``: ``(sum of squared tip errors (m^2),
+    steps, collisions)`` per policy."""
+    teacher = _WORKER["teacher"]
+    out = []
+    for policy in policies:
+        sq, steps, hits = 0.0, 0, 0
+        for s in seeds:
+            tips, collision = teacher.rollout(int(s), policy)
+            sq, steps, hits = sq + float(np.sum(tips ** 2)), steps + len(tips), hits + collision
+        out.append((sq, steps, hits))
+    return out
+
+
+def choose_output_scale(pool, seeds: Sequence[int], weights, mean, var, scales,
+                        chunks: int) -> tuple[float, list[dict]]:
+    """The scale of the fitted policy's output (its last layer's weights and bias times
+    the scale) with the least pooled tip RMSE over the closed-loop runs of ``seeds``
+    (episodes of the training distribution that were not taught): ``(scale, rows)``, one
+    row per scale (``output_scale``, ``tip_rmse_mm``, ``collisions``); ties go to the
+    larger scale."""
+    policies = [MLPMean(_scaled(weights, a), mean, var) for a in scales]
+    parts = [list(p) for p in np.array_split(np.asarray(seeds), chunks) if len(p)]
+    results = ([_validate(p, policies) for p in parts] if pool is None else
+               [f.result() for f in [pool.submit(_validate, p, policies) for p in parts]])
+    rows = []
+    for k, a in enumerate(scales):
+        sq = sum(r[k][0] for r in results)
+        steps = sum(r[k][1] for r in results)
+        rows.append({"output_scale": float(a), "tip_rmse_mm": 1e3 * float(np.sqrt(sq / steps)),
+                     "collisions": int(sum(r[k][2] for r in results))})
+    best = min(rows, key=lambda r: (r["collisions"], r["tip_rmse_mm"], -r["output_scale"]))
+    return best["output_scale"], rows
+
+
+def _scaled(weights, scale: float):
+    """``weights`` with the last layer's weight and bias times ``scale``."""
+    w, b = weights[-1]
+    return [*weights[:-1], (w * np.float32(scale), b * np.float32(scale))]
+
+
 def _demonstrate(pool, seeds: Sequence[int], policy, chunks: int, progress=None):
     """The demonstrations of ``seeds`` in order; ``progress(done, total)`` after each part."""
     parts = [list(p) for p in np.array_split(np.asarray(seeds), chunks) if len(p)]
@@ -236,6 +277,7 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
             iterations: int = 10, gain: float = 0.2, net_arch: Sequence[int] = (64, 64),
             epochs: int = 200, lr: float = 1e-3, batch_size: int = 512, seed: int = 0,
             workers: int | None = None, out=None, overwrite: bool = False,
+            output_scales: Sequence[float] | None = None, validation_episodes: int = 16,
             verbose: bool = True) -> Path:
     """Distil the ILC teacher into a policy (module docstring); return the run folder.
 
@@ -252,6 +294,14 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
         workers: teaching processes (default: the CPU count; 1: in this process).
         out: run folder (default ``runs/distill-<env>-seed<seed>-<time>``); written into
             ``<out>.incomplete/`` and moved into place when saved.
+        output_scales: candidate scales of the final policy's output, each in (0, 2], or
+            None (the fit as it is). The policy keeps the one with the least tip RMSE
+            (:func:`choose_output_scale`) over ``validation_episodes`` (1 to 50,000)
+            closed-loop episodes of the training distribution that are never taught
+            (reset seeds ``seed * 100000 + 50000 + i``; ``episodes`` at most 50,000):
+            where the fit explains little of the teacher's corrections (the randomized
+            physics: validation R^2 about 0.4), its full output on top of a closed-loop
+            base overshoots, and a smaller one is better (docs/results.md).
 
     Every argument is checked before any work (a ValueError / TypeError naming it).
     """
@@ -272,6 +322,16 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
     if workers is None:
         workers = os.cpu_count() or 1
     workers = _check("workers", workers, 1, 256)
+    if output_scales is not None:
+        output_scales = [_check(f"output_scales[{i}]", a, 0.0, 2.0, float)
+                         for i, a in enumerate(output_scales)]
+        if not output_scales:
+            raise ValueError("output_scales must name at least one scale (or be None)")
+        validation_episodes = _check("validation_episodes", validation_episodes, 1,
+                                     SEED_STRIDE // 2)
+        if episodes > SEED_STRIDE // 2:
+            raise ValueError(f"episodes must be at most {SEED_STRIDE // 2} with "
+                             f"output_scales (the validation seeds follow), got {episodes}")
     setup = resolve_env(env_id, config=config, env_kwargs=env_kwargs, backend=backend)
     kw = setup.env_kwargs
     if kw.get("action_mode") != "residual_full":
@@ -294,7 +354,8 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
         "distill": {"episodes": episodes, "rounds": rounds, "iterations": iterations,
                     "gain": gain, "net_arch": list(net_arch), "epochs": epochs, "lr": lr,
                     "batch_size": batch_size, "workers": workers,
-                    "reset_seeds": [seed * SEED_STRIDE, seed * SEED_STRIDE + episodes - 1]},
+                    "reset_seeds": [seed * SEED_STRIDE, seed * SEED_STRIDE + episodes - 1],
+                    "output_scales": output_scales},
         "seed": seed, "device": "cpu", "n_threads": 1, "versions": versions(),
         "command": shlex.join(sys.orig_argv),
         "created": _dt.datetime.now().isoformat(timespec="seconds"), "status": "running",
@@ -344,6 +405,26 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
                       f"{row['teacher_best_rmse_mm']:.4f} mm over {len(demos)} episodes; "
                       f"fit on {len(obs)} pairs, validation R^2 {fig['val_r2']:.3f} "
                       f"({row['wall_time_s']:.0f} s)", flush=True)
+        if output_scales is not None:
+            t0 = time.perf_counter()
+            start = seed * SEED_STRIDE + SEED_STRIDE // 2
+            val_seeds = range(start, start + validation_episodes)
+            scale, scale_rows = choose_output_scale(
+                pool, val_seeds, weights, mean, var, output_scales,
+                min(validation_episodes, workers))
+            weights = _scaled(weights, scale)
+            record["distill"].update(output_scale=scale, validation_seeds=[
+                val_seeds[0], val_seeds[-1]], validation=scale_rows)
+            with open(staging / "output_scale.csv", "w", newline="") as fh:
+                w = csv.DictWriter(fh, fieldnames=("output_scale", "tip_rmse_mm",
+                                                   "collisions"))
+                w.writeheader()
+                w.writerows(scale_rows)
+            if verbose:
+                table = ", ".join(f"{r['output_scale']:g}: {r['tip_rmse_mm']:.4f} mm"
+                                  for r in scale_rows)
+                print(f"output scale {scale:g} of {table} over {validation_episodes} "
+                      f"validation episodes ({time.perf_counter() - t0:.0f} s)", flush=True)
         _write_model(staging, setup, weights, mean, var, len(obs), net_arch, seed)
         with open(staging / "distill.csv", "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
@@ -393,6 +474,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--workers", type=int, help="teaching processes (default: CPU count)")
     ap.add_argument("--out", help="run folder (default runs/distill-<env>-seed<S>-<time>)")
     ap.add_argument("--overwrite", action="store_true", help="replace the run in --out")
+    ap.add_argument("--output-scales", type=float, nargs="+", metavar="A",
+                    help="candidate scales of the final policy's output, each in (0, 2]: "
+                         "it keeps the best over --validation-episodes untaught episodes "
+                         "(default: none, the fit as it is)")
+    ap.add_argument("--validation-episodes", type=int, default=16,
+                    help="episodes that choose among --output-scales")
     add_debug_flag(ap)
     return ap
 
@@ -406,7 +493,9 @@ def main(argv: list[str] | None = None) -> int:
                       episodes=args.episodes, rounds=args.rounds, iterations=args.iterations,
                       gain=args.gain, net_arch=args.net_arch, epochs=args.epochs, lr=args.lr,
                       batch_size=args.batch_size, seed=args.seed, workers=args.workers,
-                      out=args.out, overwrite=args.overwrite)
+                      out=args.out, overwrite=args.overwrite,
+                      output_scales=args.output_scales,
+                      validation_episodes=args.validation_episodes)
         cfg = load_run_config(run)
         print(f"distilled a policy for {cfg['env']['env_id']} from "
               f"{cfg['trained_timesteps']} env steps in {cfg['wall_time_s']:.1f} s")

@@ -74,6 +74,38 @@ def test_a_distilled_run_is_a_policy_that_evaluate_loads(tmp_path):
         obs, *_ = env.step(a)
 
 
+def test_the_output_scale_is_the_best_on_untaught_episodes(tmp_path):
+    """--output-scales: the run keeps the scale with the least pooled tip RMSE over the
+    validation episodes (reset seeds seed * 100000 + 50000 + i, never taught), and the
+    saved policy's own closed-loop runs of those episodes give that scale's row again."""
+    out = tmp_path / "run"
+    assert dl.main(["--config", dl_config(), "--env-kwargs", *KW, "--episodes", "2",
+                    "--rounds", "1", "--iterations", "2", "--epochs", "3", "--workers", "1",
+                    "--net-arch", "16", "--seed", "2", "--output-scales", "0.5", "1",
+                    "2", "--validation-episodes", "2", "--out", str(out)]) == 0
+    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    d = cfg["distill"]
+    assert d["validation_seeds"] == [250_000, 250_001] and d["output_scales"] == [0.5, 1, 2]
+    rows = list(csv.DictReader(open(out / "output_scale.csv")))
+    assert [float(r["output_scale"]) for r in rows] == [0.5, 1.0, 2.0]
+    rmse = {float(r["output_scale"]): float(r["tip_rmse_mm"]) for r in rows}
+    assert d["output_scale"] == min(rmse, key=rmse.get)
+    assert len(set(rmse.values())) == 3  # the scales did change the runs
+    env = gym.make(cfg["env"]["env_id"], **cfg["env"]["env_kwargs"])
+    predict = agent_method(load_agent(out)).bind(env)
+    sq = []
+    for seed in (250_000, 250_001):
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            a = np.zeros(15, np.float32)
+            a[1:] = np.clip(np.asarray(predict(obs), np.float32)[1:], -1, 1)
+            obs, _, term, trunc, info = env.step(a)
+            sq.append(info["tip_error"] ** 2)
+            done = term or trunc
+    assert 1e3 * np.sqrt(np.mean(sq)) == pytest.approx(rmse[d["output_scale"]], rel=1e-4)
+
+
 def dl_config():
     from pathlib import Path
 
@@ -90,6 +122,11 @@ def dl_config():
     (dict(net_arch=()), "net_arch"),
     (dict(net_arch=(64, 0)), r"net_arch\[1\]"),
     (dict(workers=0), "workers"),
+    (dict(output_scales=[0.5, 0.0]), r"output_scales\[1\]"),
+    (dict(output_scales=[2.5]), r"output_scales\[0\]"),
+    (dict(output_scales=[]), "at least one scale"),
+    (dict(output_scales=[1.0], validation_episodes=0), "validation_episodes"),
+    (dict(output_scales=[1.0], episodes=60_000), "at most 50000"),
 ])
 def test_bad_arguments_are_refused_before_any_work(tmp_path, kwargs, match):
     out = tmp_path / "run"

@@ -68,6 +68,18 @@ def test_an_initial_policy_starts_the_table(env):
     assert push.rmse[0] != zero.rmse[0]
 
 
+def test_a_rollout_is_the_policys_own_run(env):
+    """rollout(seed, predict): the closed-loop run teach() starts from (its first figure),
+    the feed's entry held at 0 whatever the policy says."""
+    teacher = ILCTeacher(env, iterations=1)
+    push = teacher.teach(0, initial=lambda obs: np.full(15, 0.5))
+    tips, collision = teacher.rollout(0, lambda obs: np.full(15, 0.5))
+    assert not collision and len(tips) == len(push.actions)
+    assert float(np.sqrt(np.mean(tips ** 2))) == push.rmse[0]
+    with pytest.raises(ValueError, match="seed"):
+        teacher.rollout(-1, lambda obs: np.zeros(15))
+
+
 def test_the_teacher_refuses_what_it_cannot_teach(env):
     with pytest.raises(ValueError, match="action_mode='residual_full'"):
         ILCTeacher(gym.make(TIP, action_mode="full"))

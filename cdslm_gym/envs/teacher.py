@@ -110,6 +110,14 @@ class ILCTeacher:
         return (np.array(observations), np.array(actions), np.array(tips), np.array(steps),
                 collision)
 
+    def rollout(self, seed: int, predict) -> tuple[np.ndarray, bool]:
+        """The closed-loop run of ``predict(obs) -> action`` on the episode of reset seed
+        ``seed`` (the feed's entry set to 0, as in :meth:`teach`'s first run): ``(tip
+        errors (T,) m, collision)``."""
+        seed = check_int("seed", seed, low=0)
+        _, _, tips, _, collision = self._run(seed, None, predict, update=False)
+        return tips, collision
+
     def teach(self, seed: int, initial=None) -> Demonstration:
         """The demonstration of the episode of reset seed ``seed``; ``initial``: a
         ``predict(obs) -> action`` run closed loop in the first run (its actions, the
