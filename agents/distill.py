@@ -131,10 +131,10 @@ def _validate(seeds: Sequence[int], policies):
 def choose_output_scale(pool, seeds: Sequence[int], weights, mean, var, scales,
                         chunks: int) -> tuple[float, list[dict]]:
     """The scale of the fitted policy's output (its last layer's weights and bias times
-    the scale) with the least pooled tip RMSE over the closed-loop runs of ``seeds``
-    (episodes of the training distribution that were not taught): ``(scale, rows)``, one
-    row per scale (``output_scale``, ``tip_rmse_mm``, ``collisions``); ties go to the
-    larger scale."""
+    the scale) with the fewest collisions, then the least pooled tip RMSE, over the
+    closed-loop runs of ``seeds`` (episodes of the training distribution that were not
+    taught): ``(scale, rows)``, one row per scale (``output_scale``, ``tip_rmse_mm``,
+    ``collisions``); ties go to the larger scale."""
     policies = [MLPMean(_scaled(weights, a), mean, var) for a in scales]
     parts = [list(p) for p in np.array_split(np.asarray(seeds), chunks) if len(p)]
     results = ([_validate(p, policies) for p in parts] if pool is None else

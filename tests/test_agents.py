@@ -198,7 +198,7 @@ def test_cli_compare_and_baseline_only(tmp_path, ppo_run, capsys):
     printed = capsys.readouterr().out
     assert "baseline (yardstick)" in printed and f"ppo ({ppo_run.name}) #2" in printed
     with open(out / "metrics.csv") as fh:
-        assert len(list(csv.DictReader(fh))) == 10  # 2 models, 2 baselines, 6 peers
+        assert len(list(csv.DictReader(fh))) == 11  # 2 models, 2 baselines, 7 peers
     out = tmp_path / "base"
     assert ev.main(["--model", "baseline", "--config", str(KINEMATIC), "--env-kwargs",
                     "max_feed:0.12", "--episodes", "1", "--out", str(out)]) == 0

@@ -112,7 +112,6 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   ``ki`` 0.1 and 0.79x / 1.09x at 0.05 (integrating the nominal physics' lag, which
   changes sign along the path, overshoots it); ``beta`` 0.3: 0.78x / 0.99x. Zero in the
   kinematic backend (its tip is the exact solution's).
-
 * :class:`RetimedTipPeer` (``"retimed_tip"``): the retimed peer with its commands
   shifted by the tip peer's integral of the tip's error (:class:`TipTerm`, the D-H
   Jacobian's damped least-squares step), added to the command directly: the retimed peer
@@ -127,6 +126,7 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
   ``tip_beta`` 0.5 / 0.3 (at 0.03 / 0.05): 0.980 / 0.988. Little on those episodes; on
   strongly bent paths, where the drive leaves a lasting error at large joint angles, more
   (docs/results.md). Zero in the kinematic backend (it is the retimed peer's there).
+
 None reads the path ahead of the reference beyond what the baseline reads; all read the
 env's state (feed, path, commanded angles) as the baseline does.
 """
