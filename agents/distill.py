@@ -114,6 +114,11 @@ def _teach(seeds: Sequence[int], policy: MLPMean | None):
     return [teacher.teach(int(s), initial=policy) for s in seeds]
 
 
+def _parts(seeds: Sequence[int], chunks: int) -> list[list[int]]:
+    """``seeds`` in at most ``chunks`` consecutive non-empty parts (one task each)."""
+    return [list(p) for p in np.array_split(np.asarray(seeds), chunks) if len(p)]
+
+
 def _validate(seeds: Sequence[int], policies):
     """Each policy's closed-loop runs of ``seeds``: ``(sum of squared tip errors (m^2),
     steps, collisions)`` per policy."""
@@ -136,7 +141,7 @@ def choose_output_scale(pool, seeds: Sequence[int], weights, mean, var, scales,
     taught): ``(scale, rows)``, one row per scale (``output_scale``, ``tip_rmse_mm``,
     ``collisions``); ties go to the larger scale."""
     policies = [MLPMean(_scaled(weights, a), mean, var) for a in scales]
-    parts = [list(p) for p in np.array_split(np.asarray(seeds), chunks) if len(p)]
+    parts = _parts(seeds, chunks)
     results = ([_validate(p, policies) for p in parts] if pool is None else
                [f.result() for f in [pool.submit(_validate, p, policies) for p in parts]])
     rows = []
@@ -157,7 +162,7 @@ def _scaled(weights, scale: float):
 
 def _demonstrate(pool, seeds: Sequence[int], policy, chunks: int, progress=None):
     """The demonstrations of ``seeds`` in order; ``progress(done, total)`` after each part."""
-    parts = [list(p) for p in np.array_split(np.asarray(seeds), chunks) if len(p)]
+    parts = _parts(seeds, chunks)
     total, done, out = len(seeds), 0, {}
     if pool is None:
         for i, part in enumerate(parts):
