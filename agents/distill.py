@@ -53,6 +53,7 @@ if not __package__:  # run as a file: make the package importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from agents.common import EnvSetup, parse_key_values, resolve_env, versions
+from agents.report import write_csv
 from agents.runfolder import RunStage, load_run_config, save_vecnormalize, write_run_config
 from cdslm_gym.tools.cliutil import HelpFormatter, add_debug_flag, guarded_main, plain
 
@@ -420,11 +421,7 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
             weights = _scaled(weights, scale)
             record["distill"].update(output_scale=scale, validation_seeds=[
                 val_seeds[0], val_seeds[-1]], validation=scale_rows)
-            with open(staging / "output_scale.csv", "w", newline="") as fh:
-                w = csv.DictWriter(fh, fieldnames=("output_scale", "tip_rmse_mm",
-                                                   "collisions"))
-                w.writeheader()
-                w.writerows(scale_rows)
+            write_csv(staging / "output_scale.csv", scale_rows)
             if verbose:
                 table = ", ".join(f"{r['output_scale']:g}: {r['tip_rmse_mm']:.4f} mm"
                                   for r in scale_rows)
