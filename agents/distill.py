@@ -1,11 +1,14 @@
-"""Distil an iterative-learning-control teacher into an SB3 policy (DAgger) for a residual
-env, into a run folder that ``agents.evaluate`` and ``cdslm_gym.pretrained`` load.
+"""Distil a teacher (iterative learning control, or a model-predictive search on the
+simulator's state) into an SB3 policy (DAgger) for a residual env, into a run folder that
+``agents.evaluate`` and ``cdslm_gym.pretrained`` load.
 
 ::
 
     python -m agents.distill --config configs/tipfollow_residual_v1.yaml \\
         --env-kwargs residual_base:retimed_tip --episodes 600 --rounds 2 --seed 0 \\
         --out runs/distill-v1
+    python -m agents.distill --config configs/tipfollow_residual_v0.yaml --teacher mpc \\
+        --episodes 600 --rounds 2 --seed 0 --out runs/distill-v0-mpc
 
 Why not PPO alone: in the nominal physics what is left of the best scripted peer's error
 (0.16 mm on the held-out suite) is a few hundredths of the reward's per-step level, and a
@@ -29,6 +32,18 @@ observations normalised by the data's mean and variance (written as the run's
 keeps the feed). The run folder is a PPO run's (``model.zip``, ``vecnormalize.npz``,
 ``config.yaml`` with ``method: distilled`` and ``trained_timesteps`` the env steps that all
 teacher runs took) plus ``distill.csv`` (per round: the teacher's and the fit's figures).
+
+**The MPC teacher** (``--teacher mpc``, :class:`~cdslm_gym.envs.teacher.MPCTeacher`)
+labels states, not episodes: in each episode's run (round 0 its own corrections, later
+rounds the policy's actions) every state gets the correction of a cross-entropy search
+that runs each candidate two control periods ahead on a copy of the simulator's state
+(:mod:`cdslm_gym.envs.mpc`). It needs a base it can run ahead (``residual_base`` integral
+or exact). Its look-aheads are simulator periods outside ``trained_timesteps`` (the env
+steps of the runs); ``config.yaml`` records them as ``distill.lookahead_periods``. For the
+v0 pair drive, whose error is the joints' swing in the drive's play (docs/results.md), the
+search sees where in its play each joint sits and the ILC update cannot; the policy is
+asked what of that its observation shows. ``distill.csv``'s teacher columns then hold the
+run's own tip RMSE (the teacher's in round 0, the policy's after).
 
 Repeatability: the same seed, arguments, torch build and machine give the same run.
 """
@@ -103,11 +118,19 @@ class MLPMean:
 _WORKER: dict = {}
 
 
-def _worker_init(setup: EnvSetup, iterations: int, gain: float) -> None:
-    from cdslm_gym.envs.teacher import ILCTeacher
+def _make_teacher(setup: EnvSetup, teacher: str, teacher_kwargs: Mapping):
+    from cdslm_gym.envs.teacher import TEACHERS
 
     env = setup.make()
-    _WORKER["teacher"] = ILCTeacher(env, iterations=iterations, gain=gain)
+    try:
+        return TEACHERS[teacher](env, **teacher_kwargs)
+    except BaseException:
+        env.close()
+        raise
+
+
+def _worker_init(setup: EnvSetup, teacher: str, teacher_kwargs: Mapping) -> None:
+    _WORKER["teacher"] = _make_teacher(setup, teacher, teacher_kwargs)
 
 
 def _teach(seeds: Sequence[int], policy: MLPMean | None):
@@ -284,16 +307,23 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
             epochs: int = 200, lr: float = 1e-3, batch_size: int = 512, seed: int = 0,
             workers: int | None = None, out=None, overwrite: bool = False,
             output_scales: Sequence[float] | None = None, validation_episodes: int = 16,
+            teacher: str = "ilc", teacher_kwargs: Mapping | None = None,
             verbose: bool = True) -> Path:
-    """Distil the ILC teacher into a policy (module docstring); return the run folder.
+    """Distil a teacher into a policy (module docstring); return the run folder.
 
     Args:
         env_id, config, env_kwargs, backend: the env, as ``agents.train`` takes it; it
             must be in ``action_mode="residual_full"`` with the mujoco backend.
         episodes: training episodes taught per round, 1 to 100,000.
         rounds: teaching rounds, 1 to 20 (1: behaviour cloning of the teacher on the base).
-        iterations, gain: the teacher's runs per episode and update gain
+        iterations, gain: the ILC teacher's runs per episode and update gain
             (:class:`~cdslm_gym.envs.teacher.ILCTeacher`).
+        teacher: ``"ilc"`` (:class:`~cdslm_gym.envs.teacher.ILCTeacher`) or ``"mpc"``
+            (:class:`~cdslm_gym.envs.teacher.MPCTeacher`: labels every visited state with
+            a model-predictive search on the simulator's state; ``residual_base="exact"``).
+        teacher_kwargs: the MPC teacher's search arguments
+            (:class:`~cdslm_gym.envs.mpc.MPCSearch`: ``horizon``, ``candidates``,
+            ``iterations``, ``sigma``, ``decay``, ``seed``); none for ``"ilc"``.
         net_arch: the actor's hidden widths (each 1 to 4096).
         epochs, lr, batch_size: the fit's Adam epochs, step size and minibatch.
         seed: 0 to 99; the reset seeds taught are ``seed * 100000 + i``.
@@ -338,6 +368,16 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
         if episodes > SEED_STRIDE // 2:
             raise ValueError(f"episodes must be at most {SEED_STRIDE // 2} with "
                              f"output_scales (the validation seeds follow), got {episodes}")
+    from cdslm_gym.envs.teacher import TEACHERS
+
+    if teacher not in TEACHERS:
+        raise ValueError(f"teacher must be one of {sorted(TEACHERS)}, got {teacher!r}")
+    teacher_kwargs = dict(teacher_kwargs or {})
+    if teacher == "ilc":
+        if teacher_kwargs:
+            raise ValueError("teacher_kwargs are the MPC teacher's; the ILC teacher takes "
+                             f"iterations and gain, got {sorted(teacher_kwargs)}")
+        teacher_kwargs = {"iterations": iterations, "gain": gain}
     setup = resolve_env(env_id, config=config, env_kwargs=env_kwargs, backend=backend)
     kw = setup.env_kwargs
     if kw.get("action_mode") != "residual_full":
@@ -346,6 +386,11 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
                          f"{kw.get('action_mode', 'terminal')!r}")
     if kw.get("backend", "mujoco") != "mujoco":
         raise ValueError(f"the teacher needs the mujoco backend, got {kw.get('backend')!r}")
+    probe = _make_teacher(setup, teacher, teacher_kwargs)  # every teacher argument checked
+    periods = (probe.search.horizon * (probe.search.candidates * probe.search.iterations + 1)
+               if teacher == "mpc" else 0)
+    probe.env.close()
+    del probe
     stem = setup.env_id.split("/")[-1].lower()
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(out) if out is not None else \
@@ -357,7 +402,8 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
                         f"dict(log_std_init={LOG_STD}, net_arch=dict(pi={list(net_arch)}, "
                         f"vf={list(net_arch)}))"},
         "normalize": {"norm_obs": True, "norm_reward": False},
-        "distill": {"episodes": episodes, "rounds": rounds, "iterations": iterations,
+        "distill": {"teacher": teacher, "teacher_kwargs": teacher_kwargs,
+                    "episodes": episodes, "rounds": rounds, "iterations": iterations,
                     "gain": gain, "net_arch": list(net_arch), "epochs": epochs, "lr": lr,
                     "batch_size": batch_size, "workers": workers,
                     "reset_seeds": [seed * SEED_STRIDE, seed * SEED_STRIDE + episodes - 1],
@@ -375,9 +421,9 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
         if workers > 1:
             pool = cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"),
                                           initializer=_worker_init,
-                                          initargs=(setup, iterations, gain))
+                                          initargs=(setup, teacher, teacher_kwargs))
         else:
-            _worker_init(setup, iterations, gain)
+            _worker_init(setup, teacher, teacher_kwargs)
         data, rows, policy, env_steps = [], [], None, 0
         for r in range(rounds):
             t0 = time.perf_counter()
@@ -432,6 +478,8 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
             w = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
             w.writeheader()
             w.writerows(rows)
+        if periods:  # the MPC teacher's look-aheads: simulator periods, not env steps
+            record["distill"]["lookahead_periods"] = int(env_steps * periods)
         record.update(trained_timesteps=int(env_steps), status="complete",
                       wall_time_s=round(time.perf_counter() - started, 3),
                       episodes=int(episodes * rounds))
@@ -465,8 +513,16 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--backend", choices=("mujoco", "kinematic"), help="simulation backend")
     ap.add_argument("--episodes", type=int, default=600, help="episodes taught per round")
     ap.add_argument("--rounds", type=int, default=2, help="teaching rounds (DAgger)")
-    ap.add_argument("--iterations", type=int, default=10, help="teacher runs per episode")
-    ap.add_argument("--gain", type=float, default=0.2, help="teacher update gain, (0, 2]")
+    ap.add_argument("--teacher", choices=("ilc", "mpc"), default="ilc",
+                    help="ilc: iterative learning control on each episode; mpc: a "
+                    "model-predictive search on the simulator's state labels every "
+                    "visited state (residual_base:exact)")
+    ap.add_argument("--iterations", type=int, default=10,
+                    help="ILC teacher runs per episode")
+    ap.add_argument("--gain", type=float, default=0.2, help="ILC teacher update gain, (0, 2]")
+    ap.add_argument("--teacher-kwargs", nargs="+", default=[], metavar="KEY:VALUE",
+                    help="the MPC teacher's search, e.g. horizon:2 candidates:24 "
+                    "iterations:2 sigma:0.15 (cdslm_gym.envs.mpc.MPCSearch)")
     ap.add_argument("--net-arch", type=int, nargs="+", default=[64, 64], metavar="WIDTH",
                     help="the actor's hidden layers")
     ap.add_argument("--epochs", type=int, default=200, help="fit epochs per round")
@@ -497,7 +553,9 @@ def main(argv: list[str] | None = None) -> int:
                       batch_size=args.batch_size, seed=args.seed, workers=args.workers,
                       out=args.out, overwrite=args.overwrite,
                       output_scales=args.output_scales,
-                      validation_episodes=args.validation_episodes)
+                      validation_episodes=args.validation_episodes,
+                      teacher=args.teacher,
+                      teacher_kwargs=parse_key_values(args.teacher_kwargs))
         cfg = load_run_config(run)
         print(f"distilled a policy for {cfg['env']['env_id']} from "
               f"{cfg['trained_timesteps']} env steps in {cfg['wall_time_s']:.1f} s")

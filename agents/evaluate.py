@@ -481,7 +481,9 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=HelpFormatter, epilog=EPILOG)
     ap.add_argument("--model", default="baseline",
                     help="run folder of agents.train, a model .zip, 'baseline', or "
-                    f"'peer:<name>' ({', '.join(PEERS)}), or 'pretrained:<name>' "
+                    f"'peer:<name>' ({', '.join(PEERS)}), of which peer:mpc plans on the "
+                    "simulator's whole state (a privileged ceiling, not among the default "
+                    "peers), or 'pretrained:<name>' "
                     "(a policy shipped in cdslm_gym.pretrained: python -m cdslm_gym.pretrained "
                     "list)")
     add_common_args(ap)

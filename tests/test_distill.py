@@ -106,6 +106,23 @@ def test_the_output_scale_is_the_best_on_untaught_episodes(tmp_path):
     assert 1e3 * np.sqrt(np.mean(sq)) == pytest.approx(rmse[d["output_scale"]], rel=1e-4)
 
 
+def test_the_mpc_teacher_distils_into_a_run(tmp_path):
+    out = tmp_path / "run"
+    v0 = str(__import__("pathlib").Path(dl_config()).parent / "tipfollow_residual_v0.yaml")
+    assert dl.main(["--config", v0, "--teacher", "mpc", "--teacher-kwargs", "candidates:4",
+                    "iterations:1", "--episodes", "2", "--rounds", "1", "--epochs", "2",
+                    "--workers", "1", "--net-arch", "8", "--seed", "2", "--out",
+                    str(out)]) == 0
+    cfg = yaml.safe_load((out / "config.yaml").read_text())
+    assert cfg["distill"]["teacher"] == "mpc"
+    assert cfg["distill"]["teacher_kwargs"] == {"candidates": 4, "iterations": 1}
+    # each step's look-ahead: horizon 2 x (4 candidates x 1 iteration + the zero one)
+    assert cfg["distill"]["lookahead_periods"] == 10 * cfg["trained_timesteps"]
+    rows = list(csv.DictReader(open(out / "distill.csv")))
+    assert int(rows[0]["env_steps"]) == cfg["trained_timesteps"] > 0
+    assert load_agent(out).name == "distilled (run)"
+
+
 def dl_config():
     from pathlib import Path
 
@@ -115,6 +132,11 @@ def dl_config():
 @pytest.mark.parametrize("kwargs, match", [
     (dict(env_kwargs={"action_mode": "full"}), "action_mode must be 'residual_full'"),
     (dict(backend="kinematic"), "mujoco backend"),
+    (dict(teacher="pid"), "teacher must be one of"),
+    (dict(teacher_kwargs={"horizon": 2}), "teacher_kwargs are the MPC teacher's"),
+    (dict(teacher="mpc"), "residual_base='integral' or 'exact'"),
+    (dict(teacher="mpc", env_kwargs={"residual_base": "exact"}, teacher_kwargs={
+        "horizon": 0}), "horizon"),
     (dict(seed=100), "seed"),
     (dict(episodes=0), "episodes"),
     (dict(rounds=21), "rounds"),

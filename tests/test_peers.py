@@ -12,6 +12,9 @@ from cdslm_gym.envs import PEERS, IntegralPeer, make_peer
 from cdslm_gym.envs.baseline import YardstickPolicy
 
 TIP = "cdslm_gym/TipFollow-v0"
+#: the peers that act from what the observation offers ("mpc" plans on the simulator's
+#: state and refuses the kinematic backend: tests/test_mpc.py)
+OBSERVING = sorted(set(PEERS) - {"mpc"})
 
 
 def rollout(env, policy, seed=0):
@@ -26,7 +29,7 @@ def rollout(env, policy, seed=0):
     return np.array(actions), np.array(errors)
 
 
-@pytest.mark.parametrize("name", sorted(PEERS))
+@pytest.mark.parametrize("name", OBSERVING)
 def test_peer_is_the_exact_baseline_without_error(name):
     full = gym.make(TIP, backend="kinematic", **PEERS[name].env_kwargs)
     base_actions, base_errors = rollout(full, YardstickPolicy(full))
@@ -43,7 +46,7 @@ def test_peer_is_the_exact_baseline_without_error(name):
         assert np.abs(peer.integral).max() < 1e-15  # nothing to integrate
 
 
-@pytest.mark.parametrize("name", sorted(PEERS))
+@pytest.mark.parametrize("name", OBSERVING)
 def test_peer_improves_on_the_open_loop_baseline_in_the_physics(name):
     path = random_smooth_path(np.random.default_rng(1))  # a training path (gains tuned here)
     base = gym.make(TIP, path=path)

@@ -51,18 +51,21 @@ def baseline_follower(physics, method: str = "exact", *, spacing: float = 1e-3) 
                        check_limits=False)
 
 
-def baseline_action(physics, follower: TipFollower) -> np.ndarray:
+def baseline_action(physics, follower: TipFollower, *, feed: float | None = None,
+                    q: np.ndarray | None = None) -> np.ndarray:
     """The action (float64) that makes ``physics`` follow ``follower``'s tip-following
     (Sect. 3; a :class:`~cdslm_gym.tipfollow.TipFollower` of its path) from the current
     state: the feed advances by ``feed_step`` (halved, up to 30 times, where the
     commanded joints cannot reach the follower's angles at the new feed within
     ``max_joint_step``), and the commanded joints (the terminal pair, or all 2n) move to
-    those angles (clipped to the step)."""
+    those angles (clipped to the step). ``feed`` (m) and ``q`` ((2n,) rad): a commanded
+    state to take the action from instead of ``physics.feed`` and ``physics.q`` (a
+    planner's look-ahead, :mod:`cdslm_gym.envs.mpc`)."""
     act = physics.action
     step, max_dq = act.feed_step, act.max_joint_step
-    feed = physics.feed
+    feed = physics.feed if feed is None else feed
     target_feed = min(feed + step, physics.max_feed)
-    q_now = physics.q
+    q_now = physics.q if q is None else q
     frac = 1.0
     for _ in range(30):  # slow the feed down where one step cannot reach the angles
         f = feed + frac * (target_feed - feed)

@@ -99,6 +99,13 @@ class LearningFeatures:
         self._history = [frame] * (h + 1) if fresh else [frame] + self._history[:h]
         return np.concatenate(self._history)
 
+    @property
+    def residual_command(self):
+        """The residual modes' :class:`~cdslm_gym.envs.residual.ResidualCommand` (its
+        base, follower and scale; :meth:`~cdslm_gym.envs.residual.ResidualCommand.preview`
+        for a planner), or None in a plain mode."""
+        return self._residual
+
     def _residual_command(self, a: np.ndarray):
         """The physics stepped in a residual mode: the command is the exact baseline's
         action plus the correction (:class:`~cdslm_gym.envs.residual.ResidualCommand`).

@@ -141,6 +141,7 @@ import numpy as np
 from cdslm_gym.core.kinematics import aim_sections, tip_jacobian
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs.baseline import baseline_follower
+from cdslm_gym.envs.mpc import MPCPeer
 from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
@@ -169,14 +170,16 @@ TIP_KI, TIP_BETA, TIP_LIMIT = 0.1, 0.1, math.radians(2.0)
 RETIMED_TIP_KI, RETIMED_TIP_BETA = 0.03, 1.0
 
 
-def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
+def reference_step(physics, follower: TipFollower, *,
+                   feed: float | None = None) -> tuple[float, np.ndarray]:
     """The baseline's next feed (m) and the reference joint angles there ((2n,) rad):
     the feed advances by ``feed_step`` (to ``max_feed``), halved up to 30 times while the
     reference angles would move more than ``max_joint_step`` from those at the current
     feed (:func:`~cdslm_gym.envs.baseline.baseline_action` in ``action_mode="full"``,
-    measured against the reference instead of the command)."""
+    measured against the reference instead of the command). ``feed``: the feed to step
+    from instead of ``physics.feed`` (a planner's look-ahead)."""
     act = physics.action
-    feed = physics.feed
+    feed = physics.feed if feed is None else feed
     target = min(feed + act.feed_step, physics.max_feed)
     ref_now = follower.joint_angles(feed)
     frac = 1.0
@@ -190,23 +193,27 @@ def reference_step(physics, follower: TipFollower) -> tuple[float, np.ndarray]:
 
 
 
-def closed_loop_action(physics, follower: TipFollower, correction) -> np.ndarray:
+def closed_loop_action(physics, follower: TipFollower, correction, *,
+                       feed: float | None = None, q: np.ndarray | None = None) -> np.ndarray:
     """A peer's ``"full"``-mode action (float64) in the current state: the feed to the
     baseline's next feed ``f`` (:func:`reference_step`), every free joint to its
     reference angle there plus ``correction(physics, f, reference)`` ((2n,) rad; sections
     in the guide tube straight, or, where the env commands them (``command_tube``), at
     the correction's angle), each clipped to the step. A zero correction gives the
-    full-mode baseline's action."""
+    full-mode baseline's action. ``feed`` (m) and ``q`` ((2n,) rad): a commanded state to
+    act from instead of ``physics.feed`` and ``physics.q`` (a planner's look-ahead,
+    :mod:`cdslm_gym.envs.mpc`)."""
     act = physics.action
-    f, ref = reference_step(physics, follower)
+    feed = physics.feed if feed is None else feed
+    q = physics.q if q is None else q
+    f, ref = reference_step(physics, follower, feed=feed)
     commanded = np.repeat(physics.sim.free_sections(f), 2)
     if not physics.command_limits.hold_tube:
         commanded[:] = True
     cmd = np.where(commanded, ref + correction(physics, f, ref), 0.0)
-    df = f - physics.feed
+    df = f - feed
     a_feed = df / act.feed_step if act.allow_retraction else 2.0 * df / act.feed_step - 1.0
-    return np.concatenate([[a_feed], np.clip((cmd - physics.q) / act.max_joint_step,
-                                             -1.0, 1.0)])
+    return np.concatenate([[a_feed], np.clip((cmd - q) / act.max_joint_step, -1.0, 1.0)])
 
 class PeerPolicy:
     """A closed-loop scripted policy with SB3's ``predict`` for one Gymnasium env made
@@ -686,8 +693,11 @@ class AimedPeer(PeerPolicy):
 
 
 #: The peers by name (``agents.evaluate --model peer:<name>``).
+#: ``"mpc"`` (:class:`~cdslm_gym.envs.mpc.MPCPeer`) plans on the simulator's whole state:
+#: a privileged ceiling, not among the peers a learned policy's goals compare with.
 PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer, "retimed": RetimedPeer,
-         "aimed": AimedPeer, "tube": TubePeer, "tip": TipPeer, "retimed_tip": RetimedTipPeer}
+         "aimed": AimedPeer, "tube": TubePeer, "tip": TipPeer, "retimed_tip": RetimedTipPeer,
+         "mpc": MPCPeer}
 
 
 def make_peer(name: str, env, **kwargs) -> PeerPolicy:

@@ -113,6 +113,38 @@ class ResidualCommand:
         return closed_loop_action(physics, self.follower,
                                   lambda ph, f, ref: term(ph, f, ref, offset) + offset)
 
+    def preview(self, physics) -> tuple[np.ndarray, np.ndarray | None]:
+        """The base's plain action in the current state as :meth:`command` will take it,
+        without advancing the base's state (a planner's look, :mod:`cdslm_gym.envs.mpc`):
+        ``(action, correction)``, the correction the closed-loop base adds to the
+        reference this step ((2n,) rad, after the term's update) or None (the exact
+        base). Only the bases without a state or with the integral term alone
+        (``"exact"``, ``"integral"``) can be previewed.
+
+        Raises:
+            ValueError: another base, or the setpoint mode."""
+        if self.base not in ("exact", "integral") or self.setpoint:
+            raise ValueError(f"only the 'exact' and 'integral' bases (without "
+                             f"residual_setpoint) can be previewed, got {self.base!r}"
+                             + (" with residual_setpoint" if self.setpoint else ""))
+        term = self._term
+        if term is None:
+            return baseline_action(physics, self.follower), None
+        saved = term.integral.copy(), term.tube_integral.copy()
+        try:
+            held = []
+
+            def correction(ph, f, ref):
+                held.append(term(ph, f, ref).copy())
+                return held[-1]
+
+            if physics.feed == 0.0:
+                term.reset()
+            action = closed_loop_action(physics, self.follower, correction)
+            return action, held[0]
+        finally:
+            term.integral[:], term.tube_integral[:] = saved
+
     def command(self, physics, action: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                              np.ndarray, float, int]:
         """``(command, baseline, residual, |clipped action|^2, clipped entries)`` for the

@@ -18,7 +18,13 @@ Iteration 0 replays nothing (the base alone) or, with ``initial``, runs a policy
 loop and takes its actions as the first table: DAgger's rule, that the learner is taught
 in the states its own actions lead to (``agents.distill``).
 
-The update is not a controller an agent could run: row ``k`` moves by the error measured
+:class:`MPCTeacher` labels states instead of episodes: in the run of a policy (the
+learner's, DAgger; in the first round its own) every state gets the correction of a
+model-predictive search on the simulator's state (:mod:`cdslm_gym.envs.mpc`), in the
+residual env's action units, on the env's own base (the integral peer, or the open-loop
+exact baseline).
+
+The ILC update is not a controller an agent could run: row ``k`` moves by the error measured
 *after* step ``k`` in an earlier run of the same episode. What it gives is a target for
 supervised learning, the corrections for this episode's states; a policy fitted to many
 episodes' demonstrations (``agents.distill``) acts from the observation alone.
@@ -31,9 +37,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdslm_gym.core.validation import check_int, check_real
+from cdslm_gym.envs.mpc import MPCSearch, check_mpc_env, held_ahead
 from cdslm_gym.envs.peers import damped_tip_step, tip_error_vector
 
-__all__ = ["Demonstration", "ILCTeacher"]
+__all__ = ["Demonstration", "ILCTeacher", "MPCTeacher", "TEACHERS"]
 
 
 @dataclass(frozen=True)
@@ -141,3 +148,95 @@ class ILCTeacher:
             np.clip(table, -1.0, 1.0, out=table)
         _, it, obs, act, collision = best
         return Demonstration(seed, obs, act, tuple(rmse), it, collision, env_steps)
+
+
+class MPCTeacher:
+    """The model-predictive teacher of one residual env (module docstring,
+    :class:`~cdslm_gym.envs.mpc.MPCSearch`): :meth:`teach` runs an episode with the
+    search's corrections (or, with ``initial``, with that policy's actions: DAgger) and
+    labels every state it visits with the search's correction there, in the env's
+    residual units (``correction / residual_scale``, within +-1: the search's ``limit``
+    is ``residual_scale``, so every label is an action the policy can take). The search
+    runs on the env's own base as the env will compute it this step
+    (:meth:`~cdslm_gym.envs.residual.ResidualCommand.preview`), its later periods on the
+    exact baseline's pace with the integral base's term held.
+
+    Args:
+        env: a Gymnasium env (wrapped or not) made with ``action_mode="residual_full"``,
+            ``residual_base="integral"`` or ``"exact"`` and the mujoco backend, TipFollow.
+        **search: :class:`~cdslm_gym.envs.mpc.MPCSearch`'s keyword arguments except
+            ``limit``.
+    """
+
+    def __init__(self, env, **search):
+        u = env.unwrapped
+        mode = getattr(u, "action_mode", None)
+        if mode != "residual_full":
+            raise ValueError("the teacher corrects every joint: make its env with "
+                             f"action_mode='residual_full' (got {mode!r})")
+        base = u.action_config.residual_base
+        if base not in ("exact", "integral") or u.action_config.residual_setpoint:
+            raise ValueError("the MPC teacher runs its base ahead: make its env with "
+                             "residual_base='integral' or 'exact' (without "
+                             f"residual_setpoint), got {base!r}")
+        check_mpc_env(u)
+        if "limit" in search:
+            raise ValueError("the MPC teacher's limit is the env's residual_scale; do not "
+                             "pass limit")
+        self.env = env
+        self.scale = float(u.action_config.residual_scale)
+        self.search = MPCSearch(limit=self.scale, **search)
+
+    def _label(self, u) -> np.ndarray:
+        physics, residual = u.physics, u.residual_command
+        follower = residual.follower
+        base, corr = residual.preview(physics)
+        ahead = None if corr is None else held_ahead(physics, follower, corr)
+        d = self.search.correction(physics, follower, base, ahead)
+        return np.clip(d / self.scale, -1.0, 1.0)
+
+    def _run(self, seed: int, predict, label: bool):
+        """One run: (observations, labels (empty unless ``label``), tip errors, collision)."""
+        env, u = self.env, self.env.unwrapped
+        obs, _ = env.reset(seed=seed)
+        self.search.reset()
+        n = env.action_space.shape[0]
+        observations, labels, tips = [], [], []
+        collision = done = False
+        while not done:
+            taught = None
+            if label:
+                taught = np.zeros(n, np.float32)
+                taught[1:] = self._label(u)
+                labels.append(taught)
+            observations.append(np.asarray(obs, np.float32))
+            if predict is not None:
+                action = np.zeros(n, np.float32)
+                action[1:] = np.clip(np.asarray(predict(obs), np.float32)[1:], -1.0, 1.0)
+            else:
+                action = taught
+            obs, _, term, trunc, info = env.step(action)
+            done = term or trunc
+            tips.append(info["tip_error"])
+            collision = collision or bool(info.get("collision", False))
+        return np.array(observations), np.array(labels), np.array(tips), collision
+
+    def rollout(self, seed: int, predict) -> tuple[np.ndarray, bool]:
+        """The closed-loop run of ``predict(obs) -> action`` (feed entry set to 0) on the
+        episode of reset seed ``seed``: ``(tip errors (T,) m, collision)``."""
+        seed = check_int("seed", seed, low=0)
+        _, _, tips, collision = self._run(seed, predict, label=False)
+        return tips, collision
+
+    def teach(self, seed: int, initial=None) -> Demonstration:
+        """The demonstration of the episode of reset seed ``seed``: the states of the
+        run of ``initial`` (``predict(obs) -> action``; None: the teacher's own
+        corrections) labelled with the teacher's. ``rmse`` holds that run's tip RMSE."""
+        seed = check_int("seed", seed, low=0)
+        obs, labels, tips, collision = self._run(seed, initial, label=True)
+        rmse = float(np.sqrt(np.mean(tips ** 2)))
+        return Demonstration(seed, obs, labels, (rmse,), 0, collision, len(tips))
+
+
+#: The teachers by name (``agents.distill --teacher``).
+TEACHERS = {"ilc": ILCTeacher, "mpc": MPCTeacher}
