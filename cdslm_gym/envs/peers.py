@@ -129,6 +129,12 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
 
 None reads the path ahead of the reference beyond what the baseline reads; all read the
 env's state (feed, path, commanded angles) as the baseline does.
+
+``PEERS`` also holds ``"mpc"`` (:class:`~cdslm_gym.envs.mpc.MPCPeer`): a model-predictive
+search on the integral peer that runs its candidates ahead on the simulator's whole state.
+It is a privileged ceiling (4.62 mm on the v0 held-out suite against the integral peer's
+9.62) and the teacher of ``agents.distill --teacher mpc``, not one of the peers above
+that a learned policy's goals compare with.
 """
 
 from __future__ import annotations
