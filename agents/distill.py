@@ -499,6 +499,8 @@ EPILOG = """examples:
       --env-kwargs residual_base:retimed_tip --episodes 600 --rounds 2 --seed 0 \\
       --out runs/distill-v1
   python -m agents.evaluate --model runs/distill-v1 --suite heldout
+  python -m agents.distill --config configs/tipfollow_residual_v0.yaml --teacher mpc \\
+      --episodes 600 --rounds 2 --seed 0 --output-scales 0.5 0.75 1 --out runs/distill-v0
 
 The run is written into <out>.incomplete/ and moved to <out> when it is saved."""
 
