@@ -320,7 +320,8 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
             (:class:`~cdslm_gym.envs.teacher.ILCTeacher`).
         teacher: ``"ilc"`` (:class:`~cdslm_gym.envs.teacher.ILCTeacher`) or ``"mpc"``
             (:class:`~cdslm_gym.envs.teacher.MPCTeacher`: labels every visited state with
-            a model-predictive search on the simulator's state; ``residual_base="exact"``).
+            a model-predictive search on the simulator's state; ``residual_base``
+            ``"integral"`` or ``"exact"``).
         teacher_kwargs: the MPC teacher's search arguments
             (:class:`~cdslm_gym.envs.mpc.MPCSearch`: ``horizon``, ``candidates``,
             ``iterations``, ``sigma``, ``decay``, ``seed``); none for ``"ilc"``.
@@ -389,8 +390,9 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
     probe = _make_teacher(setup, teacher, teacher_kwargs)  # every teacher argument checked
     periods = (probe.search.horizon * (probe.search.candidates * probe.search.iterations + 1)
                if teacher == "mpc" else 0)
-    probe.env.close()
-    del probe
+    if workers > 1:  # the workers make their own; one worker teaches with this one
+        probe.env.close()
+        probe = None
     stem = setup.env_id.split("/")[-1].lower()
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = Path(out) if out is not None else \
@@ -423,7 +425,7 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
                                           initializer=_worker_init,
                                           initargs=(setup, teacher, teacher_kwargs))
         else:
-            _worker_init(setup, teacher, teacher_kwargs)
+            _WORKER["teacher"] = probe
         data, rows, policy, env_steps = [], [], None, 0
         for r in range(rounds):
             t0 = time.perf_counter()
@@ -518,7 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--teacher", choices=("ilc", "mpc"), default="ilc",
                     help="ilc: iterative learning control on each episode; mpc: a "
                     "model-predictive search on the simulator's state labels every "
-                    "visited state (residual_base:exact)")
+                    "visited state (residual_base integral or exact)")
     ap.add_argument("--iterations", type=int, default=10,
                     help="ILC teacher runs per episode")
     ap.add_argument("--gain", type=float, default=0.2, help="ILC teacher update gain, (0, 2]")

@@ -9,8 +9,8 @@ import pytest
 
 import cdslm_gym  # noqa: F401
 from cdslm_gym.envs.baseline import baseline_action, baseline_follower
-from cdslm_gym.envs.mpc import MPCPeer, MPCSearch
-from cdslm_gym.envs.peers import IntegralPeer
+from cdslm_gym.envs.mpc import MPCSearch
+from cdslm_gym.envs.peers import IntegralPeer, MPCPeer
 from cdslm_gym.envs.teacher import MPCTeacher
 
 V0 = "cdslm_gym/TipFollow-v0"

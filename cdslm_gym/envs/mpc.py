@@ -2,12 +2,12 @@
 state: a *privileged* controller (it reads what no observation offers: every joint's
 position and velocity in the drive's play, the cables' state, the water's), for two uses.
 
-* :class:`MPCPeer` (``agents.evaluate --model peer:mpc``): a ceiling of what a
-  correction on the integral peer (or the exact baseline) can do in this physics when
-  the whole state is known. It is not one of the scripted peers a learned policy is
+* :class:`~cdslm_gym.envs.peers.MPCPeer` (``agents.evaluate --model peer:mpc``): a ceiling
+  of what a correction on the integral peer (or the exact baseline) can do in this physics
+  when the whole state is known. It is not one of the scripted peers a learned policy is
   compared with (:data:`agents.methods.DEFAULT_PEERS`, each of which uses only what the
-  observation offers); it tells how much of a peer's error is left for any controller
-  to find.
+  observation offers); it tells how much of a peer's error is left for any controller to
+  find.
 * :class:`~cdslm_gym.envs.teacher.MPCTeacher`: the teacher of ``agents.distill --teacher
   mpc``, which labels every state a learner visits with the search's correction (DAgger).
 
@@ -19,14 +19,14 @@ stays the base's). A candidate ``d`` is scored by running it ``horizon`` control
 ahead on the env's own ``MjData`` (saved with :meth:`~cdslm_gym.sim.CDSLMSim.save_state`
 and restored after each candidate, to the bit): period ``h`` commands the base's action
 from the look-ahead's commanded state plus the same ``d`` (the integral base's term held
-at this step's value: :func:`held_ahead`), through the env's own command kernel
-(:func:`~cdslm_gym.envs.step_kernels.command`: the step's clip, the joint limits, the
-sections in the guide tube straight), and adds the squared distance of the tip from the
-exact follower's tip at that period's feed. The candidates are drawn by the cross-entropy
-method: ``iterations`` rounds of ``candidates`` normal draws around a mean (the last
-step's best times ``decay``, at first 0) with spread ``sigma``, refitted to the best
-eighth; the least cost found, the zero correction (the base itself) included, wins. The
-draws come from a generator restarted from ``seed`` at each episode, so a run is
+at this step's value: :func:`~cdslm_gym.envs.peers.held_ahead`), through the env's own
+command kernel (:func:`~cdslm_gym.envs.step_kernels.command`: the step's clip, the joint
+limits, the sections in the guide tube straight), and adds the squared distance of the tip
+from the exact follower's tip at that period's feed. The candidates are drawn by the
+cross-entropy method: ``iterations`` rounds of ``candidates`` normal draws around a mean
+(the last step's best times ``decay``, at first 0) with spread ``sigma``, refitted to the
+best eighth; the least cost found, the zero correction (the base itself) included, wins.
+The draws come from a generator restarted from ``seed`` at each episode, so a run is
 repeatable.
 
 Measured on TipFollow-v0 (the untensioned pair drive, 20 ms; round 2, session 20), the
@@ -54,10 +54,10 @@ import numpy as np
 
 from cdslm_gym.core.validation import check_int, check_real
 from cdslm_gym.envs import step_kernels
-from cdslm_gym.envs.baseline import baseline_action, baseline_follower
+from cdslm_gym.envs.baseline import baseline_action
 from cdslm_gym.sim import SimulationDiverged
 
-__all__ = ["MPCSearch", "MPCPeer", "check_mpc_env", "held_ahead"]
+__all__ = ["MPCSearch", "check_mpc_env"]
 
 
 def check_mpc_env(u) -> None:
@@ -179,94 +179,3 @@ class MPCSearch:
             sim.restore(state)
         self._mean = best_d * self.decay
         return best_d
-
-
-def held_ahead(physics, follower, correction: np.ndarray):
-    """The look-ahead's base for a closed-loop base whose correction is ``correction``
-    ((2n,) rad) this step: the peers' action (:func:`~cdslm_gym.envs.peers.closed_loop_action`)
-    from the look-ahead's commanded state with the correction held (its feedback cannot
-    be run ahead of the measurement)."""
-    from cdslm_gym.envs.peers import closed_loop_action
-
-    def held(ph, f, ref):
-        return correction
-
-    def ahead(feed, q):
-        return closed_loop_action(physics, follower, held, feed=feed, q=q)
-
-    return ahead
-
-
-class MPCPeer:
-    """:class:`MPCSearch` as a policy with SB3's ``predict``, for a Gymnasium env made
-    with ``action_mode="full"`` and the mujoco backend (wrapped or not): the action is
-    the base's plus the search's correction. Privileged (module docstring): not a peer of
-    the learned policies' goals.
-
-    Args:
-        env: the env.
-        base: ``"integral"`` (default: the integral peer,
-            :class:`~cdslm_gym.envs.peers.IntegralPeer`, gain ``ki``; the look-ahead holds
-            its term) or ``"exact"`` (the open-loop baseline,
-            :func:`~cdslm_gym.envs.baseline.baseline_action`).
-        ki: the integral base's gain per step, in [0, 2].
-        **search: :class:`MPCSearch`'s keyword arguments.
-    """
-
-    name = "mpc"
-    env_kwargs = {"action_mode": "full"}
-
-    def __init__(self, env, *, base: str = "integral", ki: float = 0.2, **search):
-        from cdslm_gym.envs.peers import IntegralTerm
-
-        u = env.unwrapped
-        if getattr(u, "action_mode", None) != "full":
-            raise ValueError("peer 'mpc' commands every joint: make its env with "
-                             f"action_mode='full' (got {getattr(u, 'action_mode', None)!r})")
-        if base not in ("exact", "integral"):
-            raise ValueError(f"base must be 'exact' or 'integral', got {base!r}")
-        check_mpc_env(u)
-        self.env = u
-        self.base = base
-        self.search = MPCSearch(**search)
-        self._follower = None
-        self.term = (IntegralTerm(u.robot.n_joints, ki, self.follower) if base == "integral"
-                     else None)
-
-    def follower(self):
-        """The exact follower of the env's current path (made once per path)."""
-        physics = self.env.physics
-        if self._follower is None or self._follower[0] is not physics.path:
-            self._follower = (physics.path, baseline_follower(physics))
-        return self._follower[1]
-
-    def reset(self) -> None:
-        self.search.reset()
-        if self.term is not None:
-            self.term.reset()
-
-    def action(self) -> np.ndarray:
-        """The action (float64) in the env's current state."""
-        from cdslm_gym.envs.peers import closed_loop_action, reference_step
-
-        physics = self.env.physics
-        if physics.feed == 0.0:
-            self.reset()
-        follower = self.follower()
-        if self.term is None:
-            base, ahead = baseline_action(physics, follower), None
-        else:
-            f, ref = reference_step(physics, follower)
-            corr = self.term(physics, f, ref).copy()  # the term's one update this step
-            ahead = held_ahead(physics, follower, corr)
-            base = closed_loop_action(physics, follower, lambda ph, f, ref: corr)
-        d = self.search.correction(physics, follower, base, ahead)
-        out = base.copy()
-        out[1:] += d
-        return np.clip(out, -1.0, 1.0)
-
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        """SB3's ``predict``: ``(action, state)``."""
-        if episode_start is not None and np.any(episode_start):
-            self.reset()
-        return self.action(), state

@@ -130,7 +130,7 @@ tube straight). With a zero correction a peer's action is the full-mode baseline
 None reads the path ahead of the reference beyond what the baseline reads; all read the
 env's state (feed, path, commanded angles) as the baseline does.
 
-``PEERS`` also holds ``"mpc"`` (:class:`~cdslm_gym.envs.mpc.MPCPeer`): a model-predictive
+``PEERS`` also holds ``"mpc"`` (:class:`MPCPeer`): a model-predictive
 search on the integral peer that runs its candidates ahead on the simulator's whole state.
 It is a privileged ceiling (4.62 mm on the v0 held-out suite against the integral peer's
 9.62) and the teacher of ``agents.distill --teacher mpc``, not one of the peers above
@@ -146,8 +146,8 @@ import numpy as np
 
 from cdslm_gym.core.kinematics import aim_sections, tip_jacobian
 from cdslm_gym.core.validation import check_int, check_real
-from cdslm_gym.envs.baseline import baseline_follower
-from cdslm_gym.envs.mpc import MPCPeer
+from cdslm_gym.envs.baseline import baseline_action, baseline_follower
+from cdslm_gym.envs.mpc import MPCSearch, check_mpc_env
 from cdslm_gym.tipfollow import TipFollower
 
 __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPeer",
@@ -155,7 +155,8 @@ __all__ = ["PEERS", "PeerPolicy", "IntegralPeer", "IntegralTerm", "CompensatedPe
            "RETIMED_LEAD", "RetimedTipPeer", "RetimedTipTerm", "RETIMED_TIP_KI",
            "RETIMED_TIP_BETA", "TubePeer", "TUBE_KI", "TipPeer", "TipTerm", "TipTubeTerm",
            "TIP_KI", "TIP_BETA", "TIP_LIMIT", "make_peer", "reference_step",
-           "closed_loop_action", "damped_tip_step", "tip_error_vector"]
+           "closed_loop_action", "closed_loop_step", "held_ahead", "MPCPeer",
+           "damped_tip_step", "tip_error_vector"]
 
 #: The retimed peer's default lead, one per section from the base to the tip (tuned on
 #: training episodes of TipFollow-v1 and ObstacleCourse-v1, nominal physics: the module
@@ -220,6 +221,32 @@ def closed_loop_action(physics, follower: TipFollower, correction, *,
     df = f - feed
     a_feed = df / act.feed_step if act.allow_retraction else 2.0 * df / act.feed_step - 1.0
     return np.concatenate([[a_feed], np.clip((cmd - q) / act.max_joint_step, -1.0, 1.0)])
+
+def closed_loop_step(physics, follower: TipFollower, correction) -> tuple[np.ndarray,
+                                                                           np.ndarray]:
+    """:func:`closed_loop_action` and the correction it added this step: ``(action,
+    correction (2n,) rad)``, ``correction(physics, f, reference)`` called once (a
+    closed-loop term's one update), for a planner that holds it over its look-ahead."""
+    held = []
+
+    def once(ph, f, ref):
+        held.append(np.array(correction(ph, f, ref), dtype=float))
+        return held[0]
+
+    return closed_loop_action(physics, follower, once), held[0]
+
+
+def held_ahead(physics, follower: TipFollower, correction: np.ndarray):
+    """The look-ahead's base (:mod:`cdslm_gym.envs.mpc`) for a closed-loop base whose
+    correction is ``correction`` ((2n,) rad) this step: ``ahead(feed, q)``, the
+    :func:`closed_loop_action` from a look-ahead's commanded state with the correction
+    held (its feedback cannot be run ahead of the measurement)."""
+    def ahead(feed, q):
+        return closed_loop_action(physics, follower, lambda ph, f, ref: correction,
+                                  feed=feed, q=q)
+
+    return ahead
+
 
 class PeerPolicy:
     """A closed-loop scripted policy with SB3's ``predict`` for one Gymnasium env made
@@ -698,8 +725,57 @@ class AimedPeer(PeerPolicy):
         return self.term(physics, feed, reference)
 
 
+
+class MPCPeer(PeerPolicy):
+    """:class:`~cdslm_gym.envs.mpc.MPCSearch` as a peer, for an env made with
+    ``action_mode="full"`` and the mujoco backend: the action is the base's plus the
+    search's correction. Privileged (:mod:`cdslm_gym.envs.mpc`): not a peer of the learned
+    policies' goals.
+
+    Args:
+        env: the env.
+        base: ``"integral"`` (default: the integral peer, :class:`IntegralPeer`, gain
+            ``ki``; the look-ahead holds its term) or ``"exact"`` (the open-loop baseline,
+            :func:`~cdslm_gym.envs.baseline.baseline_action`).
+        ki: the integral base's gain per step, in [0, 2].
+        **search: :class:`~cdslm_gym.envs.mpc.MPCSearch`'s keyword arguments.
+    """
+
+    name = "mpc"
+
+    def __init__(self, env, *, base: str = "integral", ki: float = 0.2, **search):
+        super().__init__(env)
+        if base not in ("exact", "integral"):
+            raise ValueError(f"base must be 'exact' or 'integral', got {base!r}")
+        check_mpc_env(self.env)
+        self.base = base
+        self.search = MPCSearch(**search)
+        self.term = (IntegralTerm(self.env.robot.n_joints, ki, self.follower)
+                     if base == "integral" else None)
+
+    def reset(self) -> None:
+        self.search.reset()
+        if self.term is not None:
+            self.term.reset()
+
+    def action(self) -> np.ndarray:
+        """The action (float64) in the env's current state."""
+        physics = self.env.physics
+        if physics.feed == 0.0:
+            self.reset()
+        follower = self.follower()
+        if self.term is None:
+            base, ahead = baseline_action(physics, follower), None
+        else:
+            base, corr = closed_loop_step(physics, follower, self.term)
+            ahead = held_ahead(physics, follower, corr)
+        out = base.copy()
+        out[1:] += self.search.correction(physics, follower, base, ahead)
+        return np.clip(out, -1.0, 1.0)
+
+
 #: The peers by name (``agents.evaluate --model peer:<name>``).
-#: ``"mpc"`` (:class:`~cdslm_gym.envs.mpc.MPCPeer`) plans on the simulator's whole state:
+#: ``"mpc"`` (:class:`MPCPeer`) plans on the simulator's whole state:
 #: a privileged ceiling, not among the peers a learned policy's goals compare with.
 PEERS = {"integral": IntegralPeer, "compensated": CompensatedPeer, "retimed": RetimedPeer,
          "aimed": AimedPeer, "tube": TubePeer, "tip": TipPeer, "retimed_tip": RetimedTipPeer,

@@ -39,6 +39,7 @@ from cdslm_gym.envs.peers import (
     RetimedTipTerm,
     TipTubeTerm,
     closed_loop_action,
+    closed_loop_step,
 )
 
 __all__ = ["ResidualCommand"]
@@ -113,17 +114,22 @@ class ResidualCommand:
         return closed_loop_action(physics, self.follower,
                                   lambda ph, f, ref: term(ph, f, ref, offset) + offset)
 
+    @property
+    def previewable(self) -> bool:
+        """Whether :meth:`preview` serves this base: one without a state (``"exact"``) or
+        with the integral term alone (``"integral"``), without the setpoint mode."""
+        return self.base in ("exact", "integral") and not self.setpoint
+
     def preview(self, physics) -> tuple[np.ndarray, np.ndarray | None]:
         """The base's plain action in the current state as :meth:`command` will take it,
         without advancing the base's state (a planner's look, :mod:`cdslm_gym.envs.mpc`):
         ``(action, correction)``, the correction the closed-loop base adds to the
         reference this step ((2n,) rad, after the term's update) or None (the exact
-        base). Only the bases without a state or with the integral term alone
-        (``"exact"``, ``"integral"``) can be previewed.
+        base).
 
         Raises:
-            ValueError: another base, or the setpoint mode."""
-        if self.base not in ("exact", "integral") or self.setpoint:
+            ValueError: a base that is not :attr:`previewable`."""
+        if not self.previewable:
             raise ValueError(f"only the 'exact' and 'integral' bases (without "
                              f"residual_setpoint) can be previewed, got {self.base!r}"
                              + (" with residual_setpoint" if self.setpoint else ""))
@@ -132,16 +138,9 @@ class ResidualCommand:
             return baseline_action(physics, self.follower), None
         saved = term.integral.copy(), term.tube_integral.copy()
         try:
-            held = []
-
-            def correction(ph, f, ref):
-                held.append(term(ph, f, ref).copy())
-                return held[-1]
-
-            if physics.feed == 0.0:
+            if physics.feed == 0.0:  # as base_action: a fresh term at the tube's exit
                 term.reset()
-            action = closed_loop_action(physics, self.follower, correction)
-            return action, held[0]
+            return closed_loop_step(physics, self.follower, term)
         finally:
             term.integral[:], term.tube_integral[:] = saved
 

@@ -37,8 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdslm_gym.core.validation import check_int, check_real
-from cdslm_gym.envs.mpc import MPCSearch, check_mpc_env, held_ahead
-from cdslm_gym.envs.peers import damped_tip_step, tip_error_vector
+from cdslm_gym.envs.mpc import MPCSearch, check_mpc_env
+from cdslm_gym.envs.peers import damped_tip_step, held_ahead, tip_error_vector
 
 __all__ = ["Demonstration", "ILCTeacher", "MPCTeacher", "TEACHERS"]
 
@@ -174,11 +174,10 @@ class MPCTeacher:
         if mode != "residual_full":
             raise ValueError("the teacher corrects every joint: make its env with "
                              f"action_mode='residual_full' (got {mode!r})")
-        base = u.action_config.residual_base
-        if base not in ("exact", "integral") or u.action_config.residual_setpoint:
+        if not u.residual_command.previewable:
             raise ValueError("the MPC teacher runs its base ahead: make its env with "
                              "residual_base='integral' or 'exact' (without "
-                             f"residual_setpoint), got {base!r}")
+                             f"residual_setpoint), got {u.action_config.residual_base!r}")
         check_mpc_env(u)
         if "limit" in search:
             raise ValueError("the MPC teacher's limit is the env's residual_scale; do not "
