@@ -5,9 +5,11 @@ Gymnasium's ``SyncVectorEnv`` of the same size. With ``--course-cache DIR`` also
 ObstacleCourse on a set of ``--cached-courses`` courses read from the on-disk cache
 (prebuilt with ``cdslm-gym courses build --env-id cdslm_gym/ObstacleCourse-v0``), beside the
 peers and beside the 4-course pool in the same run, once drawing every episode's course
-from the whole set and once with ``course_reuse`` (``--course-reuse``). The ids are the
--v0 ones, so that the rows compare with earlier rounds' (their deprecation warning is
-not shown)."""
+from the whole set and once with ``course_reuse`` (``--course-reuse``). Beside the batched
+physics, MuJoCo's ``mj_step`` alone on one thread and on one per core (Ant-v5's and ours,
+replayed from a recorded rollout): the machine's ceiling for any batched physics, since a
+batch gains at most that scaling over one thread. The ids are the -v0 ones, so that the
+rows compare with earlier rounds' (their deprecation warning is not shown)."""
 
 from __future__ import annotations
 
@@ -212,14 +214,13 @@ def prebuild_paths(env_id: str, kwargs: dict) -> None:
     env.close()
 
 
-def physics_share(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> tuple[float, float]:
-    """Where one env step's time goes, for a MuJoCo env with a fixed model: ``(physics,
-    total)`` in microseconds per step. A rollout of :func:`_policy_action` records the
-    physics state before each step and the controls the step applied; ``physics`` is the
-    time of MuJoCo's ``mj_step`` over that step's substeps (``frame_skip`` for the peer,
-    ``n_substeps`` for ours) replayed from those states (less the time to set them), and
-    ``total`` the rollout's time per step (resets included). ``total - physics`` is the
-    env's own code."""
+def _recorded_rollout(env_id: str, kwargs: dict, steps: int, seed: int = 0):
+    """A rollout of :func:`_policy_action` on a MuJoCo env with a fixed model, recorded for
+    replaying its physics: ``(model, substeps, starts, ctrls, after_reset, t_env)``, the
+    physics state before each step (``mjSTATE_FULLPHYSICS``), the controls the step
+    applied, whether an episode ended at it, and the rollout's wall time (resets
+    included). ``substeps`` is what one env step asks of ``mj_step``: ``frame_skip`` for
+    the peer, ``n_substeps`` for ours."""
     import mujoco
 
     import cdslm_gym  # noqa: F401
@@ -248,25 +249,54 @@ def physics_share(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> tuple
             env.reset()
             t_env += time.perf_counter() - t0
             if u.model is not m:
-                raise ValueError(f"{env_id} changed its model at reset: physics_share needs "
-                                 "a fixed model")
+                raise ValueError(f"{env_id} changed its model at reset: the physics replay "
+                                 "needs a fixed model")
     env.close()
-    d2 = mujoco.MjData(m)
+    return m, n_sub, starts, ctrls, after_reset, t_env
 
-    def replay(step: bool) -> float:
-        t0 = time.perf_counter()
-        for st, c in zip(starts, ctrls, strict=True):
-            mujoco.mj_setState(m, d2, st, what)
-            d2.ctrl[:] = c
-            if step:
-                mujoco.mj_step(m, d2, n_sub)
-        return time.perf_counter() - t0
 
-    physics = min(replay(True) for _ in range(2)) - min(replay(False) for _ in range(2))
+def _replay(m, n_sub: int, starts: list, ctrls: list, step: bool = True,
+            out: np.ndarray | None = None) -> float:
+    """Wall time of the recorded steps replayed on a fresh ``MjData`` of ``m`` (each state
+    set, its controls, ``mj_step`` over ``n_sub`` substeps; ``step=False``: the setting
+    alone), the last step's resulting ``mjSTATE_FULLPHYSICS`` state into ``out`` if given.
+    MuJoCo releases Python's GIL inside ``mj_step``, so threads replaying at once run
+    their physics in parallel."""
+    import mujoco
+
+    what = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    d = mujoco.MjData(m)
+    t0 = time.perf_counter()
+    for st, c in zip(starts, ctrls, strict=True):
+        mujoco.mj_setState(m, d, st, what)
+        d.ctrl[:] = c
+        if step:
+            mujoco.mj_step(m, d, n_sub)
+    dt = time.perf_counter() - t0
+    if out is not None:
+        mujoco.mj_getState(m, d, out, what)
+    return dt
+
+
+def physics_share(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> tuple[float, float]:
+    """Where one env step's time goes, for a MuJoCo env with a fixed model: ``(physics,
+    total)`` in microseconds per step. A rollout of :func:`_policy_action` records the
+    physics state before each step and the controls the step applied
+    (:func:`_recorded_rollout`); ``physics`` is the time of MuJoCo's ``mj_step`` over that
+    step's substeps replayed from those states (less the time to set them), and ``total``
+    the rollout's time per step (resets included). ``total - physics`` is the env's own
+    code."""
+    import mujoco
+
+    m, n_sub, starts, ctrls, after_reset, t_env = _recorded_rollout(env_id, kwargs, steps,
+                                                                   seed)
+    physics = min(_replay(m, n_sub, starts, ctrls) for _ in range(2)) - min(
+        _replay(m, n_sub, starts, ctrls, step=False) for _ in range(2))
     # what was timed is the rollout's physics: each replayed step lands on the next state
     # (in order, from a fresh MjData at each episode start: a used MjData set to a state
     # can step differently, MuJoCo keeps a little state outside mjSTATE_FULLPHYSICS)
-    got = np.empty_like(state)
+    what = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    got = np.empty_like(starts[0])
     d2 = mujoco.MjData(m)
     for k in range(len(starts) - 1):
         if after_reset[k]:
@@ -280,6 +310,34 @@ def physics_share(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> tuple
             raise RuntimeError(f"{env_id}: the replayed physics of step {k} differs from the "
                                "rollout's; the env does more than mj_step per step")
     return 1e6 * physics / steps, 1e6 * t_env / steps
+
+
+def thread_scaling(env_id: str, kwargs: dict, steps: int, threads: int,
+                   seed: int = 0) -> tuple[float, float]:
+    """MuJoCo alone on ``threads`` threads: the recorded steps of one rollout
+    (:func:`_recorded_rollout`) replayed on one thread, then on ``threads`` threads at
+    once, each its own ``MjData`` (every thread's replay ends on the one-thread replay's
+    state, or RuntimeError). Returns ``(steps/s on one thread, total steps/s on
+    threads)``: their ratio is the most any batching of this physics on this machine can
+    gain over one thread (no Python at all between the steps), the ceiling of the batched
+    physics rows."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    m, n_sub, starts, ctrls, _, _ = _recorded_rollout(env_id, kwargs, steps, seed)
+    n = len(starts)
+    want = np.empty_like(starts[0])
+    one = min(_replay(m, n_sub, starts, ctrls, out=want) for _ in range(2))
+    ends = [np.empty_like(want) for _ in range(threads)]
+    with ThreadPoolExecutor(threads) as pool:
+        best = np.inf
+        for _ in range(2):
+            t0 = time.perf_counter()
+            list(pool.map(lambda k: _replay(m, n_sub, starts, ctrls, out=ends[k]),
+                          range(threads)))
+            best = min(best, time.perf_counter() - t0)
+    if not all(np.array_equal(e, want) for e in ends):
+        raise RuntimeError(f"{env_id}: a thread's replay ended elsewhere than one thread's")
+    return n / one, threads * n / best
 
 
 def paired(ours, peer, rounds: int) -> tuple[float, float, float]:
@@ -436,6 +494,22 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
                 lambda k=k: batched("Ant-v5", {}, 2 * n, k), R)
             print(f"{'cdslm_gym/ObstacleCourse-v0':<30}{k:>9}{ours:>11.0f}{peer:>17.0f}"
                   f"{ratio:>8.2f}  (num_courses=4)")
+    if sizes:  # what two threads can give at most here: MuJoCo alone, no Python
+        from cdslm_gym.envs.vector_physics import default_threads
+
+        threads = default_threads()
+        print(f"\n{f'mj_step alone, {threads} threads':<30}{'1 thread /s':>14}"
+              f"{f'{threads} threads /s':>15}{'scaling':>9}")
+        for env_id, kw in (("Ant-v5", {}), ("cdslm_gym/TipFollow-v0", {"backend": "mujoco"}),
+                           ("cdslm_gym/TipFollow-v1", {"backend": "mujoco"})):
+            rates = [thread_scaling(env_id, kw, n, threads) for _ in range(R)]
+            one = statistics.median(r[0] for r in rates)
+            many = statistics.median(r[1] for r in rates)
+            scale = statistics.median(r[1] / r[0] for r in rates)
+            print(f"{env_id:<30}{one:>14.0f}{many:>15.0f}{scale:>9.2f}")
+        print("(the scaling is the ceiling of any batched physics on this machine: a batch "
+              "is at most scaling x its one-thread rate, so 2x Ant-v5's sync env needs "
+              "ours at 2 / scaling of Ant-v5 per thread)")
     print("\ngoals: kinematic >= Reacher-v5, mujoco >= Ant-v5 (ratio 1p >= 1); batched "
           "physics >= 2x Ant-v5 (TipFollow), >= 1.5x (ObstacleCourse)")
     return 0
