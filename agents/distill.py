@@ -388,8 +388,7 @@ def distill(env_id: str | None = None, *, config=None, env_kwargs: Mapping | Non
     if kw.get("backend", "mujoco") != "mujoco":
         raise ValueError(f"the teacher needs the mujoco backend, got {kw.get('backend')!r}")
     probe = _make_teacher(setup, teacher, teacher_kwargs)  # every teacher argument checked
-    periods = (probe.search.horizon * (probe.search.candidates * probe.search.iterations + 1)
-               if teacher == "mpc" else 0)
+    periods = probe.search.periods_per_step if teacher == "mpc" else 0
     if workers > 1:  # the workers make their own; one worker teaches with this one
         probe.env.close()
         probe = None

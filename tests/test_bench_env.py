@@ -18,8 +18,9 @@ def test_physics_share_replays_the_rollouts_physics(env_id):
 
 
 def test_thread_scaling_threads_step_their_own_data():
-    one, many = bench.thread_scaling("cdslm_gym/TipFollow-v0", {"backend": "mujoco"}, 12, 2)
-    assert one > 0 and many > 0
+    rates = bench.thread_scaling("cdslm_gym/TipFollow-v0", {"backend": "mujoco"}, 12, 2,
+                                 rounds=2)
+    assert len(rates) == 2 and all(one > 0 and many > 0 for one, many in rates)
 
 
 def test_replay_ends_on_the_recorded_next_state():

@@ -105,6 +105,12 @@ class MPCSearch:
         self._mean = None
         self._refs: dict[float, np.ndarray] = {}
 
+    @property
+    def periods_per_step(self) -> int:
+        """Simulator control periods the search runs ahead per step: ``horizon`` for each
+        of its ``candidates * iterations`` draws and for the base itself."""
+        return self.horizon * (self.candidates * self.iterations + 1)
+
     def reset(self) -> None:
         """A new episode: the draws' generator restarted, no last correction."""
         self._rng = np.random.default_rng(self.seed)

@@ -312,32 +312,37 @@ def physics_share(env_id: str, kwargs: dict, steps: int, seed: int = 0) -> tuple
     return 1e6 * physics / steps, 1e6 * t_env / steps
 
 
-def thread_scaling(env_id: str, kwargs: dict, steps: int, threads: int,
-                   seed: int = 0) -> tuple[float, float]:
+def thread_scaling(env_id: str, kwargs: dict, steps: int, threads: int, rounds: int = 1,
+                   seed: int = 0) -> list[tuple[float, float]]:
     """MuJoCo alone on ``threads`` threads: the recorded steps of one rollout
-    (:func:`_recorded_rollout`) replayed on one thread, then on ``threads`` threads at
-    once, each its own ``MjData`` (every thread's replay ends on the one-thread replay's
-    state, or RuntimeError). Returns ``(steps/s on one thread, total steps/s on
-    threads)``: their ratio is the most any batching of this physics on this machine can
-    gain over one thread (no Python at all between the steps), the ceiling of the batched
-    physics rows."""
+    (:func:`_recorded_rollout`, recorded once) replayed, in each of ``rounds`` rounds, on
+    one thread and then on ``threads`` threads at once, each its own ``MjData`` (every
+    thread's replay ends on the one-thread replay's state, or RuntimeError), the faster of
+    two replays on each side. Returns each round's ``(steps/s on one thread, total steps/s
+    on threads)``: their ratio is the most any batching of this physics on this machine
+    can gain over one thread (no Python at all between the steps), the ceiling of the
+    batched physics rows."""
     from concurrent.futures import ThreadPoolExecutor
 
     m, n_sub, starts, ctrls, _, _ = _recorded_rollout(env_id, kwargs, steps, seed)
     n = len(starts)
     want = np.empty_like(starts[0])
-    one = min(_replay(m, n_sub, starts, ctrls, out=want) for _ in range(2))
     ends = [np.empty_like(want) for _ in range(threads)]
+    rates = []
     with ThreadPoolExecutor(threads) as pool:
-        best = np.inf
-        for _ in range(2):
-            t0 = time.perf_counter()
-            list(pool.map(lambda k: _replay(m, n_sub, starts, ctrls, out=ends[k]),
-                          range(threads)))
-            best = min(best, time.perf_counter() - t0)
-    if not all(np.array_equal(e, want) for e in ends):
-        raise RuntimeError(f"{env_id}: a thread's replay ended elsewhere than one thread's")
-    return n / one, threads * n / best
+        for _ in range(rounds):  # each round the faster of two replays on each side
+            one = min(_replay(m, n_sub, starts, ctrls, out=want) for _ in range(2))
+            many = np.inf
+            for _ in range(2):
+                t0 = time.perf_counter()
+                list(pool.map(lambda k: _replay(m, n_sub, starts, ctrls, out=ends[k]),
+                              range(threads)))
+                many = min(many, time.perf_counter() - t0)
+            if not all(np.array_equal(e, want) for e in ends):
+                raise RuntimeError(f"{env_id}: a thread's replay ended elsewhere than one "
+                                   "thread's")
+            rates.append((n / one, threads * n / many))
+    return rates
 
 
 def paired(ours, peer, rounds: int) -> tuple[float, float, float]:
@@ -502,7 +507,7 @@ def _run(ap: argparse.ArgumentParser, args: argparse.Namespace) -> int:
               f"{f'{threads} threads /s':>15}{'scaling':>9}")
         for env_id, kw in (("Ant-v5", {}), ("cdslm_gym/TipFollow-v0", {"backend": "mujoco"}),
                            ("cdslm_gym/TipFollow-v1", {"backend": "mujoco"})):
-            rates = [thread_scaling(env_id, kw, n, threads) for _ in range(R)]
+            rates = thread_scaling(env_id, kw, n, threads, rounds=R)
             one = statistics.median(r[0] for r in rates)
             many = statistics.median(r[1] for r in rates)
             scale = statistics.median(r[1] / r[0] for r in rates)
